@@ -1,0 +1,127 @@
+"""Geodesy: latitude/longitude/altitude <-> local ENU about a home point.
+
+The local frame of thermaltrack is ENU (x east, y north, z up, metres) with its origin
+at a home point, as in the thesis's MATLAB loop (Appendix A.1), which turned lat/lon into
+(northing, easting) with its own helper and wished for a projection library instead.
+Here the conversion is pymap3d's exact ellipsoidal transform (WGS-84 by default), so a
+round trip is good to well under a millimetre over the few tens of kilometres a soaring
+flight covers.
+
+Altitudes: pymap3d takes heights above the ellipsoid. Sources that report height above
+mean sea level can be used as long as the home altitude is given in the same datum: the
+local ``up_m`` is then the height above home, and the geoid's slope over a flight
+(centimetres per kilometre) is far below what matters for thermal tracking.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+import pymap3d
+
+from .errors import InputError
+
+__all__ = ["HomePoint", "geodetic_to_enu", "enu_to_geodetic", "as_home"]
+
+ArrayLike = npt.ArrayLike
+
+
+class HomePoint(NamedTuple):
+    """Origin of the local ENU frame.
+
+    Attributes
+    ----------
+    lat_deg : float
+        Geodetic latitude [deg], -90..90.
+    lon_deg : float
+        Longitude [deg], -180..360.
+    alt_m : float
+        Altitude [m] (ellipsoidal, or MSL if the data it anchors are MSL too).
+    """
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
+
+
+def as_home(home: HomePoint | tuple[float, float] | tuple[float, float, float], *, source: str | None = None) -> HomePoint:
+    """Coerce ``(lat_deg, lon_deg[, alt_m])`` into a checked :class:`HomePoint`.
+
+    Raises
+    ------
+    InputError
+        If the point has the wrong number of values, or is not finite, or is out of range.
+    """
+    try:
+        values = tuple(float(v) for v in home)  # type: ignore[union-attr]
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"home point must be (lat_deg, lon_deg[, alt_m]) numbers, got {home!r}", source=source) from exc
+    if len(values) not in (2, 3):
+        raise InputError(f"home point must be (lat_deg, lon_deg[, alt_m]), got {len(values)} values", source=source)
+    hp = HomePoint(*values)
+    if not all(np.isfinite(values)):
+        raise InputError(f"home point must be finite, got {hp}", source=source)
+    if not -90.0 <= hp.lat_deg <= 90.0:
+        raise InputError(f"home latitude {hp.lat_deg} deg is outside -90..90", source=source)
+    if not -180.0 <= hp.lon_deg <= 360.0:
+        raise InputError(f"home longitude {hp.lon_deg} deg is outside -180..360", source=source)
+    return hp
+
+
+def geodetic_to_enu(
+    lat_deg: ArrayLike,
+    lon_deg: ArrayLike,
+    alt_m: ArrayLike,
+    home: HomePoint | tuple[float, ...],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Geodetic coordinates to local ENU about ``home`` (WGS-84, pymap3d.geodetic2enu).
+
+    Parameters
+    ----------
+    lat_deg, lon_deg : array_like
+        Latitude and longitude [deg].
+    alt_m : array_like
+        Altitude [m], same datum as ``home.alt_m``.
+    home : HomePoint or (lat_deg, lon_deg, alt_m)
+        Origin of the local frame.
+
+    Returns
+    -------
+    east_m, north_m, up_m : ndarray
+        Local tangent-plane coordinates [m]; x east, y north, z up. NaN in gives NaN out.
+    """
+    hp = as_home(home)
+    lat = np.asarray(lat_deg, dtype=float)
+    lon = np.asarray(lon_deg, dtype=float)
+    alt = np.asarray(alt_m, dtype=float)
+    e, n, u = pymap3d.geodetic2enu(lat, lon, alt, hp.lat_deg, hp.lon_deg, hp.alt_m, deg=True)
+    return np.asarray(e, dtype=float), np.asarray(n, dtype=float), np.asarray(u, dtype=float)
+
+
+def enu_to_geodetic(
+    east_m: ArrayLike,
+    north_m: ArrayLike,
+    up_m: ArrayLike,
+    home: HomePoint | tuple[float, ...],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local ENU about ``home`` to geodetic coordinates (WGS-84, pymap3d.enu2geodetic).
+
+    Parameters
+    ----------
+    east_m, north_m, up_m : array_like
+        Local coordinates [m]; x east, y north, z up.
+    home : HomePoint or (lat_deg, lon_deg, alt_m)
+        Origin of the local frame.
+
+    Returns
+    -------
+    lat_deg, lon_deg, alt_m : ndarray
+        Latitude, longitude [deg] and altitude [m] in the datum of ``home.alt_m``.
+    """
+    hp = as_home(home)
+    e = np.asarray(east_m, dtype=float)
+    n = np.asarray(north_m, dtype=float)
+    u = np.asarray(up_m, dtype=float)
+    lat, lon, alt = pymap3d.enu2geodetic(e, n, u, hp.lat_deg, hp.lon_deg, hp.alt_m, deg=True)
+    return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float), np.asarray(alt, dtype=float)
