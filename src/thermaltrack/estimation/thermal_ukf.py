@@ -1,0 +1,297 @@
+"""The thermal filter: a 4-state UKF on [W, R, x, y] (thesis section 3.5, Appendix A.2).
+
+State (eq. 3.29): thermal strength W [m/s], radius R [m], centre east x and north y [m]
+in the local ENU frame. Zero dynamics (eq. 3.30): the prediction only adds process noise
+(eq. 3.31). One scalar measurement per step, the energy rate w_hat [m/s] at the
+aircraft's position, modelled by Wharington or Gedeon (eq. 3.33-3.35).
+
+On top of the estimator sit the thesis's ad-hoc rules (section 4.3, Appendix A.1), both
+set by the preset: clamps on W and R, and a soft reset ("reboot") to the aircraft's
+position when it is farther than the reset distance from the estimated centre.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigurationError
+from ..models.filter_models import FilterModel, get_filter_model
+from ..presets import TABLE_4_1, ThermalFilterPreset, get_preset
+from .sigma_points import MerweScaledSigmaPoints
+from .ukf import ukf_predict, ukf_update
+
+__all__ = ["ThermalUKF", "UpdateInfo", "FilterHistory", "thermal_step_reference", "validate_dt"]
+
+STATE_NAMES = ("strength_mps", "radius_m", "east_m", "north_m")
+
+
+@dataclass(frozen=True)
+class UpdateInfo:
+    """What one update did, per filter (leading batch shape of the filter, or scalars)."""
+
+    state: NDArray  #: reported state [..., 4] (W, R, x, y) after the update
+    covariance: NDArray  #: covariance [..., 4, 4] after the update
+    predicted_mps: NDArray  #: predicted energy rate z_hat before the update
+    innovation_mps: NDArray  #: w_hat - z_hat
+    innovation_var: NDArray  #: innovation variance Pz (eq. 3.24)
+    soft_reset: NDArray  #: bool, the filter was reset to the aircraft before this update
+    skipped: NDArray  #: bool, the sample had a NaN and was skipped (state unchanged)
+
+
+@dataclass(frozen=True)
+class FilterHistory:
+    """A whole run: states ``[T, ..., 4]``, covariances ``[T, ..., 4, 4]`` and flags ``[T, ...]``."""
+
+    state: NDArray
+    covariance: NDArray
+    innovation_mps: NDArray
+    soft_reset: NDArray
+    skipped: NDArray
+
+
+def validate_dt(dt_s: ArrayLike) -> NDArray:
+    """``dt_s`` as an array, refusing non-finite or non-positive steps with the value named."""
+    dt = np.asarray(dt_s, dtype=float)
+    bad = ~(np.isfinite(dt) & (dt > 0))
+    if np.any(bad):
+        first = dt[bad].flat[0]
+        raise ValueError(f"time step dt_s must be finite and > 0 s, got {first!r}")
+    return dt
+
+
+def _reported(x: NDArray, preset: ThermalFilterPreset) -> NDArray:
+    """The state with the preset's clamps applied (eq.-free: Appendix A.1's clamps)."""
+    out = x.copy()
+    if preset.strength_clamp_mps is not None:
+        out[..., 0] = np.clip(out[..., 0], *preset.strength_clamp_mps)
+    if preset.radius_clamp_m is not None:
+        out[..., 1] = np.clip(out[..., 1], *preset.radius_clamp_m)
+    return out
+
+
+def thermal_step_reference(
+    x: NDArray,
+    P: NDArray,
+    east_m: NDArray,
+    north_m: NDArray,
+    w_hat_mps: NDArray,
+    dt_s: NDArray,
+    preset: ThermalFilterPreset,
+    model: FilterModel,
+    points: MerweScaledSigmaPoints,
+) -> tuple[NDArray, NDArray, dict[str, NDArray]]:
+    """One reset test + predict + update + clamp for a batch ``x [B, 4]``, ``P [B, 4, 4]``.
+
+    This is the readable reference built on the generic UKF; the fast kernels must agree
+    with it. Per-filter inputs are ``[B]`` arrays. Samples with a NaN are skipped:
+    the filter's state and covariance are returned unchanged for them.
+    """
+    ok = np.isfinite(east_m) & np.isfinite(north_m) & np.isfinite(w_hat_mps)
+    e = np.where(ok, east_m, 0.0)
+    n = np.where(ok, north_m, 0.0)
+    z = np.where(ok, w_hat_mps, 0.0)
+
+    # Soft reset (section 4.3, Appendix A.1): test against the reported estimate, then
+    # reset and go on with this sample's predict and update, as the thesis's code does.
+    reset = np.zeros(x.shape[0], dtype=bool)
+    dist_limit = None
+    rep = _reported(x, preset)
+    dist_limit = preset.reset_distance_m(rep[:, 1])
+    if dist_limit is not None:
+        dist = np.hypot(e - rep[:, 2], n - rep[:, 3])
+        reset = ok & (dist > dist_limit)
+        if np.any(reset):
+            x = np.where(reset[:, None], preset.initial_state(e, n), x)
+            P = np.where(reset[:, None, None], preset.initial_covariance_matrix, P)
+
+    Q = preset.process_noise_matrix(dt_s)
+    xp, Pp = ukf_predict(x, P, Q, points, None)  # eq. 3.30-3.31
+
+    def hx(X: NDArray, ee: NDArray, nn: NDArray) -> NDArray:
+        return model.measure(X, ee[:, None], nn[:, None])[..., None]
+
+    upd = ukf_update(xp, Pp, z[:, None], np.array([[preset.measurement_noise]]), points, hx, e, n)
+    x_new = upd.x
+    if preset.clamp_mode == "state":
+        x_new = _reported(x_new, preset)
+    x_out = np.where(ok[:, None], x_new, x)
+    P_out = np.where(ok[:, None, None], upd.P, P)
+    info = {
+        "predicted_mps": np.where(ok, upd.z_pred[:, 0], np.nan),
+        "innovation_mps": np.where(ok, upd.innovation[:, 0], np.nan),
+        "innovation_var": np.where(ok, upd.S[:, 0, 0], np.nan),
+        "soft_reset": reset,
+        "skipped": ~ok,
+    }
+    return x_out, P_out, info
+
+
+class ThermalUKF:
+    """Streaming thermal tracker, one filter or a batch of independent filters.
+
+    Parameters
+    ----------
+    preset : a :class:`~thermaltrack.presets.ThermalFilterPreset` or its name
+        (default ``TABLE_4_1``, the open-loop configuration)
+    model : ``"wharington"`` or ``"gedeon"`` (or a :class:`FilterModel`), the measurement
+        model inside the filter (eq. 3.34, 3.35)
+    batch : ``None`` for one filter (state ``[4]``), or ``M`` for ``M`` independent filters
+        (state ``[M, 4]``); every per-step argument is then a scalar or an ``[M]`` array
+
+    Examples
+    --------
+    >>> from thermaltrack import ThermalUKF, presets
+    >>> f = ThermalUKF(preset=presets.TABLE_4_1, model="wharington")
+    >>> f.reset(0.0, 0.0)
+    >>> state = f.update(10.0, 5.0, 1.2, 0.05)   # east_m, north_m, w_hat_mps, dt_s
+
+    A filter that was never reset starts at the aircraft's position on its first update,
+    as the thesis initialises it (no prior knowledge of the thermal). Samples with a NaN
+    position or energy rate are skipped and counted in :attr:`n_skipped`; ``dt_s <= 0``
+    raises ``ValueError``.
+    """
+
+    def __init__(
+        self,
+        preset: ThermalFilterPreset | str = TABLE_4_1,
+        model: FilterModel | str = "wharington",
+        batch: int | None = None,
+    ) -> None:
+        self.preset = get_preset(preset)
+        self.model = get_filter_model(model)
+        if batch is not None and (int(batch) != batch or batch < 1):
+            raise ConfigurationError(f"batch must be a positive integer or None, got {batch!r}")
+        self.batch = None if batch is None else int(batch)
+        self.points = MerweScaledSigmaPoints(4, self.preset.alpha, self.preset.beta, self.preset.kappa)
+        m = 1 if batch is None else self.batch
+        self._x = np.full((m, 4), np.nan)
+        self._P = np.broadcast_to(self.preset.initial_covariance_matrix, (m, 4, 4)).copy()
+        self._initialized = np.zeros(m, dtype=bool)
+        self.n_updates = np.zeros(m, dtype=np.int64)
+        self.n_skipped = np.zeros(m, dtype=np.int64)
+        self.n_soft_resets = np.zeros(m, dtype=np.int64)
+
+    # -- shape helpers ------------------------------------------------------------------
+    @property
+    def _m(self) -> int:
+        return self._x.shape[0]
+
+    def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 0:
+            return np.full(self._m, float(arr))
+        arr = arr.reshape(-1) if self.batch is None and arr.size == 1 else arr
+        if arr.shape != (self._m,):
+            raise ValueError(f"{name} must be a scalar or an array of shape ({self._m},), got shape {arr.shape}")
+        return arr
+
+    def _out(self, arr: NDArray) -> NDArray:
+        return arr[0] if self.batch is None else arr
+
+    # -- public state -------------------------------------------------------------------
+    @property
+    def state(self) -> NDArray:
+        """Reported estimate ``[..., 4]``: W [m/s], R [m], east [m], north [m] (clamped)."""
+        return self._out(_reported(self._x, self.preset))
+
+    @property
+    def covariance(self) -> NDArray:
+        """State covariance ``[..., 4, 4]``."""
+        return self._out(self._P.copy())
+
+    @property
+    def initialized(self) -> NDArray | bool:
+        return self._out(self._initialized.copy())
+
+    @property
+    def orbit_radius_m(self) -> NDArray:
+        """The orbit radius the preset derives from R_hat (Table 4.4)."""
+        return self.preset.orbit_radius_m(self.state[..., 1])
+
+    # -- resets -------------------------------------------------------------------------
+    def reset(self, east_m: ArrayLike, north_m: ArrayLike, mask: ArrayLike | None = None) -> None:
+        """Full reset: state [W0, R0, east, north] and P0 of the preset, counters kept.
+
+        ``mask`` (``[M]`` bool) resets only some filters of a batch.
+        """
+        e = self._per_filter(east_m, "east_m")
+        n = self._per_filter(north_m, "north_m")
+        sel = np.ones(self._m, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(self._m)
+        if not np.all(np.isfinite(e[sel]) & np.isfinite(n[sel])):
+            raise ValueError("reset position must be finite")
+        self._x[sel] = self.preset.initial_state(e[sel], n[sel])
+        self._P[sel] = self.preset.initial_covariance_matrix
+        self._initialized[sel] = True
+
+    def set_state(self, state: ArrayLike, covariance: ArrayLike) -> None:
+        """Set the state ``[..., 4]`` and covariance ``[..., 4, 4]`` directly."""
+        x = np.array(state, dtype=float).reshape(self._m, 4)
+        P = np.array(covariance, dtype=float).reshape(self._m, 4, 4)
+        self._x, self._P = x, 0.5 * (P + np.swapaxes(P, -1, -2))
+        self._initialized[:] = True
+
+    # -- the step -----------------------------------------------------------------------
+    def step(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> UpdateInfo:
+        """One predict + update at the aircraft's position, with the preset's rules.
+
+        Parameters
+        ----------
+        east_m, north_m : aircraft position in the local ENU frame [m]
+        w_hat_mps : measured energy rate (atmospheric specific power) [m/s]
+        dt_s : time since the previous sample [s], > 0
+        """
+        dt = self._per_filter(validate_dt(dt_s), "dt_s")
+        e = self._per_filter(east_m, "east_m")
+        n = self._per_filter(north_m, "north_m")
+        z = self._per_filter(w_hat_mps, "w_hat_mps")
+        fresh = ~self._initialized & np.isfinite(e) & np.isfinite(n)
+        if np.any(fresh):
+            self.reset(e, n, mask=fresh)
+        x, P, info = thermal_step_reference(self._x, self._P, e, n, z, dt, self.preset, self.model, self.points)
+        self._x, self._P = x, P
+        ok = ~info["skipped"]
+        self.n_updates += ok
+        self.n_skipped += info["skipped"]
+        self.n_soft_resets += info["soft_reset"]
+        return UpdateInfo(
+            state=self.state,
+            covariance=self.covariance,
+            predicted_mps=self._out(info["predicted_mps"]),
+            innovation_mps=self._out(info["innovation_mps"]),
+            innovation_var=self._out(info["innovation_var"]),
+            soft_reset=self._out(info["soft_reset"]),
+            skipped=self._out(info["skipped"]),
+        )
+
+    def update(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
+        """One predict + update (see :meth:`step`); returns the reported state ``[..., 4]``."""
+        return self.step(east_m, north_m, w_hat_mps, dt_s).state
+
+    def run(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> FilterHistory:
+        """Run over a whole sequence: inputs ``[T]`` or ``[T, M]`` (``dt_s`` may be scalar).
+
+        Returns the history after each step. Equivalent to calling :meth:`update` T times.
+        """
+        e = np.asarray(east_m, dtype=float)
+        n = np.asarray(north_m, dtype=float)
+        z = np.asarray(w_hat_mps, dtype=float)
+        T = e.shape[0]
+        dt = validate_dt(dt_s)
+        if dt.ndim == 0:
+            dt = np.full(T, float(dt))
+        states, covs, innov, resets, skips = [], [], [], [], []
+        for k in range(T):
+            info = self.step(e[k], n[k], z[k], dt[k])
+            states.append(info.state)
+            covs.append(info.covariance)
+            innov.append(info.innovation_mps)
+            resets.append(info.soft_reset)
+            skips.append(info.skipped)
+        return FilterHistory(np.array(states), np.array(covs), np.array(innov), np.array(resets), np.array(skips))
+
+    def __repr__(self) -> str:
+        shape = "single" if self.batch is None else f"batch={self.batch}"
+        return f"ThermalUKF(preset={self.preset.name}, model={self.model.name}, {shape})"

@@ -1,0 +1,136 @@
+"""A field of Allen thermals sharing an area, optionally drifting with a horizontal wind.
+
+The field is the simulated atmosphere of the closed-loop runs (thesis section 4.4,
+Table 4.3). At a point only the nearest updraft counts (Allen's rule), the environmental
+sink balances the updrafts' mass flux over the area, and strength and size depend on
+height through zi and w* (see :mod:`thermaltrack.models.allen`).
+
+Frames: local ENU, x east, y north (metres), heights above ground (metres, up),
+vertical wind positive up, horizontal wind as (east, north) components [m/s].
+
+Wind: a uniform, steady horizontal wind carries every thermal centre downwind,
+``centre(t) = centre(0) + wind * t`` (the thermal column is kept vertical; lean with
+height is left out). The same wind is what the glider simulator adds to its airspeed, so
+aircraft and thermals drift together, as they do in the air (thesis chapter 5).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigurationError
+from .allen import allen_mean_radius, allen_updraft
+
+__all__ = ["ThermalField"]
+
+
+@dataclass(frozen=True)
+class ThermalField:
+    """Several Allen thermals in a rectangular area.
+
+    Parameters
+    ----------
+    centres_m : sequence of (east, north) thermal centres at t = 0 [m]
+    zi_m : mixing-layer thickness zi [m], > 0
+    wstar_mps : convective velocity scale w* [m/s] ("nominal strength" of Table 4.3)
+    area_m : (east_min, east_max, north_min, north_max) of the area the thermals share [m];
+        the environmental sink spreads their mass flux over it
+    radius_gain, strength_gain : Allen's gains on the outer radius and the mean updraft
+    sink : environmental sink on (Allen eq. 21-22)
+    wind_mps : uniform horizontal wind (east, north) [m/s] that carries the thermals
+
+    Raises
+    ------
+    ConfigurationError
+        zi <= 0, an empty or inverted area, no thermals, a thermal outside the area, or
+        more thermals than the area holds (N pi rbar^2 >= A at the height where rbar is
+        largest, z = zi).
+    """
+
+    centres_m: tuple[tuple[float, float], ...]
+    zi_m: float
+    wstar_mps: float
+    area_m: tuple[float, float, float, float]
+    radius_gain: float = 1.0
+    strength_gain: float = 1.0
+    sink: bool = True
+    wind_mps: tuple[float, float] = (0.0, 0.0)
+    _centres: NDArray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        centres = np.asarray(self.centres_m, dtype=float)
+        if centres.ndim != 2 or centres.shape[1] != 2 or centres.shape[0] < 1:
+            raise ConfigurationError(f"ThermalField: centres_m must be a list of (east, north) pairs, got shape {centres.shape}")
+        if not np.all(np.isfinite(centres)):
+            raise ConfigurationError("ThermalField: thermal centres must be finite numbers")
+        if not (np.isfinite(self.zi_m) and self.zi_m > 0):
+            raise ConfigurationError(f"ThermalField: mixing-layer thickness zi must be > 0 m, got {self.zi_m!r}")
+        e0, e1, n0, n1 = (float(v) for v in self.area_m)
+        if not (e1 > e0 and n1 > n0):
+            raise ConfigurationError(f"ThermalField: area {self.area_m} must have east_max > east_min and north_max > north_min")
+        outside = ~((centres[:, 0] >= e0) & (centres[:, 0] <= e1) & (centres[:, 1] >= n0) & (centres[:, 1] <= n1))
+        if np.any(outside):
+            k = int(np.flatnonzero(outside)[0])
+            raise ConfigurationError(f"ThermalField: thermal {k + 1} at {tuple(centres[k])} lies outside the area {self.area_m}")
+        # rbar (eq. 12) is largest at z = zi: 0.102 * 0.75 * zi.
+        rbar_max = float(allen_mean_radius(self.zi_m, self.zi_m))
+        covered = centres.shape[0] * np.pi * rbar_max**2
+        if covered >= self.area_m2:
+            raise ConfigurationError(
+                f"ThermalField: {centres.shape[0]} thermals of mean radius up to {rbar_max:.0f} m "
+                f"(zi = {self.zi_m:g} m) cover {covered:.0f} m^2, more than the {self.area_m2:.0f} m^2 area allows"
+            )
+        object.__setattr__(self, "_centres", centres)
+        object.__setattr__(self, "centres_m", tuple(map(tuple, centres.tolist())))
+
+    @property
+    def n_thermals(self) -> int:
+        return int(self._centres.shape[0])
+
+    @property
+    def area_m2(self) -> float:
+        e0, e1, n0, n1 = self.area_m
+        return float((e1 - e0) * (n1 - n0))
+
+    def centres_at(self, t_s: ArrayLike = 0.0) -> NDArray:
+        """Thermal centres ``[..., N, 2]`` (east, north) [m] at time ``t_s`` after drift."""
+        t = np.asarray(t_s, dtype=float)[..., None, None]
+        return self._centres + np.asarray(self.wind_mps, dtype=float) * t
+
+    def nearest(self, east_m: ArrayLike, north_m: ArrayLike, t_s: ArrayLike = 0.0) -> tuple[NDArray, NDArray]:
+        """Index of the nearest thermal and the horizontal distance to it [m]."""
+        c = self.centres_at(t_s)
+        de = np.asarray(east_m, dtype=float)[..., None] - c[..., 0]
+        dn = np.asarray(north_m, dtype=float)[..., None] - c[..., 1]
+        d = np.hypot(de, dn)
+        idx = np.argmin(d, axis=-1)
+        return idx, np.take_along_axis(d, idx[..., None], axis=-1)[..., 0]
+
+    def distances(self, east_m: ArrayLike, north_m: ArrayLike, t_s: ArrayLike = 0.0) -> NDArray:
+        """Horizontal distance ``[..., N]`` from the point to every thermal centre [m]."""
+        c = self.centres_at(t_s)
+        de = np.asarray(east_m, dtype=float)[..., None] - c[..., 0]
+        dn = np.asarray(north_m, dtype=float)[..., None] - c[..., 1]
+        return np.hypot(de, dn)
+
+    def vertical_wind(self, east_m: ArrayLike, north_m: ArrayLike, height_m: ArrayLike, t_s: ArrayLike = 0.0) -> NDArray:
+        """Vertical air velocity [m/s, up positive] at the points (Allen eq. 11-23)."""
+        _, r = self.nearest(east_m, north_m, t_s)
+        return allen_updraft(
+            r,
+            height_m,
+            self.zi_m,
+            self.wstar_mps,
+            n_updrafts=self.n_thermals,
+            area_m2=self.area_m2,
+            radius_gain=self.radius_gain,
+            strength_gain=self.strength_gain,
+            sink=self.sink,
+        )
+
+    def horizontal_wind(self, east_m: ArrayLike, north_m: ArrayLike, height_m: ArrayLike | None = None) -> tuple[NDArray, NDArray]:
+        """Horizontal wind (east, north) [m/s] at the points (uniform and steady)."""
+        shape = np.broadcast(np.asarray(east_m), np.asarray(north_m)).shape
+        return np.full(shape, float(self.wind_mps[0])), np.full(shape, float(self.wind_mps[1]))
