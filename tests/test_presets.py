@@ -1,0 +1,53 @@
+"""Presets: the thesis's numbers, derived quantities and refusal of bad ones."""
+import numpy as np
+import pytest
+
+from thermaltrack import presets
+from thermaltrack.errors import ConfigurationError
+
+
+def test_thesis_values():
+    t = presets.TABLE_4_1
+    assert t.process_noise == (0.0025, 0.25, 2.0, 2.0) and t.measurement_noise == 0.1
+    assert (t.initial_strength_mps, t.initial_radius_m) == (2.5, 100.0)
+    assert t.initial_covariance == (1.0, 100.0, 1000.0, 1000.0)
+    fc = presets.FLIGHT_CODE
+    np.testing.assert_allclose(np.diag(fc.process_noise_matrix(0.25)), np.array([0.005, 0.5, 4, 4]) * 0.5)
+    assert fc.measurement_noise == 0.01 and fc.initial_strength_mps == 3.0
+    w, g = presets.TABLE_4_4_WHARINGTON, presets.TABLE_4_4_GEDEON
+    assert w.reset_distance_m(50.0) == 300.0 and w.reset_distance_m(150.0) == 450.0
+    assert presets.TABLE_4_4_WHARINGTON_AS_PRINTED.reset_distance_m(150.0) == 300.0
+    assert g.reset_distance_m(300.0) == 300.0 and g.initial_radius_m == 200.0
+    assert w.orbit_radius_m(120.0) == 120.0 and g.orbit_radius_m(120.0) == 60.0
+    assert g.orbit_radius_m(80.0) == 50.0  # at least 50 m
+    assert g.radius_clamp_m == (50.0, 300.0) and w.radius_clamp_m == (50.0, 200.0)
+
+
+def test_per_step_noise_ignores_dt():
+    q = presets.TABLE_4_1.process_noise_matrix(np.array([0.05, 1.0]))
+    assert q.shape == (2, 4, 4)
+    np.testing.assert_array_equal(q[0], q[1])
+
+
+@pytest.mark.parametrize(
+    "changes,match",
+    [
+        (dict(process_noise=(0.0025, 0.0, 2.0, 2.0)), "positive variance"),
+        (dict(process_noise=(0.0025, 0.25, -2.0, 2.0)), "positive variance"),
+        (dict(initial_covariance=(1.0, 100.0, 1000.0, np.nan)), "positive variance"),
+        (dict(measurement_noise=0.0), "measurement_noise"),
+        (dict(strength_clamp_mps=(8.0, 0.75)), "empty range"),
+        (dict(radius_clamp_m=(50.0, 50.0)), "empty range"),
+        (dict(reset_radius_factor=3.0), "both"),
+        (dict(process_noise_scaling="per_second"), "process_noise_scaling"),
+    ],
+)
+def test_bad_presets_refused(changes, match):
+    with pytest.raises(ConfigurationError, match=match):
+        presets.TABLE_4_1.replace(**changes)
+
+
+def test_lookup():
+    assert presets.get_preset("table_4_1") is presets.TABLE_4_1
+    with pytest.raises(ConfigurationError, match="unknown preset"):
+        presets.get_preset("TABLE_9_9")
