@@ -1,0 +1,207 @@
+"""Autopilot: follow a closed waypoint route, or orbit a point turning right.
+
+Guidance law: the vector-field path following of Nelson et al. (2007), as written in
+Beard & McLain, *Small Unmanned Aircraft* (2012), chapter 10. Angles are compass
+courses (0 north, pi/2 east, clockwise positive); positions local ENU [m].
+
+- Straight leg from waypoint a to b with course chi_q and cross-track error e_py
+  (positive right of the leg):  chi_d = chi_q - chi_inf (2/pi) atan(k_path e_py).
+- Orbit of radius rho about c, clockwise seen from above (turning right, as the thesis's
+  soaring controller always did), with bearing of the aircraft from the centre phi and
+  distance d:  chi_d = phi + pi/2 + atan(k_orbit (d - rho) / rho).
+- Course loop: turn-rate command psi_dot = k_chi wrap(chi_d - chi) + feed-forward
+  (V_g / rho on the orbit), bank command phi_c = atan(V psi_dot / g); the glider then
+  applies its own bank and roll-rate limits. chi is the ground course, so the law also
+  holds in wind.
+- Waypoint switching: the half-plane through waypoint b whose normal bisects the
+  incoming and outgoing legs (Beard & McLain, Algorithm 5); the route is closed, so after
+  the last waypoint comes the first.
+
+When an orbit ends the aircraft resumes the leg it was flying (same target waypoint),
+and the path law pulls it back onto the leg.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigurationError
+from .glider import G_MPS2, KNOT_MPS
+
+__all__ = ["Route", "AutopilotParams", "AutopilotCommand", "Autopilot", "wrap_pi"]
+
+
+def wrap_pi(a: ArrayLike) -> NDArray:
+    """Angle wrapped to [-pi, pi) [rad]."""
+    return np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class Route:
+    """A closed route of waypoints (east, north) [m], flown in order and then back to the first.
+
+    Raises ``ConfigurationError`` for fewer than two waypoints, non-finite values, or two
+    consecutive waypoints (the last and the first included) at the same place.
+    """
+
+    waypoints_m: tuple[tuple[float, float], ...]
+
+    def __post_init__(self) -> None:
+        try:
+            wp = np.asarray(self.waypoints_m, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"Route: waypoints must be (east, north) pairs ({exc})") from None
+        if len(wp) < 2:
+            raise ConfigurationError(f"Route: a route needs at least two waypoints, got {len(wp)}")
+        if wp.ndim != 2 or wp.shape[1] != 2:
+            raise ConfigurationError(f"Route: waypoints must be (east, north) pairs, got shape {wp.shape}")
+        if not np.all(np.isfinite(wp)):
+            raise ConfigurationError("Route: waypoints must be finite")
+        legs = np.roll(wp, -1, axis=0) - wp
+        short = np.hypot(legs[:, 0], legs[:, 1]) < 1e-6
+        if np.any(short):
+            k = int(np.flatnonzero(short)[0])
+            raise ConfigurationError(f"Route: waypoints {k} and {(k + 1) % wp.shape[0]} are at the same place")
+        object.__setattr__(self, "waypoints_m", tuple(map(tuple, wp.tolist())))
+
+    @property
+    def array(self) -> NDArray:
+        """Waypoints ``[K, 2]`` (east, north) [m]."""
+        return np.asarray(self.waypoints_m, dtype=float)
+
+    @property
+    def n(self) -> int:
+        return len(self.waypoints_m)
+
+    def leg_units(self) -> NDArray:
+        """Unit vector ``[K, 2]`` of leg k, from waypoint k to waypoint k+1 (cyclic)."""
+        wp = self.array
+        d = np.roll(wp, -1, axis=0) - wp
+        return d / np.hypot(d[:, 0], d[:, 1])[:, None]
+
+    def switch_normals(self) -> NDArray:
+        """Normal ``[K, 2]`` of the half-plane at waypoint k (bisects incoming and outgoing legs)."""
+        q = self.leg_units()
+        q_in, q_out = np.roll(q, 1, axis=0), q
+        n = q_in + q_out
+        norm = np.hypot(n[:, 0], n[:, 1])
+        # A reversal (q_in = -q_out) has no bisector: switch once past the waypoint along q_in.
+        return np.where(norm[:, None] > 1e-6, n / np.maximum(norm, 1e-12)[:, None], q_in)
+
+    def length_m(self) -> float:
+        wp = self.array
+        d = np.roll(wp, -1, axis=0) - wp
+        return float(np.hypot(d[:, 0], d[:, 1]).sum())
+
+
+@dataclass(frozen=True)
+class AutopilotParams:
+    """Gains of the guidance and course loops.
+
+    airspeed_mps : airspeed command [m/s] (30 kt, Table 4.3)
+    path_gain_per_m : k_path, how sharply the leg law turns onto the leg [1/m]
+    course_inf_rad : chi_inf, the approach angle far from the leg [rad], < pi/2
+    orbit_gain : k_orbit, how sharply the orbit law turns onto the circle [-]
+    course_gain_per_s : k_chi, turn rate commanded per radian of course error [1/s]
+    """
+
+    airspeed_mps: float = 30.0 * KNOT_MPS
+    path_gain_per_m: float = 0.02
+    course_inf_rad: float = np.deg2rad(60.0)
+    orbit_gain: float = 2.0
+    course_gain_per_s: float = 0.8
+
+    def __post_init__(self) -> None:
+        if not (0 < self.course_inf_rad < np.pi / 2):
+            raise ConfigurationError("AutopilotParams: course_inf_rad must be in (0, pi/2)")
+        if not (self.path_gain_per_m > 0 and self.orbit_gain > 0 and self.course_gain_per_s > 0 and self.airspeed_mps > 0):
+            raise ConfigurationError("AutopilotParams: gains and airspeed must be > 0")
+
+
+@dataclass(frozen=True)
+class AutopilotCommand:
+    """Commands ``[M]``: bank [rad], airspeed [m/s], desired course [rad], the target waypoint index."""
+
+    bank_rad: NDArray
+    airspeed_mps: NDArray
+    course_cmd_rad: NDArray
+    target: NDArray
+
+
+class Autopilot:
+    """Waypoint and orbit guidance over a batch of aircraft (stateless; the caller keeps ``target``)."""
+
+    def __init__(self, route: Route, params: AutopilotParams = AutopilotParams()):
+        self.route = route
+        self.params = params
+        self._wp = route.array
+        self._q = route.leg_units()
+        self._n = route.switch_normals()
+
+    def advance_target(self, east_m: NDArray, north_m: NDArray, target: NDArray) -> NDArray:
+        """Target waypoint index ``[M]`` after the half-plane test (at most one switch per call)."""
+        target = np.asarray(target, dtype=int)
+        w = self._wp[target]
+        n = self._n[target]
+        passed = (east_m - w[:, 0]) * n[:, 0] + (north_m - w[:, 1]) * n[:, 1] >= 0.0
+        return np.where(passed, (target + 1) % self.route.n, target)
+
+    def command(
+        self,
+        east_m: NDArray,
+        north_m: NDArray,
+        vel_ne_mps: tuple[NDArray, NDArray],
+        target: NDArray,
+        *,
+        orbit: NDArray | None = None,
+        orbit_east_m: NDArray | None = None,
+        orbit_north_m: NDArray | None = None,
+        orbit_radius_m: NDArray | None = None,
+    ) -> AutopilotCommand:
+        """Bank and airspeed commands for every aircraft.
+
+        Parameters
+        ----------
+        east_m, north_m : positions ``[M]`` [m]
+        vel_ne_mps : ground velocity (north, east) ``[M]`` each [m/s], for the course
+        target : index ``[M]`` of the waypoint each aircraft is flying to
+        orbit : ``[M]`` bool, orbit instead of following the route
+        orbit_east_m, orbit_north_m, orbit_radius_m : orbit centre and radius ``[M]`` [m]
+        """
+        p = self.params
+        e = np.asarray(east_m, dtype=float)
+        nn = np.asarray(north_m, dtype=float)
+        vn, ve = (np.asarray(v, dtype=float) for v in vel_ne_mps)
+        vg = np.hypot(vn, ve)
+        course = np.arctan2(ve, vn)
+        target = self.advance_target(e, nn, target)
+
+        # Straight leg from the previous waypoint to the target.
+        prev = (target - 1) % self.route.n
+        a = self._wp[prev]
+        q = self._q[prev]
+        chi_q = np.arctan2(q[:, 0], q[:, 1])
+        e_py = (e - a[:, 0]) * q[:, 1] - (nn - a[:, 1]) * q[:, 0]  # positive right of the leg
+        chi_d = chi_q - p.course_inf_rad * (2.0 / np.pi) * np.arctan(p.path_gain_per_m * e_py)
+        ff = np.zeros_like(e)
+
+        if orbit is not None and np.any(orbit):
+            rho = np.maximum(np.asarray(orbit_radius_m, dtype=float), 1.0)
+            de = e - np.asarray(orbit_east_m, dtype=float)
+            dn = nn - np.asarray(orbit_north_m, dtype=float)
+            d = np.hypot(de, dn)
+            phi = np.arctan2(de, dn)  # bearing of the aircraft from the centre
+            chi_o = phi + np.pi / 2.0 + np.arctan(p.orbit_gain * (d - rho) / rho)
+            # Feed-forward turn rate of the circle, faded in near it so a far approach flies straight.
+            near = np.clip(2.0 - d / rho, 0.0, 1.0)
+            ff_o = near * vg / rho
+            chi_d = np.where(orbit, chi_o, chi_d)
+            ff = np.where(orbit, ff_o, ff)
+
+        err = wrap_pi(chi_d - course)
+        psi_dot = p.course_gain_per_s * err + ff
+        V = p.airspeed_mps
+        bank = np.arctan(V * psi_dot / G_MPS2)
+        return AutopilotCommand(bank, np.full_like(e, V), wrap_pi(chi_d), target)
