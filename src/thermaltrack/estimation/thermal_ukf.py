@@ -129,6 +129,29 @@ def thermal_step_reference(
     return x_out, P_out, info
 
 
+#: scalar types the single-filter fast path takes without conversion
+_FAST_SCALARS = frozenset({float, np.float64})
+
+
+def _choose_backend(backend: str, model: FilterModel) -> tuple[str, str]:
+    """(backend, reason) for ``backend="auto"|"numba"|"numpy"``."""
+    if backend not in ("auto", "numba", "numpy"):
+        raise ConfigurationError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
+    if backend == "numpy":
+        return "numpy", "requested"
+    from . import kernels
+
+    if not kernels.NUMBA_AVAILABLE:
+        reason = kernels.NUMBA_UNAVAILABLE_REASON
+    elif not kernels.supports_model(model):
+        reason = f"the compiled kernels implement the built-in models only, not {model.name!r}"
+    else:
+        return "numba", "compiled kernels (thermaltrack.estimation.kernels)"
+    if backend == "numba":
+        raise ConfigurationError(f"backend 'numba' unavailable: {reason}")
+    return "numpy", reason
+
+
 class ThermalUKF:
     """Streaming thermal tracker, one filter or a batch of independent filters.
 
@@ -140,6 +163,11 @@ class ThermalUKF:
         model inside the filter (eq. 3.34, 3.35)
     batch : ``None`` for one filter (state ``[4]``), or ``M`` for ``M`` independent filters
         (state ``[M, 4]``); every per-step argument is then a scalar or an ``[M]`` array
+    backend : ``"auto"`` (default) runs the compiled kernels of
+        :mod:`thermaltrack.estimation.kernels` when numba is installed and the model is a
+        built-in one, else the numpy reference :func:`thermal_step_reference`;
+        ``"numba"`` insists on the kernels, ``"numpy"`` on the reference. Both give the
+        same numbers (to rounding, tested); :attr:`backend_reason` says why one was chosen.
 
     Examples
     --------
@@ -159,6 +187,7 @@ class ThermalUKF:
         preset: ThermalFilterPreset | str = TABLE_4_1,
         model: FilterModel | str = "wharington",
         batch: int | None = None,
+        backend: str = "auto",
     ) -> None:
         self.preset = get_preset(preset)
         self.model = get_filter_model(model)
@@ -166,18 +195,36 @@ class ThermalUKF:
             raise ConfigurationError(f"batch must be a positive integer or None, got {batch!r}")
         self.batch = None if batch is None else int(batch)
         self.points = MerweScaledSigmaPoints(4, self.preset.alpha, self.preset.beta, self.preset.kappa)
+        self.backend, self.backend_reason = _choose_backend(backend, self.model)
+        from . import kernels
+
+        self._kernels = kernels
         m = 1 if batch is None else self.batch
-        self._x = np.full((m, 4), np.nan)
-        self._P = np.broadcast_to(self.preset.initial_covariance_matrix, (m, 4, 4)).copy()
-        self._initialized = np.zeros(m, dtype=bool)
-        self.n_updates = np.zeros(m, dtype=np.int64)
-        self.n_skipped = np.zeros(m, dtype=np.int64)
-        self.n_soft_resets = np.zeros(m, dtype=np.int64)
+        # one row of kernels.WIDTH floats per filter holds everything the filter is
+        # (mean, covariance, flags, counters, last update); both backends use it
+        self._params = kernels.pack_params(self.preset, self.model, self.points) if self.backend == "numba" else None
+        self._S = kernels.new_state(m, self._params if self._params is not None else _params_for_layout(self.preset))
+        self._row = self._S[0]
+        self._rep = self._row[kernels.REP : kernels.REP + 4]
+        # the single-filter streaming fast path: one numba call, scalars in, status out
+        self._stream = kernels.stream_update if (self.backend == "numba" and self.batch is None) else None
 
     # -- shape helpers ------------------------------------------------------------------
     @property
     def _m(self) -> int:
-        return self._x.shape[0]
+        return self._S.shape[0]
+
+    @property
+    def _x(self) -> NDArray:
+        """The filter's own (unclamped) mean ``[M, 4]`` (a view)."""
+        k = self._kernels
+        return self._S[:, k.X0 : k.X0 + 4]
+
+    @property
+    def _P(self) -> NDArray:
+        """The covariance ``[M, 4, 4]`` (a view)."""
+        k = self._kernels
+        return self._S[:, k.P0 : k.P0 + 16].reshape(self._m, 4, 4)
 
     def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
         arr = np.asarray(value, dtype=float)
@@ -186,10 +233,13 @@ class ThermalUKF:
         arr = arr.reshape(-1) if self.batch is None and arr.size == 1 else arr
         if arr.shape != (self._m,):
             raise ValueError(f"{name} must be a scalar or an array of shape ({self._m},), got shape {arr.shape}")
-        return arr
+        return np.ascontiguousarray(arr)
 
     def _out(self, arr: NDArray) -> NDArray:
         return arr[0] if self.batch is None else arr
+
+    def _column(self, index: int) -> NDArray:
+        return self._S[:, index].copy()
 
     # -- public state -------------------------------------------------------------------
     @property
@@ -204,7 +254,22 @@ class ThermalUKF:
 
     @property
     def initialized(self) -> NDArray | bool:
-        return self._out(self._initialized.copy())
+        return self._out(self._S[:, self._kernels.INIT] != 0.0)
+
+    @property
+    def n_updates(self) -> NDArray:
+        """Updates made, per filter ``[M]`` (``[1]`` for a single filter)."""
+        return self._S[:, self._kernels.N_UPDATES].astype(np.int64)
+
+    @property
+    def n_skipped(self) -> NDArray:
+        """Samples skipped for a NaN, per filter ``[M]``."""
+        return self._S[:, self._kernels.N_SKIPPED].astype(np.int64)
+
+    @property
+    def n_soft_resets(self) -> NDArray:
+        """Soft resets, per filter ``[M]``."""
+        return self._S[:, self._kernels.N_RESETS].astype(np.int64)
 
     @property
     def orbit_radius_m(self) -> NDArray:
@@ -222,18 +287,53 @@ class ThermalUKF:
         sel = np.ones(self._m, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(self._m)
         if not np.all(np.isfinite(e[sel]) & np.isfinite(n[sel])):
             raise ValueError("reset position must be finite")
-        self._x[sel] = self.preset.initial_state(e[sel], n[sel])
-        self._P[sel] = self.preset.initial_covariance_matrix
-        self._initialized[sel] = True
+        k = self._kernels
+        x = self.preset.initial_state(e[sel], n[sel])
+        self._S[sel, k.X0 : k.X0 + 4] = x
+        self._S[sel, k.P0 : k.P0 + 16] = self.preset.initial_covariance_matrix.reshape(16)
+        self._S[sel, k.REP : k.REP + 4] = _reported(x, self.preset)
+        self._S[sel, k.INIT] = 1.0
 
     def set_state(self, state: ArrayLike, covariance: ArrayLike) -> None:
         """Set the state ``[..., 4]`` and covariance ``[..., 4, 4]`` directly."""
         x = np.array(state, dtype=float).reshape(self._m, 4)
         P = np.array(covariance, dtype=float).reshape(self._m, 4, 4)
-        self._x, self._P = x, 0.5 * (P + np.swapaxes(P, -1, -2))
-        self._initialized[:] = True
+        k = self._kernels
+        self._S[:, k.X0 : k.X0 + 4] = x
+        self._S[:, k.P0 : k.P0 + 16] = (0.5 * (P + np.swapaxes(P, -1, -2))).reshape(self._m, 16)
+        self._S[:, k.REP : k.REP + 4] = _reported(x, self.preset)
+        self._S[:, k.INIT] = 1.0
 
     # -- the step -----------------------------------------------------------------------
+    def _advance(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> None:
+        """One step for every filter; results land in the state rows."""
+        dt = self._per_filter(validate_dt(dt_s), "dt_s")
+        e = self._per_filter(east_m, "east_m")
+        n = self._per_filter(north_m, "north_m")
+        z = self._per_filter(w_hat_mps, "w_hat_mps")
+        if self.backend == "numba":
+            self._kernels.batch_update(self._params, self._S, e, n, z, dt)
+            return
+        k = self._kernels
+        fresh = (self._S[:, k.INIT] == 0.0) & np.isfinite(e) & np.isfinite(n)
+        if np.any(fresh):
+            self.reset(e, n, mask=fresh)
+        x, P, info = thermal_step_reference(
+            self._x.copy(), self._P.copy(), e, n, z, dt, self.preset, self.model, self.points
+        )
+        S = self._S
+        S[:, k.X0 : k.X0 + 4] = x
+        S[:, k.P0 : k.P0 + 16] = P.reshape(self._m, 16)
+        S[:, k.REP : k.REP + 4] = _reported(x, self.preset)
+        S[:, k.PRED] = info["predicted_mps"]
+        S[:, k.INNOV] = info["innovation_mps"]
+        S[:, k.INNOV_VAR] = info["innovation_var"]
+        S[:, k.SOFT_RESET] = info["soft_reset"]
+        S[:, k.SKIPPED] = info["skipped"]
+        S[:, k.N_UPDATES] += ~info["skipped"]
+        S[:, k.N_SKIPPED] += info["skipped"]
+        S[:, k.N_RESETS] += info["soft_reset"]
+
     def step(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> UpdateInfo:
         """One predict + update at the aircraft's position, with the preset's rules.
 
@@ -243,37 +343,44 @@ class ThermalUKF:
         w_hat_mps : measured energy rate (atmospheric specific power) [m/s]
         dt_s : time since the previous sample [s], > 0
         """
-        dt = self._per_filter(validate_dt(dt_s), "dt_s")
-        e = self._per_filter(east_m, "east_m")
-        n = self._per_filter(north_m, "north_m")
-        z = self._per_filter(w_hat_mps, "w_hat_mps")
-        fresh = ~self._initialized & np.isfinite(e) & np.isfinite(n)
-        if np.any(fresh):
-            self.reset(e, n, mask=fresh)
-        x, P, info = thermal_step_reference(self._x, self._P, e, n, z, dt, self.preset, self.model, self.points)
-        self._x, self._P = x, P
-        ok = ~info["skipped"]
-        self.n_updates += ok
-        self.n_skipped += info["skipped"]
-        self.n_soft_resets += info["soft_reset"]
+        self._advance(east_m, north_m, w_hat_mps, dt_s)
+        k = self._kernels
         return UpdateInfo(
             state=self.state,
             covariance=self.covariance,
-            predicted_mps=self._out(info["predicted_mps"]),
-            innovation_mps=self._out(info["innovation_mps"]),
-            innovation_var=self._out(info["innovation_var"]),
-            soft_reset=self._out(info["soft_reset"]),
-            skipped=self._out(info["skipped"]),
+            predicted_mps=self._out(self._column(k.PRED)),
+            innovation_mps=self._out(self._column(k.INNOV)),
+            innovation_var=self._out(self._column(k.INNOV_VAR)),
+            soft_reset=self._out(self._S[:, k.SOFT_RESET] != 0.0),
+            skipped=self._out(self._S[:, k.SKIPPED] != 0.0),
         )
 
     def update(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
-        """One predict + update (see :meth:`step`); returns the reported state ``[..., 4]``."""
-        return self.step(east_m, north_m, w_hat_mps, dt_s).state
+        """One predict + update (see :meth:`step`); returns the reported state ``[..., 4]``.
+
+        For a single filter given Python floats this is one call into the compiled
+        kernel (the streaming fast path); anything else goes through :meth:`step`'s
+        argument handling.
+        """
+        if (
+            self._stream is not None
+            and type(east_m) in _FAST_SCALARS
+            and type(north_m) in _FAST_SCALARS
+            and type(w_hat_mps) in _FAST_SCALARS
+            and type(dt_s) in _FAST_SCALARS
+        ):
+            if self._stream(self._params, self._row, east_m, north_m, w_hat_mps, dt_s) < 0:
+                validate_dt(dt_s)  # raises, naming the value
+            return self._rep.copy()
+        self._advance(east_m, north_m, w_hat_mps, dt_s)
+        return self.state
 
     def run(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> FilterHistory:
         """Run over a whole sequence: inputs ``[T]`` or ``[T, M]`` (``dt_s`` may be scalar).
 
-        Returns the history after each step. Equivalent to calling :meth:`update` T times.
+        Returns the history after each step. Equivalent to calling :meth:`update` T times
+        (the compiled backend runs the whole sequence in one kernel call, filters in
+        parallel threads).
         """
         e = np.asarray(east_m, dtype=float)
         n = np.asarray(north_m, dtype=float)
@@ -282,6 +389,8 @@ class ThermalUKF:
         dt = validate_dt(dt_s)
         if dt.ndim == 0:
             dt = np.full(T, float(dt))
+        if self.backend == "numba":
+            return self._run_compiled(e, n, z, dt)
         states, covs, innov, resets, skips = [], [], [], [], []
         for k in range(T):
             info = self.step(e[k], n[k], z[k], dt[k])
@@ -292,6 +401,31 @@ class ThermalUKF:
             skips.append(info.skipped)
         return FilterHistory(np.array(states), np.array(covs), np.array(innov), np.array(resets), np.array(skips))
 
+    def _run_compiled(self, e: NDArray, n: NDArray, z: NDArray, dt: NDArray) -> FilterHistory:
+        T, m = e.shape[0], self._m
+
+        def per_step(a: NDArray, name: str) -> NDArray:
+            if a.ndim == 1 or (a.ndim == 2 and a.shape[1] == 1 and m == 1):
+                a = a.reshape(T, -1)
+            if a.ndim != 2 or a.shape[0] != T or a.shape[1] not in (1, m):
+                raise ValueError(f"{name} must have shape ({T},) or ({T}, {m}), got shape {a.shape}")
+            return np.ascontiguousarray(np.broadcast_to(a, (T, m)))
+
+        e, n, z, dt = (per_step(a, name) for a, name in ((e, "east_m"), (n, "north_m"), (z, "w_hat_mps"), (dt, "dt_s")))
+        out = self._kernels.run_filters(self._params, self._S, e, n, z, dt, keep="all")
+        if self.batch is None:
+            out = {key: val[:, 0] for key, val in out.items()}
+        return FilterHistory(out["state"], out["covariance"], out["innovation_mps"], out["soft_reset"], out["skipped"])
+
     def __repr__(self) -> str:
         shape = "single" if self.batch is None else f"batch={self.batch}"
-        return f"ThermalUKF(preset={self.preset.name}, model={self.model.name}, {shape})"
+        return f"ThermalUKF(preset={self.preset.name}, model={self.model.name}, {shape}, backend={self.backend})"
+
+
+def _params_for_layout(preset: ThermalFilterPreset) -> NDArray:
+    """Enough of a parameter vector to lay out fresh rows (P0) for the numpy backend."""
+    from . import kernels
+
+    p = np.zeros(kernels.N_PARAMS)
+    p[kernels._P0 : kernels._P0 + 4] = preset.initial_covariance
+    return p
