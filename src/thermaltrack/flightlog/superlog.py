@@ -1,0 +1,369 @@
+"""The thesis's 16-column "superlog" (Appendix A.1): one row per filter step.
+
+Column order is the MATLAB loop's (Appendix A.1, ``superlog(k,:) = [...]``):
+
+====  ====================  ==========================================================
+ #    name                  meaning [unit]
+====  ====================  ==========================================================
+ 1    ``time_s``            time [s]: UNIX epoch seconds (UTC) when the source knows
+                            its date (IGC, MAVLink, live link), else seconds since start
+ 2    ``soaring_latch``     soaring latch (the autopilot's "Brakes" flag in the
+                            thesis; 1 = soaring enabled / circling, 0 = not) [-]
+ 3    ``thermal_lat_deg``   estimated thermal centre latitude [deg]
+ 4    ``thermal_lon_deg``   estimated thermal centre longitude [deg]
+ 5    ``strength_mps``      estimated strength W [m/s] (``ukf_state(1)``)
+ 6    ``radius_m``          estimated radius R [m] (``ukf_state(2)``)
+ 7    ``w_hat_mps``         observed energy rate (atmospheric specific power) [m/s]
+ 8    ``cov_north_m2``      variance of the centre's northing [m^2] (``ukf_cov(4)``)
+ 9    ``cov_east_m2``       variance of the centre's easting [m^2] (``ukf_cov(3)``)
+10    ``cov_strength_m2ps2`` variance of W [(m/s)^2] (``ukf_cov(1)``)
+11    ``cov_radius_m2``     variance of R [m^2] (``ukf_cov(2)``)
+12    ``cov_trace``         trace of the covariance (sum of 8-11, mixed units)
+13    ``alt_m``             aircraft altitude [m] (the thesis: GPS ``Alt84``)
+14    ``airspeed_mps``      aircraft true airspeed [m/s] (NaN when unknown)
+15    ``lat_deg``           aircraft latitude [deg]
+16    ``lon_deg``           aircraft longitude [deg]
+====  ====================  ==========================================================
+
+The file is CSV with one header line of these names (``read_superlog`` also accepts the
+headerless numeric matrix MATLAB's ``dlmwrite`` would write). NaN is written as ``nan``.
+
+:class:`SuperlogWriter` streams: it appends rows and flushes to the operating system at
+least every ``flush_interval_s`` (1 s by default), so a live link's log survives a crash
+up to the last second and can be watched with ``tail -f``. A stream cannot be written
+atomically; for a finished table use :func:`write_superlog`, which writes a temporary
+file in the same directory and renames it over the target.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import tempfile
+import threading
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import astuple, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = [
+    "SUPERLOG_COLUMNS",
+    "SuperlogRow",
+    "SuperlogWriter",
+    "Superlog",
+    "read_superlog",
+    "write_superlog",
+    "looks_like_superlog",
+]
+
+
+@dataclass(frozen=True)
+class SuperlogRow:
+    """One superlog row (Appendix A.1 column order); see the module docstring for units."""
+
+    time_s: float
+    soaring_latch: float
+    thermal_lat_deg: float
+    thermal_lon_deg: float
+    strength_mps: float
+    radius_m: float
+    w_hat_mps: float
+    cov_north_m2: float
+    cov_east_m2: float
+    cov_strength_m2ps2: float
+    cov_radius_m2: float
+    cov_trace: float
+    alt_m: float
+    airspeed_mps: float
+    lat_deg: float
+    lon_deg: float
+
+    @classmethod
+    def from_filter(
+        cls,
+        *,
+        time_s: float,
+        soaring_latch: float,
+        thermal_lat_deg: float,
+        thermal_lon_deg: float,
+        state: Sequence[float],
+        covariance: Any,
+        w_hat_mps: float,
+        alt_m: float,
+        airspeed_mps: float | None,
+        lat_deg: float,
+        lon_deg: float,
+    ) -> SuperlogRow:
+        """Row from a filter's state [W, R, x_east, y_north] (eq. 3.29) and its 4x4 covariance.
+
+        ``covariance`` may be the full 4x4 matrix or its diagonal; the trace is its sum,
+        as the thesis's ``sum(ukf_cov)`` (the MATLAB code kept the diagonal only).
+        """
+        c = np.asarray(covariance, dtype=float)
+        d = np.diag(c) if c.ndim == 2 else c.reshape(4)
+        return cls(
+            float(time_s), float(soaring_latch), float(thermal_lat_deg), float(thermal_lon_deg),
+            float(state[0]), float(state[1]), float(w_hat_mps),
+            float(d[3]), float(d[2]), float(d[0]), float(d[1]), float(np.sum(d)),
+            float(alt_m), float("nan") if airspeed_mps is None else float(airspeed_mps),
+            float(lat_deg), float(lon_deg),
+        )
+
+
+#: Column names in the thesis's order (Appendix A.1).
+SUPERLOG_COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(SuperlogRow))
+
+
+def _format(v: float) -> str:
+    if not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return repr(float(v))  # shortest repr that round-trips exactly
+
+
+def _as_values(row: SuperlogRow | Sequence[float] | Mapping[str, float]) -> tuple[float, ...]:
+    if isinstance(row, SuperlogRow):
+        return astuple(row)
+    if isinstance(row, Mapping):
+        missing = [c for c in SUPERLOG_COLUMNS if c not in row]
+        if missing:
+            raise InputError(f"superlog row lacks columns {missing}")
+        return tuple(float(row[c]) for c in SUPERLOG_COLUMNS)
+    values = tuple(float(v) for v in row)
+    if len(values) != len(SUPERLOG_COLUMNS):
+        raise InputError(f"superlog row needs {len(SUPERLOG_COLUMNS)} values, got {len(values)}")
+    return values
+
+
+class SuperlogWriter:
+    """Stream superlog rows to a CSV file, flushing at least every ``flush_interval_s``.
+
+    Parameters
+    ----------
+    path : str or Path
+        File to write (created or truncated; its directory must exist).
+    flush_interval_s : float
+        Longest time [s] a written row may sit in Python's buffer (default 1 s). A write
+        flushes when the interval has passed since the last flush; otherwise a one-shot
+        timer flushes the pending rows when it runs out, so rows reach the OS within the
+        interval even when the stream pauses. ``0`` flushes every row.
+    fsync : bool
+        Also ask the OS to put the data on disk at each flush (slower; default False).
+    clock : callable
+        Monotonic clock [s] (injectable for tests).
+
+    Examples
+    --------
+    >>> with SuperlogWriter("superlog.csv") as log:          # doctest: +SKIP
+    ...     log.write(SuperlogRow.from_filter(...))
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, flush_interval_s: float = 1.0,
+                 fsync: bool = False, clock: Any = time.monotonic) -> None:
+        if not (flush_interval_s >= 0 and math.isfinite(flush_interval_s)):
+            raise ValueError(f"flush_interval_s must be >= 0, got {flush_interval_s}")
+        self.path = Path(path)
+        self.flush_interval_s = float(flush_interval_s)
+        self._fsync = bool(fsync)
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._timer: threading.Timer | None = None
+        self._fh: io.TextIOWrapper | None = open(self.path, "w", encoding="ascii", newline="")
+        self._fh.write(",".join(SUPERLOG_COLUMNS) + "\n")
+        self.n_rows = 0
+        self.flush()
+
+    @property
+    def closed(self) -> bool:
+        return self._fh is None
+
+    def write(self, row: SuperlogRow | Sequence[float] | Mapping[str, float]) -> None:
+        """Append one row (a :class:`SuperlogRow`, 16 numbers in column order, or a mapping)."""
+        if self._fh is None:
+            raise ValueError(f"superlog {self.path} is closed")
+        line = ",".join(_format(v) for v in _as_values(row)) + "\n"
+        with self._lock:
+            self._fh.write(line)
+            self.n_rows += 1
+            due = self._clock() - self._last_flush >= self.flush_interval_s
+        if due:
+            self.flush()
+        elif self._timer is None:
+            # a pause in the stream must not leave this row in the buffer
+            self._timer = threading.Timer(self.flush_interval_s, self.flush)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def write_many(self, rows: Iterable[SuperlogRow | Sequence[float]]) -> None:
+        for row in rows:
+            self.write(row)
+
+    def flush(self) -> None:
+        """Push buffered rows to the OS (and to disk with ``fsync=True``)."""
+        with self._lock:
+            timer, self._timer = self._timer, None
+            if self._fh is None:
+                return
+            self._fh.flush()
+            if self._fsync:
+                os.fsync(self._fh.fileno())
+            self._last_flush = self._clock()
+        if timer is not None and timer is not threading.current_thread():
+            timer.cancel()
+
+    def close(self) -> None:
+        """Flush and close (idempotent)."""
+        self.flush()
+        with self._lock:
+            if self._fh is not None:
+                self._fh.close()
+                self._fh = None
+
+    def __enter__(self) -> SuperlogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # a forgotten close still leaves a complete file
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def write_superlog(path: str | os.PathLike[str], rows: Iterable[SuperlogRow | Sequence[float]]) -> Path:
+    """Write a whole superlog atomically (temporary file in the same directory, then rename)."""
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    try:
+        with SuperlogWriter(tmp, flush_interval_s=1.0) as log:
+            log.write_many(rows)
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return target
+
+
+@dataclass(frozen=True, eq=False)
+class Superlog:
+    """A superlog read back: one float64 array per column (names as :data:`SUPERLOG_COLUMNS`).
+
+    Access columns as attributes (``log.w_hat_mps``) or ``log["w_hat_mps"]``;
+    ``log.rows(k)`` gives one :class:`SuperlogRow`. ``n_skipped`` counts blank lines.
+    """
+
+    data: dict[str, np.ndarray]
+    source: str
+    n_skipped: int = 0
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        data = object.__getattribute__(self, "data")
+        if name in data:
+            return data[name]
+        raise AttributeError(name)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    def __len__(self) -> int:
+        return int(self.data["time_s"].shape[0])
+
+    def row(self, k: int) -> SuperlogRow:
+        return SuperlogRow(*(float(self.data[c][k]) for c in SUPERLOG_COLUMNS))
+
+    @property
+    def time_is_epoch(self) -> bool:
+        """True when column 1 holds UNIX epoch seconds (any time after 1973 counts)."""
+        return bool(len(self) and np.nanmin(self.data["time_s"]) > 1.0e8)
+
+
+def looks_like_superlog(head: bytes) -> bool:
+    """Content sniff: a header naming the 16 columns, or a first line of 16 numbers."""
+    try:
+        text = head.decode("ascii")
+    except UnicodeDecodeError:
+        return False
+    first = text.splitlines()[0].strip() if text.strip() else ""
+    if first.replace(" ", "") == ",".join(SUPERLOG_COLUMNS):
+        return True
+    parts = first.split(",")
+    if len(parts) != len(SUPERLOG_COLUMNS):
+        return False
+    try:
+        [float(p) for p in parts]
+    except ValueError:
+        return False
+    return True
+
+
+def read_superlog(path: str | os.PathLike[str]) -> Superlog:
+    """Read a superlog CSV (with the header line, or a headerless 16-column matrix).
+
+    Raises
+    ------
+    InputError
+        Naming the file and the line: wrong header, wrong number of fields, a value that
+        is not a number, time not strictly increasing, or no rows at all.
+    """
+    p = Path(path)
+    source = str(p)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read superlog ({exc.strerror})", source=source) from exc
+    try:
+        text = raw.decode("ascii")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise InputError("not a superlog: non-text bytes", source=source, where=f"line {line}") from exc
+    rows: list[list[float]] = []
+    n_blank = 0
+    reader = csv.reader(io.StringIO(text))
+    for lineno, fields_ in enumerate(reader, start=1):
+        if not fields_ or all(not f.strip() for f in fields_):
+            n_blank += 1
+            continue
+        if lineno == 1 and not _numeric(fields_[0]):
+            names = tuple(f.strip() for f in fields_)
+            if names != SUPERLOG_COLUMNS:
+                raise InputError(
+                    f"superlog header does not match the 16 columns of Appendix A.1 "
+                    f"(expected {','.join(SUPERLOG_COLUMNS)})", source=source, where="line 1")
+            continue
+        if len(fields_) != len(SUPERLOG_COLUMNS):
+            raise InputError(f"expected {len(SUPERLOG_COLUMNS)} fields, got {len(fields_)} (truncated row?)",
+                             source=source, where=f"line {lineno}")
+        try:
+            values = [float(f) for f in fields_]
+        except ValueError as exc:
+            raise InputError(f"value is not a number ({exc})", source=source, where=f"line {lineno}") from exc
+        if not math.isfinite(values[0]):
+            raise InputError(f"time is {values[0]}", source=source, where=f"line {lineno}")
+        if rows and values[0] <= rows[-1][0]:
+            raise InputError(f"time does not increase ({rows[-1][0]!r} then {values[0]!r} s)",
+                             source=source, where=f"line {lineno}")
+        rows.append(values)
+    if not rows:
+        raise InputError("superlog has no data rows", source=source)
+    arr = np.array(rows, dtype=float)
+    data = {name: arr[:, k].copy() for k, name in enumerate(SUPERLOG_COLUMNS)}
+    for v in data.values():
+        v.setflags(write=False)
+    return Superlog(data=data, source=source, n_skipped=n_blank)
+
+
+def _numeric(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
