@@ -1,0 +1,29 @@
+"""``thermaltrack demo``: every section's figures are on the index pages and exist."""
+import re
+
+from thermaltrack.cli import main
+from thermaltrack.cli.demo import SECTIONS, Figure, Paragraph, Table, render_html, render_markdown
+
+
+def test_demo_writes_index_pages_with_every_figure(tmp_path):
+    rc = main(["demo", "--out", str(tmp_path), "--seeds", "5", "--dpi", "30"])
+    assert rc == 0
+    md = (tmp_path / "index.md").read_text()
+    page = (tmp_path / "index.html").read_text()
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+    assert images, "the demo page shows no figure"
+    for rel in images:
+        assert (tmp_path / rel).is_file(), rel
+        assert f'src="{rel}"' in page
+    for sec in SECTIONS:
+        assert sec.title in md and (tmp_path / sec.key).is_dir()
+    assert "Table 4.2" in md and "| 357 |" in md  # the thesis's numbers beside ours
+
+
+def test_renderers_escape_and_lay_out_blocks():
+    sec = SECTIONS[0]
+    blocks = [Paragraph("a < b"), Table(["h1", "h2"], [["x", "1"]], caption="cap"), Figure("f.png", "fig")]
+    md = render_markdown([(sec, blocks, 0.1)])
+    html = render_html([(sec, blocks, 0.1)])
+    assert "| h1 | h2 |" in md and f"({sec.key}/f.png)" in md
+    assert "a &lt; b" in html and "<caption>cap</caption>" in html and f'src="{sec.key}/f.png"' in html
