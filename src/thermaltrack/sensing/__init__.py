@@ -1,0 +1,36 @@
+"""Thermal sensing: telemetry -> atmospheric specific power w_hat (thesis section 2.2).
+
+* :mod:`.quaternion`: attitude quaternions, scalar first, 3-2-1 (Appendix A.3).
+* :mod:`.polar`: still-air sink polars (polynomial and CD0/B/K forms), fits, presets.
+* :mod:`.energy_rate`: the :class:`EnergyRate` sensor (eq. 2.14) and its configuration.
+"""
+from __future__ import annotations
+
+from .energy_rate import (
+    ENERGY_RATE_DEFAULT,
+    ENERGY_RATE_THESIS,
+    EnergyRate,
+    EnergyRateConfig,
+    EnergyRateReading,
+    EnergyRateResult,
+)
+from .polar import (
+    ARDUPILOT_DEFAULT_POLAR,
+    SBXC_POLAR,
+    SBXC_POLYNOMIAL_POLAR,
+    SBXC_THESIS_POLAR,
+    PhysicalPolar,
+    PolynomialPolar,
+    SinkPolar,
+    fit_physical_polar,
+    fit_polynomial_polar,
+)
+from .quaternion import quat_conjugate, quat_from_euler, quat_multiply, quat_to_dcm, rotate_vector
+
+__all__ = [
+    "EnergyRate", "EnergyRateConfig", "EnergyRateResult", "EnergyRateReading",
+    "ENERGY_RATE_DEFAULT", "ENERGY_RATE_THESIS",
+    "SinkPolar", "PolynomialPolar", "PhysicalPolar", "fit_polynomial_polar", "fit_physical_polar",
+    "SBXC_POLAR", "SBXC_POLYNOMIAL_POLAR", "SBXC_THESIS_POLAR", "ARDUPILOT_DEFAULT_POLAR",
+    "quat_from_euler", "quat_conjugate", "quat_multiply", "rotate_vector", "quat_to_dcm",
+]
