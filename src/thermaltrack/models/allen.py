@@ -176,32 +176,34 @@ def allen_updraft(
     h = np.asarray(height_m, dtype=float)
     prof = allen_profile(h, zi_m, wstar_mps, radius_gain=radius_gain, strength_gain=strength_gain)
     zzi, r1, r2, wt, wpeak, wbar = prof.zzi, prof.r1_m, prof.r2_m, prof.wt_mps, prof.wpeak_mps, prof.wbar_mps
-    inside = (h > 0.0) & (h < zi_m)
-
-    k = allen_shape_constants(r1 / r2)
-    k1, k2, k3, k4 = k[..., 0], k[..., 1], k[..., 2], k[..., 3]
-    rr2 = r / r2
-    ws = np.where(inside, np.maximum(0.0, 1.0 / (1.0 + np.abs(k1 * np.abs(rr2 + k3)) ** k2) + k4 * rr2), 0.0)
-    wl = np.where((r > r1) & (rr2 < 2.0), (np.pi / 6.0) * np.sin(np.pi * rr2), 0.0)
-    ring = (zzi > 0.5) & (zzi <= 0.9)
-    swd = np.where(ring, 2.5 * (zzi - 0.5), 0.0)
-    wD = np.where(ring, np.minimum(0.0, swd * wl), 0.0)
-    w2 = ws * wpeak + wD * wt
-
     At = n_updrafts * np.pi * prof.rbar_m**2
     if np.any(At >= area_m2):
         raise ConfigurationError(
             f"Allen model: {n_updrafts} updrafts of mean radius up to {float(np.max(prof.rbar_m)):.1f} m cover "
             f"{float(np.max(At)):.0f} m^2, more than the area of {area_m2:.0f} m^2 they share"
         )
+    inside = (h > 0.0) & (h < zi_m)
+
+    k = allen_shape_constants(r1 / r2)
+    k1, k2, k3, k4 = k[..., 0], k[..., 1], k[..., 2], k[..., 3]
+    rr2 = r / r2
+    ws = np.maximum(0.0, 1.0 / (1.0 + (k1 * np.abs(rr2 + k3)) ** k2) + k4 * rr2)  # bell shape
+    outer = r > r1
+    w2 = ws * wpeak
+    ring = (zzi > 0.5) & (zzi <= 0.9)  # downdraft ring between 0.5 zi and 0.9 zi
+    swd = np.where(ring, 2.5 * (zzi - 0.5), 0.0)
+    if np.any(ring):
+        wl = np.where(outer & (rr2 < 2.0), (np.pi / 6.0) * np.sin(np.pi * rr2), 0.0)
+        w2 = w2 + np.minimum(0.0, swd * wl) * wt
     if sink:
         # we/wpeak without dividing by wpeak (which is zero at z = zi/1.1): we = min(0, X wbar),
         # wpeak = c wbar, so we/wpeak = X/c where wbar > 0 and 0 otherwise.
         x = -At * (1.0 - swd) / (area_m2 - At)
-        we = np.minimum(0.0, x * wbar)  # eq. 21-22
-        c = np.where(wbar != 0.0, wpeak / np.where(wbar != 0.0, wbar, 1.0), 1.0)
-        we_over_wpeak = np.where(wbar > 0.0, x / c, 0.0)
-        w = np.where(r > r1, w2 * (1.0 - we_over_wpeak) + we, w2)  # eq. 23
+        pos = wbar > 0.0
+        we = np.where(pos, x * wbar, 0.0)  # eq. 21-22: min(0, x wbar) with x <= 0
+        c = wpeak / np.where(pos, wbar, 1.0)
+        we_over_wpeak = np.where(pos, x / np.where(pos, c, 1.0), 0.0)
+        w = np.where(outer, w2 * (1.0 - we_over_wpeak) + we, w2)  # eq. 23
     else:
         w = w2
     return np.where(inside, w, 0.0)

@@ -117,7 +117,7 @@ class ThermalField:
 
     def vertical_wind(self, east_m: ArrayLike, north_m: ArrayLike, height_m: ArrayLike, t_s: ArrayLike = 0.0) -> NDArray:
         """Vertical air velocity [m/s, up positive] at the points (Allen eq. 11-23)."""
-        _, r = self.nearest(east_m, north_m, t_s)
+        r = np.min(self.distances(east_m, north_m, t_s), axis=-1)
         return allen_updraft(
             r,
             height_m,

@@ -100,7 +100,8 @@ class Route:
 class AutopilotParams:
     """Gains of the guidance and course loops.
 
-    airspeed_mps : airspeed command [m/s] (30 kt, Table 4.3)
+    airspeed_mps : airspeed command on the route [m/s] (30 kt, Table 4.3)
+    orbit_airspeed_mps : airspeed command while orbiting [m/s]; ``None`` keeps ``airspeed_mps``
     path_gain_per_m : k_path, how sharply the leg law turns onto the leg [1/m]
     course_inf_rad : chi_inf, the approach angle far from the leg [rad], < pi/2
     orbit_gain : k_orbit, how sharply the orbit law turns onto the circle [-]
@@ -108,6 +109,7 @@ class AutopilotParams:
     """
 
     airspeed_mps: float = 30.0 * KNOT_MPS
+    orbit_airspeed_mps: float | None = None
     path_gain_per_m: float = 0.02
     course_inf_rad: float = np.deg2rad(60.0)
     orbit_gain: float = 2.0
@@ -118,6 +120,8 @@ class AutopilotParams:
             raise ConfigurationError("AutopilotParams: course_inf_rad must be in (0, pi/2)")
         if not (self.path_gain_per_m > 0 and self.orbit_gain > 0 and self.course_gain_per_s > 0 and self.airspeed_mps > 0):
             raise ConfigurationError("AutopilotParams: gains and airspeed must be > 0")
+        if self.orbit_airspeed_mps is not None and not self.orbit_airspeed_mps > 0:
+            raise ConfigurationError("AutopilotParams: orbit_airspeed_mps must be > 0 (or None)")
 
 
 @dataclass(frozen=True)
@@ -202,6 +206,8 @@ class Autopilot:
 
         err = wrap_pi(chi_d - course)
         psi_dot = p.course_gain_per_s * err + ff
-        V = p.airspeed_mps
+        V = np.full_like(e, p.airspeed_mps)
+        if orbit is not None and p.orbit_airspeed_mps is not None:
+            V = np.where(orbit, p.orbit_airspeed_mps, V)
         bank = np.arctan(V * psi_dot / G_MPS2)
-        return AutopilotCommand(bank, np.full_like(e, V), wrap_pi(chi_d), target)
+        return AutopilotCommand(bank, V, wrap_pi(chi_d), target)

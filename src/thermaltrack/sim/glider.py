@@ -202,16 +202,17 @@ class PointMassGlider:
         w = np.asarray(w_air_mps, dtype=float)
         we, wn = float(wind_mps[0]), float(wind_mps[1])
 
-        phi_cmd = np.clip(np.asarray(bank_cmd_rad, dtype=float), -p.max_bank_rad, p.max_bank_rad)
-        phi_rate = np.clip((phi_cmd - s.bank_rad) / p.bank_time_constant_s, -p.max_roll_rate_radps, p.max_roll_rate_radps)
-        phi = np.clip(s.bank_rad + phi_rate * dt_s, -p.max_bank_rad, p.max_bank_rad)
+        # np.minimum/np.maximum rather than np.clip: this runs at every integration step
+        bmax, rmax = p.max_bank_rad, p.max_roll_rate_radps
+        phi_cmd = np.minimum(np.maximum(np.asarray(bank_cmd_rad, dtype=float), -bmax), bmax)
+        phi_rate = np.minimum(np.maximum((phi_cmd - s.bank_rad) / p.bank_time_constant_s, -rmax), rmax)
+        phi = np.minimum(np.maximum(s.bank_rad + phi_rate * dt_s, -bmax), bmax)
 
-        v_cmd = np.clip(np.asarray(airspeed_cmd_mps, dtype=float), p.min_airspeed_mps, p.max_airspeed_mps)
+        v_cmd = np.minimum(np.maximum(np.asarray(airspeed_cmd_mps, dtype=float), p.min_airspeed_mps), p.max_airspeed_mps)
         v_dot = (v_cmd - s.airspeed_mps) / p.airspeed_time_constant_s
         V = s.airspeed_mps + v_dot * dt_s
 
-        psi = s.heading_rad + G_MPS2 * np.tan(phi) / V * dt_s
-        psi = np.mod(psi, 2.0 * np.pi)
+        psi = np.mod(s.heading_rad + G_MPS2 * np.tan(phi) / V * dt_s, 2.0 * np.pi)
 
         sink = np.asarray(self.sink(V, phi), dtype=float)
         # energy balance in the air mass; the mean airspeed makes h + V^2/2g exact over the step
@@ -222,8 +223,14 @@ class PointMassGlider:
         east = s.east_m + ve * dt_s
         north = s.north_m + vn * dt_s
         height = s.height_m + climb * dt_s
-        accel = np.stack([(vn - vn0) / dt_s, (ve - ve0) / dt_s, -(climb - s.climb_mps) / dt_s], axis=-1)
-        pitch = np.arcsin(np.clip(vz_air / V, -1.0, 1.0))
+        m = V.shape[0] if V.ndim else 1
+        accel = np.empty((m, 3))
+        accel[:, 0] = (vn - vn0) / dt_s
+        accel[:, 1] = (ve - ve0) / dt_s
+        accel[:, 2] = -(climb - s.climb_mps) / dt_s
+        vel = np.empty((m, 3))
+        vel[:, 0], vel[:, 1], vel[:, 2] = vn, ve, -climb
+        pitch = np.arcsin(np.minimum(np.maximum(vz_air / V, -1.0), 1.0))
         new = GliderState(east, north, height, psi, V, phi, climb)
-        kin = GliderKinematics(np.stack([vn, ve, -climb], axis=-1), accel, pitch, sink, w)
+        kin = GliderKinematics(vel, accel, pitch, sink, np.broadcast_to(w, V.shape))
         return new, kin

@@ -1,0 +1,587 @@
+"""Closed-loop experiment (thesis section 4.4, Tables 4.3 and 4.4, Figures 4.7-4.17).
+
+A simulated SBXC sailplane flies Table 4.3's closed route through three Allen thermals.
+Its sensors make noisy telemetry; the energy-rate sensor (:mod:`thermaltrack.sensing`)
+turns each telemetry sample into w_hat; the thermal UKF runs on (GPS position, w_hat) all
+the time, with the preset's clamps and soft reset; when soaring is on, the soaring
+controller sends the autopilot to orbit the estimated centre (turning right) at the
+preset's radius. **The filter sees only w_hat from the telemetry, never the true air.**
+
+Loop, per integration step ``sim_dt_s`` (batched over Monte-Carlo seeds):
+
+1. at each telemetry instant (``telemetry_hz``): sensors -> ``EnergyRate.update`` ->
+   ``ThermalUKF.step`` -> switch -> ``SoaringController.decide`` (orbit centre/radius
+   held until the next telemetry instant, as a ground station's uplink would);
+2. autopilot guidance (route or orbit) on the true state (the autopilot's own navigation
+   is taken as perfect; only the thermal tracker sees sensor noise);
+3. glider step in the field's vertical and horizontal wind.
+
+The thesis switched soaring by hand; :class:`OperatorSchedule` emulates that operator,
+who watched the simulator and switched on after the aircraft had flown through a thermal
+and off again after a while. It is the only part that looks at the true thermals, and it
+decides only *when*, never *where*: the orbit is always about the filter's estimate.
+
+"Converged" (used by :meth:`ClosedLoopResult.thermal_metrics`, documented in
+``docs/closedloop.md``): within one soaring episode on a thermal, the first telemetry time
+t_c from which the estimated centre stays within ``settle_radius_m`` of its value at t_c
+for ``settle_window_s``; the time to converge is t_c minus the episode's start, and the
+converged error is the median distance between the estimate and the true (drifted) centre
+from t_c to the end of the episode. This judges convergence by the filter's own output,
+so the error after it is an independent check.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..control.soaring import (
+    EnergyRateSwitch,
+    ManualSwitch,
+    OrbitParams,
+    Reason,
+    ScheduleSwitch,
+    SoaringController,
+)
+from ..errors import ConfigurationError
+from ..estimation.thermal_ukf import ThermalUKF
+from ..geo import HomePoint
+from ..models.field import ThermalField
+from ..presets import ThermalFilterPreset, get_preset
+from ..sensing.energy_rate import ENERGY_RATE_DEFAULT, EnergyRate, EnergyRateConfig
+from ..sensing.polar import SBXC_POLAR
+from ..telemetry import Telemetry
+from .autopilot import Autopilot, AutopilotParams, Route
+from .glider import GliderKinematics, GliderParams, GliderState, PointMassGlider
+from .sensors import PICCOLO_LIKE, SensorNoise, Sensors
+
+__all__ = [
+    "TABLE_4_3_THERMALS_M",
+    "TABLE_4_3_WAYPOINTS_M",
+    "ThermalVisit",
+    "OperatorSchedule",
+    "AutoSwitchParams",
+    "ClosedLoopConfig",
+    "ClosedLoopResult",
+    "WHARINGTON_RUN",
+    "GEDEON_RUN",
+    "CLOSED_LOOP_RUNS",
+    "run_closed_loop",
+]
+
+#: Table 4.3 thermal positions (local east, north) [m].
+TABLE_4_3_THERMALS_M = ((-344.2244, 355.1339), (357.4084, 315.9495), (-69.9738, 15.2755))
+#: Table 4.3 waypoint positions (local east, north) [m], a closed quadrilateral W0..W3.
+TABLE_4_3_WAYPOINTS_M = ((-95.6021, 593.5803), (358.1381, 315.8381), (387.5058, -108.6231), (-451.4804, 128.1535))
+
+
+@dataclass(frozen=True)
+class ThermalVisit:
+    """One visit of the operator: thermal number (1-based) and how long to soar [s] (None: to the end)."""
+
+    thermal: int
+    dwell_s: float | None
+
+
+@dataclass(frozen=True)
+class OperatorSchedule:
+    """The thesis's manual switch, emulated: visits in order.
+
+    For each visit the operator waits until the aircraft comes within ``engage_radius_m``
+    of the thermal, lets it fly on for ``fly_through_s`` (the thesis let the aircraft fly
+    through the thermal before engaging), switches soaring on, and off after ``dwell_s``.
+    """
+
+    visits: tuple[ThermalVisit, ...]
+    engage_radius_m: float = 100.0
+    fly_through_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not self.visits:
+            raise ConfigurationError("OperatorSchedule: at least one visit")
+        for v in self.visits:
+            if v.dwell_s is not None and not v.dwell_s > 0:
+                raise ConfigurationError(f"OperatorSchedule: dwell of thermal {v.thermal} must be > 0 s or None")
+        if not (self.engage_radius_m > 0 and self.fly_through_s >= 0):
+            raise ConfigurationError("OperatorSchedule: engage_radius_m > 0 and fly_through_s >= 0")
+
+
+@dataclass(frozen=True)
+class AutoSwitchParams:
+    """Parameters of :class:`~thermaltrack.control.soaring.EnergyRateSwitch` (see there)."""
+
+    on_threshold_mps: float = 1.5
+    off_threshold_mps: float = 1.0
+    trigger_tau_s: float = 3.0
+    climb_tau_s: float = 30.0
+    min_on_s: float = 90.0
+    min_off_s: float = 45.0
+    max_height_m: float = np.inf
+
+
+@dataclass(frozen=True)
+class ClosedLoopConfig:
+    """Everything a closed-loop run needs (data; presets below).
+
+    Atmosphere: ``ThermalField(thermals_m, zi_m, wstar_mps, area_m, radius_gain, strength_gain,
+    sink, wind_mps)``. Aircraft: ``glider`` flying qualities with the sink ``polar`` (also the
+    energy-rate sensor's polar unless ``energy_rate`` says otherwise). Route: ``waypoints_m``,
+    starting at waypoint ``start_waypoint`` heading for the next one at ``start_height_m``.
+    Filter: ``filter_model`` with ``filter_preset``. Switch: ``"operator"`` (``operator``),
+    ``"schedule"`` (``schedule_windows_s``) or ``"auto"`` (``auto``).
+    """
+
+    name: str
+    filter_model: str
+    filter_preset: ThermalFilterPreset | str
+    sink: bool
+    operator: OperatorSchedule
+    duration_s: float
+    start_waypoint: int
+    thermals_m: tuple[tuple[float, float], ...] = TABLE_4_3_THERMALS_M
+    waypoints_m: tuple[tuple[float, float], ...] = TABLE_4_3_WAYPOINTS_M
+    zi_m: float = 2000.0
+    wstar_mps: float = 3.0
+    radius_gain: float = 1.0
+    strength_gain: float = 1.0
+    area_m: tuple[float, float, float, float] = (-560.0, 500.0, -250.0, 790.0)
+    wind_mps: tuple[float, float] = (0.0, 0.0)
+    start_height_m: float = 450.0
+    telemetry_hz: float = 1.0
+    sim_dt_s: float = 0.1
+    noise: SensorNoise = PICCOLO_LIKE
+    polar: object = SBXC_POLAR
+    energy_rate: EnergyRateConfig | None = None
+    glider: GliderParams = GliderParams()
+    autopilot: AutopilotParams = AutopilotParams(orbit_airspeed_mps=11.0)
+    switch: str = "operator"
+    schedule_windows_s: tuple[tuple[float, float], ...] = ()
+    auto: AutoSwitchParams = AutoSwitchParams()
+    settle_radius_m: float = 10.0
+    settle_window_s: float = 30.0
+    home: HomePoint = HomePoint(35.7847, -78.6821, 0.0)
+
+    def __post_init__(self) -> None:
+        if self.filter_model not in ("wharington", "gedeon"):
+            raise ConfigurationError(f"closed loop: filter_model must be 'wharington' or 'gedeon', got {self.filter_model!r}")
+        if not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ConfigurationError(f"closed loop: duration must be > 0 s, got {self.duration_s!r}")
+        if not (np.isfinite(self.telemetry_hz) and 0 < self.telemetry_hz <= 1.0 / self.sim_dt_s + 1e-9):
+            raise ConfigurationError(
+                f"closed loop: telemetry rate must be > 0 Hz and at most the integration rate {1.0 / self.sim_dt_s:g} Hz, got {self.telemetry_hz!r}"
+            )
+        if not (self.sim_dt_s > 0 and self.sim_dt_s <= 0.2):
+            raise ConfigurationError(f"closed loop: integration step must be in (0, 0.2] s, got {self.sim_dt_s!r}")
+        if self.switch not in ("operator", "schedule", "auto"):
+            raise ConfigurationError(f"closed loop: switch must be 'operator', 'schedule' or 'auto', got {self.switch!r}")
+        if self.start_height_m <= 0:
+            raise ConfigurationError(f"the aircraft cannot start at or below ground: start height {self.start_height_m:g} m")
+        for v in self.operator.visits:
+            if not 1 <= v.thermal <= len(self.thermals_m):
+                raise ConfigurationError(f"closed loop: operator visit to thermal {v.thermal}, but there are {len(self.thermals_m)} thermals")
+        if not 0 <= self.start_waypoint < len(self.waypoints_m):
+            raise ConfigurationError(f"closed loop: start_waypoint {self.start_waypoint} is not a waypoint index")
+        get_preset(self.filter_preset)
+        # Build (and so validate) the field and the route now: bad configuration fails here.
+        self.field()
+        Route(self.waypoints_m)
+
+    def replace(self, **changes) -> "ClosedLoopConfig":
+        return replace(self, **changes)
+
+    def field(self) -> ThermalField:
+        return ThermalField(self.thermals_m, self.zi_m, self.wstar_mps, self.area_m, self.radius_gain,
+                            self.strength_gain, self.sink, self.wind_mps)
+
+    @property
+    def preset(self) -> ThermalFilterPreset:
+        return get_preset(self.filter_preset)
+
+    @property
+    def energy_rate_config(self) -> EnergyRateConfig:
+        return self.energy_rate if self.energy_rate is not None else replace(ENERGY_RATE_DEFAULT, polar=self.polar)
+
+    def as_dict(self) -> dict:
+        """The settings that define the run, JSON-ready."""
+        return {
+            "name": self.name,
+            "filter_model": self.filter_model,
+            "filter_preset": self.preset.name,
+            "environmental_sink": self.sink,
+            "duration_s": self.duration_s,
+            "telemetry_hz": self.telemetry_hz,
+            "sim_dt_s": self.sim_dt_s,
+            "zi_m": self.zi_m,
+            "wstar_mps": self.wstar_mps,
+            "radius_gain": self.radius_gain,
+            "strength_gain": self.strength_gain,
+            "area_m": list(self.area_m),
+            "wind_mps": list(self.wind_mps),
+            "start_waypoint": self.start_waypoint,
+            "start_height_m": self.start_height_m,
+            "airspeed_mps": self.autopilot.airspeed_mps,
+            "polar": getattr(self.polar, "name", str(self.polar)),
+            "switch": self.switch,
+            "operator_visits": [[v.thermal, v.dwell_s] for v in self.operator.visits],
+            "settle_radius_m": self.settle_radius_m,
+            "settle_window_s": self.settle_window_s,
+            "thermals_m": [list(c) for c in self.thermals_m],
+            "waypoints_m": [list(w) for w in self.waypoints_m],
+        }
+
+
+#: Section 4.4.1: Wharington filter; the aircraft starts on the leg W3 -> W0 near thermal 1,
+#: soars it briefly, then thermal 2 (at W1), then thermal 3 until the end (Figures 4.8-4.12).
+#: Environmental sink off: the text adds it only for the Gedeon run (section 4.4.2),
+#: though Table 4.3 lists it as on for both (docs/closedloop.md).
+WHARINGTON_RUN = ClosedLoopConfig(
+    name="wharington",
+    filter_model="wharington",
+    filter_preset="TABLE_4_4_WHARINGTON",
+    sink=False,
+    operator=OperatorSchedule((ThermalVisit(1, 300.0), ThermalVisit(2, 180.0), ThermalVisit(3, None))),
+    duration_s=1400.0,
+    start_waypoint=3,
+)
+
+#: Section 4.4.2: Gedeon filter with environmental sink; the aircraft starts at W0 heading
+#: for W1, soars thermal 2, then 3, then thermal 1 for the rest (Figures 4.13-4.17).
+GEDEON_RUN = ClosedLoopConfig(
+    name="gedeon",
+    filter_model="gedeon",
+    filter_preset="TABLE_4_4_GEDEON",
+    sink=True,
+    operator=OperatorSchedule((ThermalVisit(2, 350.0), ThermalVisit(3, 250.0), ThermalVisit(1, None))),
+    duration_s=2600.0,
+    start_waypoint=0,
+)
+
+CLOSED_LOOP_RUNS: dict[str, ClosedLoopConfig] = {"wharington": WHARINGTON_RUN, "gedeon": GEDEON_RUN}
+
+
+class _Operator:
+    """State machine of :class:`OperatorSchedule` for a batch (looks at the true thermals)."""
+
+    APPROACH, THROUGH, ON, DONE = 0, 1, 2, 3
+
+    def __init__(self, schedule: OperatorSchedule, batch: int):
+        self.s = schedule
+        self.visit = np.zeros(batch, dtype=int)
+        self.phase = np.full(batch, self.APPROACH)
+        self.since = np.zeros(batch)
+        self.thermal_on = np.full(batch, -1)  # 0-based thermal being soared, -1 none
+
+    def update(self, t: float, distances_m: NDArray) -> NDArray:
+        """Switch state ``[M]`` after this instant; ``distances_m [M, N]`` to the true centres."""
+        for i in range(self.visit.shape[0]):
+            if self.phase[i] == self.DONE:
+                continue
+            v = self.s.visits[self.visit[i]]
+            k = v.thermal - 1
+            if self.phase[i] == self.APPROACH and distances_m[i, k] < self.s.engage_radius_m:
+                self.phase[i], self.since[i] = self.THROUGH, t
+            if self.phase[i] == self.THROUGH and t - self.since[i] >= self.s.fly_through_s:
+                self.phase[i], self.since[i] = self.ON, t
+                self.thermal_on[i] = k
+            elif self.phase[i] == self.ON and v.dwell_s is not None and t - self.since[i] >= v.dwell_s:
+                self.thermal_on[i] = -1
+                self.visit[i] += 1
+                self.phase[i] = self.DONE if self.visit[i] >= len(self.s.visits) else self.APPROACH
+        return self.phase == self.ON
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoopResult:
+    """A closed-loop run for ``M`` seeds, sampled at the telemetry instants (``T`` of them).
+
+    Arrays: ``time_s [T]``; true ``east_m, north_m, height_m, w_air_mps [T, M]``; the filter's
+    input ``w_hat_mps [T, M]`` and output ``estimate [T, M, 4]`` (W, R, east, north) and
+    ``covariance [T, M, 4, 4]``; ``soaring, reason, orbit_radius_m, soft_reset [T, M]``;
+    ``operator_thermal [T, M]`` (0-based thermal the operator has engaged, -1 none);
+    ``thermal_centres_m [T, N, 2]`` (drifted); the telemetry columns ``tel_* [T, M, ...]``;
+    ``landed_s [M]`` (time the aircraft touched the ground, NaN if never).
+    """
+
+    config: ClosedLoopConfig
+    seeds: tuple[int, ...]
+    time_s: NDArray
+    east_m: NDArray
+    north_m: NDArray
+    height_m: NDArray
+    w_air_mps: NDArray
+    w_hat_mps: NDArray
+    estimate: NDArray
+    covariance: NDArray
+    soaring: NDArray
+    reason: NDArray
+    orbit_radius_m: NDArray
+    soft_reset: NDArray
+    operator_thermal: NDArray
+    thermal_centres_m: NDArray
+    tel_east_m: NDArray
+    tel_north_m: NDArray
+    tel_up_m: NDArray
+    tel_vel_ned_mps: NDArray
+    tel_airspeed_mps: NDArray
+    tel_euler_rad: NDArray
+    tel_accel_body_mps2: NDArray
+    landed_s: NDArray
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.seeds)
+
+    def telemetry(self, i: int = 0) -> Telemetry:
+        """Run ``i``'s noisy telemetry as a :class:`~thermaltrack.telemetry.Telemetry`."""
+        return Telemetry.from_enu(
+            time_s=self.time_s, east_m=self.tel_east_m[:, i], north_m=self.tel_north_m[:, i], up_m=self.tel_up_m[:, i],
+            home=self.config.home, vel_ned_mps=self.tel_vel_ned_mps[:, i], source=f"closedloop {self.config.name} seed {self.seeds[i]}",
+            airspeed_mps=self.tel_airspeed_mps[:, i], euler_rad=self.tel_euler_rad[:, i], accel_body_mps2=self.tel_accel_body_mps2[:, i],
+        )
+
+    def distance_to_thermals_m(self, i: int = 0) -> NDArray:
+        """Aircraft distance ``[T, N]`` to each true thermal centre [m]."""
+        c = self.thermal_centres_m
+        return np.hypot(self.east_m[:, i, None] - c[:, :, 0], self.north_m[:, i, None] - c[:, :, 1])
+
+    def estimation_error_m(self, i: int = 0) -> NDArray:
+        """Distance ``[T, N]`` from the estimated centre to each true thermal centre [m]."""
+        c = self.thermal_centres_m
+        x = self.estimate[:, i]
+        return np.hypot(x[:, 2, None] - c[:, :, 0], x[:, 3, None] - c[:, :, 1])
+
+    def episodes(self, i: int = 0) -> list[tuple[int, int, int]]:
+        """Soaring episodes of run ``i``: (first index, last index + 1, 0-based thermal).
+
+        The thermal is the operator's when the operator switched, otherwise the one nearest
+        the aircraft's median position during the episode.
+        """
+        on = self.soaring[:, i].astype(int)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on, [0]])))
+        out = []
+        d = self.distance_to_thermals_m(i)
+        for a, b in zip(edges[0::2], edges[1::2]):
+            op = self.operator_thermal[a:b, i]
+            op = op[op >= 0]
+            k = int(np.bincount(op).argmax()) if op.size else int(np.argmin(np.median(d[a:b], axis=0)))
+            out.append((int(a), int(b), k))
+        return out
+
+    def thermal_metrics(self, i: int = 0) -> list[dict]:
+        """Per thermal: time to converge, converged error and height gained (definition in the module docstring).
+
+        When a thermal was soared in several episodes the longest counts. Thermals never soared
+        have ``None`` values. Heights are the true heights above ground.
+        """
+        t = self.time_s
+        err_all = self.estimation_error_m(i)
+        est = self.estimate[:, i]
+        best: dict[int, tuple[int, int]] = {}
+        for a, b, k in self.episodes(i):
+            if k not in best or (b - a) > (best[k][1] - best[k][0]):
+                best[k] = (a, b)
+        rows = []
+        for k in range(self.thermal_centres_m.shape[1]):
+            row = {"thermal": k + 1, "soared": k in best, "soaring_start_s": None, "soaring_end_s": None,
+                   "time_to_converge_s": None, "converged_error_m": None, "height_gained_m": None,
+                   "final_error_m": None, "max_error_after_convergence_m": None}
+            if k in best:
+                a, b = best[k]
+                row["soaring_start_s"] = float(t[a])
+                row["soaring_end_s"] = float(t[b - 1])
+                row["height_gained_m"] = float(self.height_m[b - 1, i] - self.height_m[a, i])
+                row["final_error_m"] = float(err_all[b - 1, k])
+                kc = _settle_index(t[a:b], est[a:b, 2], est[a:b, 3], self.config.settle_radius_m, self.config.settle_window_s)
+                if kc is not None:
+                    e = err_all[a + kc:b, k]
+                    row["time_to_converge_s"] = float(t[a + kc] - t[a])
+                    row["converged_error_m"] = float(np.median(e))
+                    row["max_error_after_convergence_m"] = float(np.max(e))
+            rows.append(row)
+        return rows
+
+    def summary(self) -> dict:
+        """JSON-ready summary: per-thermal metrics (run 0, or medians over the seeds), per-seed details."""
+        per_seed = [self.thermal_metrics(i) for i in range(self.n_runs)]
+        keys = ("time_to_converge_s", "converged_error_m", "height_gained_m")
+        if self.n_runs == 1:
+            thermals = per_seed[0]
+        else:
+            thermals = []
+            for k in range(len(per_seed[0])):
+                row = {"thermal": k + 1, "n_runs": self.n_runs}
+                for key in keys:
+                    vals = [r[k][key] for r in per_seed if r[k][key] is not None]
+                    row[key] = float(np.median(vals)) if vals else None
+                    row[key.replace("_s", "").replace("_m", "") + "_n"] = len(vals)
+                thermals.append(row)
+        h = self.height_m
+        return {
+            "experiment": "closedloop",
+            "config": self.config.as_dict(),
+            "seeds": list(self.seeds),
+            "definition_converged": (
+                f"first telemetry time t_c in a soaring episode from which the estimated centre stays within "
+                f"{self.config.settle_radius_m:g} m of its value at t_c for {self.config.settle_window_s:g} s; "
+                "time_to_converge_s = t_c - episode start; converged_error_m = median distance from the "
+                "estimate to the true centre from t_c to the episode's end; height_gained_m = true height at "
+                "the episode's end minus at its start"
+            ),
+            "thermals": thermals,
+            "per_seed": [{"seed": s, "thermals": m, "height_start_m": float(h[0, i]), "height_end_m": float(h[-1, i]),
+                          "height_max_m": float(np.max(h[:, i])), "soft_resets": int(self.soft_reset[:, i].sum()),
+                          "landed_s": None if not np.isfinite(self.landed_s[i]) else float(self.landed_s[i])}
+                         for i, (s, m) in enumerate(zip(self.seeds, per_seed))],
+        }
+
+
+def _settle_index(t: NDArray, e: NDArray, n: NDArray, radius_m: float, window_s: float) -> int | None:
+    """First index k with |est(j) - est(k)| <= radius for every j with t_k <= t_j <= t_k + window."""
+    m = t.shape[0]
+    if m == 0 or t[-1] - t[0] < window_s:
+        return None
+    j_end = np.searchsorted(t, t + window_s, side="right")
+    for k in range(m):
+        if t[k] + window_s > t[-1] + 1e-9:
+            return None
+        d = np.hypot(e[k:j_end[k]] - e[k], n[k:j_end[k]] - n[k])
+        if np.all(d <= radius_m):
+            return k
+    return None
+
+
+_STATE_FIELDS = ("east_m", "north_m", "height_m", "heading_rad", "airspeed_mps", "bank_rad", "climb_mps")
+
+
+def _make_switch(cfg: ClosedLoopConfig, m: int):
+    if cfg.switch == "operator":
+        return ManualSwitch(m)
+    if cfg.switch == "schedule":
+        return ScheduleSwitch(cfg.schedule_windows_s)
+    a = cfg.auto
+    return EnergyRateSwitch(a.on_threshold_mps, a.off_threshold_mps, a.trigger_tau_s, a.climb_tau_s,
+                            a.min_on_s, a.min_off_s, a.max_height_m, batch=m)
+
+
+def run_closed_loop(
+    config: ClosedLoopConfig,
+    seeds: Sequence[int] = (0,),
+    progress: Callable[[int], None] | None = None,
+) -> ClosedLoopResult:
+    """Run ``config`` once per seed (all seeds in one batch) and return the record.
+
+    Parameters
+    ----------
+    config : :class:`ClosedLoopConfig` (e.g. :data:`WHARINGTON_RUN`, :data:`GEDEON_RUN`)
+    seeds : one run per seed; seed ``s`` draws its sensor noise from ``default_rng(s)``
+    progress : called with the number of telemetry samples done since the last call
+    """
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds:
+        raise ConfigurationError("closed loop: at least one seed")
+    m = len(seeds)
+    cfg = config
+    fld = cfg.field()
+    route = Route(cfg.waypoints_m)
+    polar = cfg.polar
+    glider = PointMassGlider(polar.sink_mps, cfg.glider)
+    ap = Autopilot(route, cfg.autopilot)
+    preset = cfg.preset
+    ukf = ThermalUKF(preset=preset, model=cfg.filter_model, batch=m)
+    sensors = Sensors(cfg.noise, [np.random.default_rng(s) for s in seeds])
+    ers = [EnergyRate(cfg.energy_rate_config, source=f"closedloop seed {s}") for s in seeds]
+    switch = _make_switch(cfg, m)
+    controller = SoaringController(switch, OrbitParams.from_preset(preset))
+    operator = _Operator(cfg.operator, m) if cfg.switch == "operator" else None
+
+    # integration step: an integer number of steps per telemetry interval
+    steps_per_tel = max(1, int(round(1.0 / (cfg.telemetry_hz * cfg.sim_dt_s))))
+    dt = 1.0 / (cfg.telemetry_hz * steps_per_tel)
+    dt_tel = steps_per_tel * dt
+    n_tel = int(np.floor(cfg.duration_s * cfg.telemetry_hz + 1e-9)) + 1
+
+    wp = route.array
+    a = wp[cfg.start_waypoint]
+    b = wp[(cfg.start_waypoint + 1) % route.n]
+    heading0 = float(np.arctan2(b[0] - a[0], b[1] - a[1]))
+    s = GliderState.initial(a[0], a[1], cfg.start_height_m, heading0, cfg.autopilot.airspeed_mps, batch=m)
+    s = glider.trimmed(s, fld.vertical_wind(s.east_m, s.north_m, s.height_m, 0.0))
+    target = np.full(m, (cfg.start_waypoint + 1) % route.n)
+    wind = (float(cfg.wind_mps[0]), float(cfg.wind_mps[1]))
+    vh = s.airspeed_mps
+    vel0 = np.stack([vh * np.cos(s.heading_rad) + wind[1], vh * np.sin(s.heading_rad) + wind[0], -s.climb_mps], axis=-1)
+    kin = GliderKinematics(vel0, np.zeros((m, 3)), np.zeros(m), np.zeros(m), np.zeros(m))
+
+    N = fld.n_thermals
+    rec = {k: np.full((n_tel, m), np.nan) for k in ("east", "north", "height", "w_air", "w_hat", "radius",
+                                                   "tel_e", "tel_n", "tel_u", "tel_v")}
+    rec_vel = np.full((n_tel, m, 3), np.nan)
+    rec_eul = np.full((n_tel, m, 3), np.nan)
+    rec_acc = np.full((n_tel, m, 3), np.nan)
+    rec_est = np.full((n_tel, m, 4), np.nan)
+    rec_cov = np.full((n_tel, m, 4, 4), np.nan)
+    rec_soar = np.zeros((n_tel, m), dtype=bool)
+    rec_reason = np.zeros((n_tel, m), dtype=int)
+    rec_reset = np.zeros((n_tel, m), dtype=bool)
+    rec_op = np.full((n_tel, m), -1, dtype=int)
+    rec_c = np.zeros((n_tel, N, 2))
+    landed = np.full(m, np.nan)
+    w_air = fld.vertical_wind(s.east_m, s.north_m, s.height_m, 0.0)
+
+    decision = None
+    for j in range(n_tel):
+        t = j * dt_tel
+        # --- telemetry instant: sensors -> energy rate -> filter -> switch -> controller
+        frame = sensors.measure(t, s, kin)
+        w_hat = np.array([ers[i].update(frame.sample(i)).w_hat_mps for i in range(m)])
+        info = ukf.step(frame.east_m, frame.north_m, w_hat, dt_tel)
+        if operator is not None:
+            switch.set(operator.update(t, fld.distances(s.east_m, s.north_m, t)))
+        decision = controller.decide(t, dt_tel, ukf.state, w_hat, frame.up_m)
+        alive = ~np.isfinite(landed)
+        soar = decision.soaring & alive
+
+        rec["east"][j], rec["north"][j], rec["height"][j] = s.east_m, s.north_m, s.height_m
+        rec["w_air"][j], rec["w_hat"][j], rec["radius"][j] = w_air, w_hat, decision.radius_m
+        rec["tel_e"][j], rec["tel_n"][j], rec["tel_u"][j] = frame.east_m, frame.north_m, frame.up_m
+        rec["tel_v"][j] = frame.airspeed_mps
+        rec_vel[j], rec_eul[j], rec_acc[j] = frame.vel_ned_mps, frame.euler_rad, frame.accel_body_mps2
+        rec_est[j], rec_cov[j] = np.atleast_2d(info.state), info.covariance.reshape(m, 4, 4)
+        rec_soar[j], rec_reason[j], rec_reset[j] = soar, decision.reason, np.atleast_1d(info.soft_reset)
+        if operator is not None:
+            rec_op[j] = np.where(soar, operator.thermal_on, -1)
+        rec_c[j] = fld.centres_at(t)
+        if progress is not None:
+            progress(1)
+        if j == n_tel - 1:
+            break
+
+        # --- integrate to the next telemetry instant (autopilot on the true state)
+        for step in range(steps_per_tel):
+            tk = t + step * dt
+            cmd = ap.command(s.east_m, s.north_m, (kin.vel_ned_mps[:, 0], kin.vel_ned_mps[:, 1]), target,
+                             orbit=soar, orbit_east_m=decision.centre_east_m, orbit_north_m=decision.centre_north_m,
+                             orbit_radius_m=decision.radius_m)
+            target = cmd.target
+            w_air = fld.vertical_wind(s.east_m, s.north_m, s.height_m, tk)
+            s_new, kin = glider.step(s, cmd.bank_rad, cmd.airspeed_mps, w_air, wind, dt)
+            hit = (s_new.height_m <= 0.0) & ~np.isfinite(landed)
+            landed = np.where(hit, tk + dt, landed)
+            frozen = np.isfinite(landed)
+            if np.any(frozen):
+                # a landed aircraft stays where it touched down
+                s_new = GliderState(*(np.where(frozen, getattr(s, f), getattr(s_new, f)) for f in _STATE_FIELDS))
+                s_new = replace(s_new, height_m=np.where(frozen, 0.0, s_new.height_m), climb_mps=np.where(frozen, 0.0, s_new.climb_mps))
+            s = s_new
+        w_air = fld.vertical_wind(s.east_m, s.north_m, s.height_m, t + dt_tel)
+
+    return ClosedLoopResult(
+        config=cfg, seeds=seeds, time_s=np.arange(n_tel) * dt_tel,
+        east_m=rec["east"], north_m=rec["north"], height_m=rec["height"], w_air_mps=rec["w_air"],
+        w_hat_mps=rec["w_hat"], estimate=rec_est, covariance=rec_cov, soaring=rec_soar, reason=rec_reason,
+        orbit_radius_m=rec["radius"], soft_reset=rec_reset, operator_thermal=rec_op, thermal_centres_m=rec_c,
+        tel_east_m=rec["tel_e"], tel_north_m=rec["tel_n"], tel_up_m=rec["tel_u"], tel_vel_ned_mps=rec_vel,
+        tel_airspeed_mps=rec["tel_v"], tel_euler_rad=rec_eul, tel_accel_body_mps2=rec_acc, landed_s=landed,
+    )
