@@ -1,0 +1,202 @@
+"""``thermaltrack live``: the MAVLink companion loop beside an ArduPilot vehicle.
+
+Connects (any pymavlink connection string: ``udpin:0.0.0.0:14550``, ``udpout:HOST:PORT``,
+``tcp:HOST:PORT``, ``/dev/ttyAMA0`` with ``--baud``), waits for the vehicle's heartbeat,
+asks for the telemetry streams and runs the tracker; a status line shows w_hat, the
+estimate, the distance to its centre and the soaring state. With ``--engage cli`` type
+``engage`` / ``disengage`` (or ``e`` / ``d``) and Enter; ``quit`` or Ctrl-C stops, giving
+the vehicle back in the mode it had before engagement. See docs/live.md.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import queue
+import signal
+import sys
+import threading
+from typing import Any
+
+__all__ = ["register", "run", "main", "build_config"]
+
+
+def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated numbers, got {text!r}") from None
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated finite numbers, got {text!r}")
+    return vals
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", required=True, metavar="ADDRESS",
+                   help="pymavlink connection string, e.g. udpin:127.0.0.1:14551, tcp:127.0.0.1:5760, /dev/ttyAMA0")
+    p.add_argument("--baud", type=int, default=57600, help="serial baud rate (serial ports only)")
+    p.add_argument("--engage", choices=("auto", "rc", "cli", "off"), default="auto",
+                   help="who switches soaring on: the controller's rule, an RC switch, typed commands, or nobody")
+    p.add_argument("--rc-channel", type=int, default=7, help="RC channel of the soaring switch (--engage rc)")
+    p.add_argument("--rc-on", type=int, default=1700, help="engage above this PWM [us]")
+    p.add_argument("--rc-off", type=int, default=1300, help="disengage below this PWM [us]")
+    p.add_argument("--auto-on", type=float, default=1.5, help="automatic rule: engage when w_trigger >= this [m/s]")
+    p.add_argument("--auto-off", type=float, default=0.7, help="automatic rule: disengage when w_climb < this [m/s]")
+    p.add_argument("--min-on", type=float, default=90.0, help="automatic rule: soar at least this long [s]")
+    p.add_argument("--min-off", type=float, default=45.0, help="automatic rule: stay off at least this long [s]")
+    p.add_argument("--max-height", type=float, default=math.inf, help="automatic rule: leave the thermal at this height [m]")
+    p.add_argument("--preset", default="FLIGHT_CODE", help="thermal filter preset (default: the thesis's flight code)")
+    p.add_argument("--model", default="wharington", choices=("wharington", "gedeon"), help="filter measurement model")
+    p.add_argument("--rate", type=float, default=10.0, help="telemetry rate to ask for [Hz] (10-20)")
+    p.add_argument("--fence-radius", type=float, default=1500.0, help="orbit must stay within this distance of home [m]")
+    p.add_argument("--min-alt", type=float, default=60.0, help="never command below this height above home [m]")
+    p.add_argument("--max-alt", type=float, default=3000.0, help="never command above this height above home [m]")
+    p.add_argument("--orbit-alt", type=float, default=None,
+                   help="orbit altitude above home [m] (default: the aircraft's current height)")
+    p.add_argument("--direction", choices=("cw", "ccw"), default="cw", help="orbit direction (thesis: cw, turning right)")
+    p.add_argument("--move-threshold", type=float, default=10.0, help="resend the orbit when the centre moved this far [m]")
+    p.add_argument("--min-interval", type=float, default=1.0, help="at most one orbit update per this long [s]")
+    p.add_argument("--ack-timeout", type=float, default=1.0, help="resend a command without COMMAND_ACK after [s]")
+    p.add_argument("--retries", type=int, default=3, help="resends before a command is given up")
+    p.add_argument("--heartbeat-timeout", type=float, default=3.0, help="link lost after this long without heartbeat [s]")
+    p.add_argument("--stale-timeout", type=float, default=2.0, help="telemetry stale after this long without a fix [s]")
+    p.add_argument("--gap-reset", type=float, default=3.0, help="reset the filter after a telemetry gap this long [s]")
+    p.add_argument("--connect-timeout", type=float, default=30.0, help="wait this long for the first heartbeat [s]")
+    p.add_argument("--home", type=lambda t: _floats(t, 3, "--home"), default=None, metavar="LAT,LON,ALT",
+                   help="home (ENU origin, fence centre); default: the vehicle's HOME_POSITION")
+    p.add_argument("--source-system", type=int, default=1, help="our MAVLink system id (the vehicle's, by convention)")
+    p.add_argument("--source-component", type=int, default=191, help="our component id (191: onboard computer)")
+    p.add_argument("--target-system", type=int, default=None, help="the vehicle's system id (default: the first heard)")
+    p.add_argument("--superlog", default=None, metavar="PATH", help="write the 16-column superlog here (CSV)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("live", help="MAVLink companion: track thermals live and command the orbit",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def build_config(args: argparse.Namespace) -> Any:
+    """The :class:`LiveConfig` the arguments describe."""
+    from ..geo import HomePoint
+    from ..link.commander import CommanderConfig, SafetyLimits
+    from ..link.mavlink_companion import AutoEngageParams, LiveConfig
+
+    return LiveConfig(
+        preset=args.preset, model=args.model, engage=args.engage,
+        auto=AutoEngageParams(on_threshold_mps=args.auto_on, off_threshold_mps=args.auto_off,
+                              min_on_s=args.min_on, min_off_s=args.min_off, max_height_m=args.max_height),
+        rc_channel=args.rc_channel, rc_on_pwm=args.rc_on, rc_off_pwm=args.rc_off,
+        stream_rate_hz=args.rate, heartbeat_timeout_s=args.heartbeat_timeout,
+        stale_telemetry_s=args.stale_timeout, gap_reset_s=args.gap_reset, connect_timeout_s=args.connect_timeout,
+        home=None if args.home is None else HomePoint(*args.home), orbit_alt_m=args.orbit_alt,
+        limits=SafetyLimits(fence_radius_m=args.fence_radius, min_alt_m=args.min_alt, max_alt_m=args.max_alt),
+        commander=CommanderConfig(min_interval_s=args.min_interval, move_threshold_m=args.move_threshold,
+                                  ack_timeout_s=args.ack_timeout, max_retries=args.retries, direction=args.direction),
+        target_system=args.target_system,
+    )
+
+
+def _stdin_reader(commands: "queue.Queue[str]") -> None:
+    for line in sys.stdin:
+        commands.put(line.strip().lower())
+    commands.put("eof")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pymavlink import mavutil
+
+    from ..errors import LinkError
+    from ..flightlog.superlog import SuperlogWriter
+    from ..link.mavlink_companion import PLANE_MODES, LiveCompanion
+
+    config = build_config(args)
+    try:
+        conn = mavutil.mavlink_connection(args.connect, baud=args.baud, source_system=args.source_system,
+                                          source_component=args.source_component, autoreconnect=True)
+    except (OSError, ValueError) as exc:
+        raise LinkError(f"cannot open {args.connect}: {exc}") from exc
+    tty = sys.stdout.isatty()
+
+    def log(text: str) -> None:
+        if tty and not args.quiet:
+            sys.stdout.write("\r\033[K")
+        print(text, file=sys.stderr if not tty else sys.stdout, flush=True)
+
+    def status(st: Any) -> None:
+        if args.quiet:
+            return
+        if tty:
+            sys.stdout.write("\r\033[K" + st.line())
+            sys.stdout.flush()
+        else:
+            print(st.line(), flush=True)
+
+    superlog = SuperlogWriter(args.superlog) if args.superlog else None
+    companion = LiveCompanion(conn, config, superlog=superlog, log=log, status=status)
+    commands: queue.Queue[str] = queue.Queue()
+    if args.engage == "cli":
+        threading.Thread(target=_stdin_reader, args=(commands,), daemon=True).start()
+        log("type 'engage' or 'disengage' (Enter), 'quit' to stop")
+    stop = threading.Event()
+
+    def on_term(signum: int, frame: Any) -> None:
+        stop.set()
+
+    old_term = signal.signal(signal.SIGTERM, on_term)
+
+    def should_stop() -> bool:
+        while not commands.empty():
+            c = commands.get_nowait()
+            if c in ("engage", "e", "on"):
+                companion.request_engage(True)
+            elif c in ("disengage", "d", "off"):
+                companion.request_engage(False)
+            elif c in ("quit", "q", "exit"):
+                stop.set()
+            elif c and c != "eof":
+                log(f"unknown command {c!r}: engage, disengage or quit")
+        return stop.is_set()
+
+    interrupted = False
+    try:
+        companion.connect()
+        companion.run(duration_s=args.duration, should_stop=should_stop)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        try:
+            companion.shutdown()
+        except KeyboardInterrupt:
+            pass
+        signal.signal(signal.SIGTERM, old_term)
+        conn.close()
+    if tty and not args.quiet:
+        sys.stdout.write("\n")
+    cmd = companion.commander
+    mode = PLANE_MODES.get(companion.mode, companion.mode)
+    print(f"live: {'interrupted' if interrupted else 'stopped'}; {companion.n_fixes} fixes, "
+          f"{0 if cmd is None else cmd.n_sent} orbit commands sent, {0 if cmd is None else cmd.n_refused} refused, "
+          f"{sum(companion.ignored.values())} packets ignored; vehicle mode {mode}", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Standalone entry point (``python -m thermaltrack.cli.live``)."""
+    from ..errors import ThermaltrackError
+
+    p = argparse.ArgumentParser(prog="thermaltrack live", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return run(args)
+    except ThermaltrackError as exc:
+        print(f"thermaltrack live: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""``thermaltrack sim-vehicle``: a simulated ArduPlane-style glider speaking MAVLink.
+
+Flies the closed-loop glider through Allen thermals (default: the thesis's route and
+thermal T2 at waypoint W1, section 4.4) in real time or faster (``--time-scale``) and
+talks MAVLink on ``--listen`` (a pymavlink connection string: ``udpin:127.0.0.1:14550``
+waits for a ground station to speak first, ``tcpin:127.0.0.1:5760`` as SITL does,
+``udpout:HOST:PORT`` sends to a listener; a bare ``HOST:PORT`` means ``udpin:``).
+Accepts DO_REPOSITION and mode changes and acknowledges them. See docs/live.md.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import threading
+from typing import Any
+
+__all__ = ["register", "run", "main", "build_config"]
+
+
+def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated numbers, got {text!r}") from None
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated finite numbers, got {text!r}")
+    return vals
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--listen", required=True, metavar="ADDRESS", help="pymavlink connection string (see above)")
+    p.add_argument("--time-scale", type=float, default=1.0, help="simulated seconds per wall second")
+    p.add_argument("--duration", type=float, default=3600.0, help="simulated seconds to fly")
+    p.add_argument("--thermal", type=lambda t: _floats(t, 2, "--thermal"), action="append", metavar="EAST,NORTH",
+                   help="a thermal centre [m] (repeatable; default: thesis T2 at W1)")
+    p.add_argument("--wstar", type=float, default=3.0, help="convective velocity w* [m/s] (thermal strength)")
+    p.add_argument("--zi", type=float, default=2000.0, help="mixing-layer thickness zi [m]")
+    p.add_argument("--radius-gain", type=float, default=1.0, help="Allen radius gain")
+    p.add_argument("--wind", type=lambda t: _floats(t, 2, "--wind"), default=(0.0, 0.0), metavar="EAST,NORTH",
+                   help="uniform wind [m/s] (the thermals drift with it)")
+    p.add_argument("--start", type=lambda t: _floats(t, 3, "--start"), default=None, metavar="EAST,NORTH,HEIGHT",
+                   help="start position [m] (default: waypoint W0 at 500 m)")
+    p.add_argument("--heading", type=float, default=120.0, help="start heading [deg]")
+    p.add_argument("--home", type=lambda t: _floats(t, 3, "--home"), default=None, metavar="LAT,LON,ALT",
+                   help="home point [deg, deg, m]")
+    p.add_argument("--noise", choices=("piccolo", "none"), default="piccolo", help="sensor noise")
+    p.add_argument("--seed", type=int, default=7, help="random seed of the sensor noise")
+    p.add_argument("--fence-radius", type=float, default=None, help="the vehicle's own fence [m]: DENIED beyond")
+    p.add_argument("--silence", type=lambda t: _floats(t, 2, "--silence"), action="append", metavar="START,DURATION",
+                   help="radio dead for DURATION simulated seconds from START (repeatable)")
+    p.add_argument("--inject-noise", action="store_true", help="mix garbage bytes and another system's packets in")
+    p.add_argument("--rc", type=lambda t: _floats(t, 3, "--rc"), action="append", metavar="TIME,CHANNEL,PWM",
+                   help="set an RC channel at a simulated time (repeatable)")
+    p.add_argument("--sysid", type=int, default=1, help="the vehicle's MAVLink system id")
+    p.add_argument("--summary", default=None, metavar="PATH", help="write a JSON summary (track, commands) at exit")
+    p.add_argument("--quiet", action="store_true")
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("sim-vehicle", help="simulated ArduPlane-style glider speaking MAVLink (for testing live)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def build_config(args: argparse.Namespace) -> Any:
+    from ..geo import HomePoint
+    from ..link.sim_vehicle import SimVehicleConfig
+
+    kw: dict[str, Any] = {}
+    if args.thermal:
+        kw["thermals_m"] = tuple(tuple(t) for t in args.thermal)
+    if args.start is not None:
+        kw["start_m"] = tuple(args.start)
+    if args.home is not None:
+        kw["home"] = HomePoint(*args.home)
+    return SimVehicleConfig(
+        time_scale=args.time_scale, duration_s=args.duration, wstar_mps=args.wstar, zi_m=args.zi,
+        radius_gain=args.radius_gain, wind_mps=tuple(args.wind), start_heading_deg=args.heading,
+        sensor_noise=args.noise, seed=args.seed, fence_radius_m=args.fence_radius,
+        silences=tuple(tuple(s) for s in (args.silence or ())), inject_noise=args.inject_noise,
+        rc_events=tuple((r[0], int(r[1]), int(r[2])) for r in (args.rc or ())), system_id=args.sysid, **kw)
+
+
+def _address(text: str) -> str:
+    return text if ":" in text and text.split(":", 1)[0] in ("udpin", "udpout", "udp", "tcpin", "tcp", "udpbcast") \
+        else ("udpin:" + text if ":" in text else text)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pymavlink import mavutil
+
+    from ..errors import LinkError
+    from ..link.sim_vehicle import SimVehicle
+
+    config = build_config(args)
+    try:
+        conn = mavutil.mavlink_connection(_address(args.listen), source_system=config.system_id, source_component=1)
+    except (OSError, ValueError) as exc:
+        raise LinkError(f"cannot open {args.listen}: {exc}") from exc
+    vehicle = SimVehicle(conn, config)
+    stop = threading.Event()
+    old_term = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+    if not args.quiet:
+        print(f"sim-vehicle: flying on {args.listen} at {config.time_scale:g}x for {config.duration_s:g} s", file=sys.stderr)
+    interrupted = False
+    try:
+        vehicle.run(should_stop=stop.is_set)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        if args.summary:
+            vehicle.write_summary(args.summary)
+        conn.close()
+    if not args.quiet:
+        h = vehicle.state.height_m[0]
+        print(f"sim-vehicle: {'interrupted' if interrupted else 'done'} at t = {vehicle.t_s:.1f} s, height {h:.0f} m, "
+              f"{len(vehicle.commands)} commands received, achieved {vehicle.achieved_time_scale:.1f}x", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Standalone entry point (``python -m thermaltrack.cli.sim_vehicle``)."""
+    from ..errors import ThermaltrackError
+
+    p = argparse.ArgumentParser(prog="thermaltrack sim-vehicle", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return run(args)
+    except ThermaltrackError as exc:
+        print(f"thermaltrack sim-vehicle: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

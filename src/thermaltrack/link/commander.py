@@ -1,0 +1,391 @@
+"""Commands to an ArduPilot vehicle: orbit a point, change mode, resume the mission.
+
+The orbit is ``MAV_CMD_DO_REPOSITION`` sent as ``COMMAND_INT``, with the parameters
+ArduPlane reads (``GCS_MAVLINK_Plane::handle_command_int_do_reposition``):
+
+==========  =================================================================
+field       meaning
+==========  =================================================================
+param1      ground speed: -1, keep the current one
+param2      ``MAV_DO_REPOSITION_FLAGS_CHANGE_MODE`` (1): switch to GUIDED
+param3      loiter radius [m], positive (ArduPlane ignores 0, NaN and negative)
+param4      loiter direction: 0 clockwise (turn right), 1 counter-clockwise
+x, y        latitude, longitude [deg * 1e7]
+z           altitude [m] in ``frame``
+frame       ``MAV_FRAME_GLOBAL_RELATIVE_ALT``: metres above home
+==========  =================================================================
+
+ArduPlane answers DENIED when the point is outside its own fence; this module refuses
+before sending anything that leaves the companion's fence (the whole orbit circle must lie
+within ``fence_radius_m`` of home) or is below ``min_alt_m`` above home, and says why.
+
+Every command waits for its ``COMMAND_ACK``: missing acknowledgements are resent after
+``ack_timeout_s`` up to ``max_retries`` times (the resend carries ``confirmation`` + 1 for
+COMMAND_LONG, as MAVLink's command protocol asks), then given up and reported.
+Orbit updates are rate limited (``min_interval_s``, vehicle time) and sent only when the
+centre or the radius moved by more than the thresholds.
+
+Times: ``now_s`` arguments are the companion's own monotonic clock (wall time) for acks and
+retries; ``vehicle_time_s`` is the vehicle's clock (``time_boot_ms``) for the rate limit,
+so an accelerated simulation is commanded as often per simulated second as a real one.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Literal, Protocol
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from ..errors import ConfigurationError
+from ..geo import HomePoint, enu_to_geodetic
+
+__all__ = [
+    "SafetyLimits",
+    "CommanderConfig",
+    "OrbitRequest",
+    "Outcome",
+    "CommandResult",
+    "Transport",
+    "OrbitCommander",
+    "check_orbit",
+    "orbit_command",
+    "ACK_RESULT_NAMES",
+]
+
+ACK_RESULT_NAMES = {
+    mavlink.MAV_RESULT_ACCEPTED: "ACCEPTED",
+    mavlink.MAV_RESULT_TEMPORARILY_REJECTED: "TEMPORARILY_REJECTED",
+    mavlink.MAV_RESULT_DENIED: "DENIED",
+    mavlink.MAV_RESULT_UNSUPPORTED: "UNSUPPORTED",
+    mavlink.MAV_RESULT_FAILED: "FAILED",
+    mavlink.MAV_RESULT_IN_PROGRESS: "IN_PROGRESS",
+}
+
+
+class Transport(Protocol):
+    """Where commands go: anything with ``send(message)`` (``mavutil`` connections' ``.mav``)."""
+
+    def send(self, msg: Any) -> Any: ...
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Where the companion may send the aircraft.
+
+    fence_radius_m : the orbit circle (centre distance + radius) must stay within this
+        distance of home [m]
+    min_alt_m : lowest commanded altitude above home [m]
+    max_alt_m : highest commanded altitude above home [m]
+    max_orbit_radius_m : largest orbit radius the companion will command [m]
+    """
+
+    fence_radius_m: float = 1500.0
+    min_alt_m: float = 60.0
+    max_alt_m: float = 3000.0
+    max_orbit_radius_m: float = 400.0
+
+    def __post_init__(self) -> None:
+        if not (self.fence_radius_m > 0 and math.isfinite(self.fence_radius_m)):
+            raise ConfigurationError(f"fence radius must be > 0 m, got {self.fence_radius_m}")
+        if not (math.isfinite(self.min_alt_m) and math.isfinite(self.max_alt_m) and self.min_alt_m < self.max_alt_m):
+            raise ConfigurationError(f"need min_alt_m < max_alt_m, got {self.min_alt_m}, {self.max_alt_m}")
+        if not (self.max_orbit_radius_m > 0):
+            raise ConfigurationError(f"max_orbit_radius_m must be > 0, got {self.max_orbit_radius_m}")
+
+
+@dataclass(frozen=True)
+class CommanderConfig:
+    """How often and how persistently to command.
+
+    min_interval_s : at most one orbit update per this much vehicle time [s]
+    move_threshold_m : resend only when the centre moved more than this [m]
+    radius_threshold_m : ... or the radius changed more than this [m]
+    ack_timeout_s : wait this long (companion clock) for COMMAND_ACK before resending [s]
+    max_retries : resends after the first attempt before giving up
+    direction : ``"cw"`` (turn right, the thesis's choice) or ``"ccw"``
+    """
+
+    min_interval_s: float = 1.0
+    move_threshold_m: float = 10.0
+    radius_threshold_m: float = 10.0
+    ack_timeout_s: float = 1.0
+    max_retries: int = 3
+    direction: Literal["cw", "ccw"] = "cw"
+
+    def __post_init__(self) -> None:
+        if self.direction not in ("cw", "ccw"):
+            raise ConfigurationError(f"orbit direction must be 'cw' or 'ccw', got {self.direction!r}")
+        if not (self.min_interval_s >= 0 and self.move_threshold_m >= 0 and self.radius_threshold_m >= 0):
+            raise ConfigurationError("commander interval and thresholds must be >= 0")
+        if not (self.ack_timeout_s > 0 and self.max_retries >= 0):
+            raise ConfigurationError("ack_timeout_s must be > 0 and max_retries >= 0")
+
+
+@dataclass(frozen=True)
+class OrbitRequest:
+    """An orbit in the local ENU frame about home: centre [m], radius [m], altitude above home [m]."""
+
+    east_m: float
+    north_m: float
+    radius_m: float
+    alt_m: float
+
+
+class Outcome(str, Enum):
+    """What became of an orbit request."""
+
+    SENT = "SENT"
+    RATE_LIMITED = "RATE_LIMITED"
+    NOT_MOVED = "NOT_MOVED"
+    AWAITING_ACK = "AWAITING_ACK"
+    OUTSIDE_FENCE = "OUTSIDE_FENCE"
+    BELOW_MIN_ALT = "BELOW_MIN_ALT"
+    ABOVE_MAX_ALT = "ABOVE_MAX_ALT"
+    RADIUS_INVALID = "RADIUS_INVALID"
+    NOT_FINITE = "NOT_FINITE"
+    SUSPENDED = "SUSPENDED"
+
+    @property
+    def refused(self) -> bool:
+        """A safety refusal (as opposed to merely not needed yet)."""
+        return self in (Outcome.OUTSIDE_FENCE, Outcome.BELOW_MIN_ALT, Outcome.ABOVE_MAX_ALT,
+                        Outcome.RADIUS_INVALID, Outcome.NOT_FINITE)
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    """The end of one command: acknowledged (with MAV_RESULT) or given up."""
+
+    command: int
+    label: str
+    result: int | None  #: MAV_RESULT, or None when no ack came after every retry
+    attempts: int
+
+    @property
+    def accepted(self) -> bool:
+        return self.result == mavlink.MAV_RESULT_ACCEPTED
+
+    @property
+    def result_name(self) -> str:
+        return "NO_ACK" if self.result is None else ACK_RESULT_NAMES.get(self.result, str(self.result))
+
+
+def check_orbit(req: OrbitRequest, limits: SafetyLimits) -> Outcome | None:
+    """The safety refusal for ``req``, or None when it may be sent."""
+    if not all(math.isfinite(v) for v in (req.east_m, req.north_m, req.radius_m, req.alt_m)):
+        return Outcome.NOT_FINITE
+    if not (0 < req.radius_m <= limits.max_orbit_radius_m):
+        return Outcome.RADIUS_INVALID
+    if math.hypot(req.east_m, req.north_m) + req.radius_m > limits.fence_radius_m:
+        return Outcome.OUTSIDE_FENCE
+    if req.alt_m < limits.min_alt_m:
+        return Outcome.BELOW_MIN_ALT
+    if req.alt_m > limits.max_alt_m:
+        return Outcome.ABOVE_MAX_ALT
+    return None
+
+
+def orbit_command(req: OrbitRequest, home: HomePoint, target_system: int, target_component: int,
+                  direction: Literal["cw", "ccw"] = "cw", change_mode: bool = True) -> Any:
+    """The ``COMMAND_INT`` carrying ``MAV_CMD_DO_REPOSITION`` for ``req`` (see the module docstring)."""
+    lat, lon, _ = enu_to_geodetic(req.east_m, req.north_m, 0.0, home)
+    return mavlink.MAVLink_command_int_message(
+        target_system, target_component, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        mavlink.MAV_CMD_DO_REPOSITION, 0, 0,
+        -1.0,
+        float(mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE if change_mode else 0),
+        float(req.radius_m),
+        0.0 if direction == "cw" else 1.0,
+        int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), float(req.alt_m),
+    )
+
+
+@dataclass
+class _Pending:
+    msg: Any
+    command: int
+    label: str
+    sent_at_s: float
+    attempts: int
+    orbit: OrbitRequest | None = None
+    on_done: Callable[[CommandResult], None] | None = None
+
+
+@dataclass
+class OrbitCommander:
+    """Sends orbit, mode and mission commands and follows them to their acknowledgement.
+
+    Parameters
+    ----------
+    transport : where messages go (``connection.mav``)
+    home : the local frame's origin (orbit centres are ENU about it)
+    target_system, target_component : the vehicle
+    limits, config : :class:`SafetyLimits`, :class:`CommanderConfig`
+    log : called with one line of text for every refusal, give-up and negative ack
+    """
+
+    transport: Transport
+    home: HomePoint
+    target_system: int
+    target_component: int
+    limits: SafetyLimits = field(default_factory=SafetyLimits)
+    config: CommanderConfig = field(default_factory=CommanderConfig)
+    log: Callable[[str], None] = print
+    suspended: bool = False
+    #: the last orbit the vehicle accepted, and the vehicle time it was sent
+    active_orbit: OrbitRequest | None = None
+    _last_send_vehicle_s: float = -math.inf
+    _pending: dict[int, _Pending] = field(default_factory=dict)
+    #: recent history (bounded, so a long flight does not grow memory)
+    results: deque[CommandResult] = field(default_factory=lambda: deque(maxlen=1000))
+    refusals: deque[tuple[float, Outcome, OrbitRequest]] = field(default_factory=lambda: deque(maxlen=1000))
+    sent_orbits: deque[tuple[float, OrbitRequest]] = field(default_factory=lambda: deque(maxlen=1000))
+    n_refused: int = 0
+    n_sent: int = 0
+
+    # -- orbit -------------------------------------------------------------------------
+    def request_orbit(self, req: OrbitRequest, *, now_s: float, vehicle_time_s: float, force: bool = False) -> Outcome:
+        """Send ``req`` if it is safe, needed and allowed now; return what happened.
+
+        ``force`` skips the move thresholds and the rate limit (the first orbit of an
+        engagement), never the safety checks.
+        """
+        refusal = check_orbit(req, self.limits)
+        if refusal is not None:
+            self.refusals.append((vehicle_time_s, refusal, req))
+            self.n_refused += 1
+            self.log(f"orbit refused ({refusal.value}): centre ({req.east_m:.0f}, {req.north_m:.0f}) m, "
+                     f"radius {req.radius_m:.0f} m, alt {req.alt_m:.0f} m; fence {self.limits.fence_radius_m:.0f} m, "
+                     f"min alt {self.limits.min_alt_m:.0f} m")
+            return refusal
+        if self.suspended:
+            return Outcome.SUSPENDED
+        if mavlink.MAV_CMD_DO_REPOSITION in self._pending:
+            return Outcome.AWAITING_ACK
+        if not force:
+            if vehicle_time_s - self._last_send_vehicle_s < self.config.min_interval_s:
+                return Outcome.RATE_LIMITED
+            a = self.active_orbit
+            if a is not None and (math.hypot(req.east_m - a.east_m, req.north_m - a.north_m) <= self.config.move_threshold_m
+                                  and abs(req.radius_m - a.radius_m) <= self.config.radius_threshold_m):
+                return Outcome.NOT_MOVED
+        msg = orbit_command(req, self.home, self.target_system, self.target_component, self.config.direction)
+        self._send(_Pending(msg, mavlink.MAV_CMD_DO_REPOSITION, "DO_REPOSITION", now_s, 1, orbit=req))
+        self._last_send_vehicle_s = vehicle_time_s
+        self.sent_orbits.append((vehicle_time_s, req))
+        self.n_sent += 1
+        return Outcome.SENT
+
+    # -- other commands ----------------------------------------------------------------
+    def command_long(self, command: int, params: tuple[float, ...], *, now_s: float, label: str,
+                     on_done: Callable[[CommandResult], None] | None = None) -> bool:
+        """Send a ``COMMAND_LONG`` (7 params, missing ones 0) and follow it to its ack.
+
+        Returns False (and sends nothing) while the same command is still awaiting its ack
+        or the commander is suspended.
+        """
+        if self.suspended or command in self._pending:
+            return False
+        p = tuple(float(v) for v in params) + (0.0,) * (7 - len(params))
+        msg = mavlink.MAVLink_command_long_message(self.target_system, self.target_component, command, 0, *p)
+        self._send(_Pending(msg, command, label, now_s, 1, on_done=on_done))
+        return True
+
+    def set_mode(self, custom_mode: int, *, now_s: float, on_done: Callable[[CommandResult], None] | None = None) -> bool:
+        """``MAV_CMD_DO_SET_MODE`` with ArduPilot's custom mode number."""
+        return self.command_long(mavlink.MAV_CMD_DO_SET_MODE,
+                                 (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode),
+                                 now_s=now_s, label=f"DO_SET_MODE {custom_mode}", on_done=on_done)
+
+    def set_mission_current(self, seq: int, *, now_s: float, on_done: Callable[[CommandResult], None] | None = None) -> bool:
+        """``MAV_CMD_DO_SET_MISSION_CURRENT``: make mission item ``seq`` the current one."""
+        return self.command_long(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, (seq,),
+                                 now_s=now_s, label=f"DO_SET_MISSION_CURRENT {seq}", on_done=on_done)
+
+    def set_message_interval(self, msg_id: int, interval_s: float, *, now_s: float) -> bool:
+        """``MAV_CMD_SET_MESSAGE_INTERVAL`` for one message id [interval in s]."""
+        return self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval_s * 1e6),
+                                 now_s=now_s, label=f"SET_MESSAGE_INTERVAL {msg_id}")
+
+    def request_message(self, msg_id: int, *, now_s: float) -> bool:
+        """``MAV_CMD_REQUEST_MESSAGE`` (e.g. HOME_POSITION once)."""
+        return self.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, (msg_id,), now_s=now_s,
+                                 label=f"REQUEST_MESSAGE {msg_id}")
+
+    # -- acks, retries, link state -----------------------------------------------------
+    @property
+    def busy(self) -> bool:
+        """Some command still awaits its acknowledgement."""
+        return bool(self._pending)
+
+    def awaiting(self, command: int) -> bool:
+        return command in self._pending
+
+    def on_ack(self, msg: Any, *, now_s: float) -> CommandResult | None:
+        """Handle a ``COMMAND_ACK``; returns the finished command, or None if it was not ours."""
+        p = self._pending.get(int(msg.command))
+        if p is None:
+            return None
+        if msg.result == mavlink.MAV_RESULT_IN_PROGRESS:
+            p.sent_at_s = now_s  # still working: restart the wait, do not resend
+            return None
+        del self._pending[p.command]
+        res = CommandResult(p.command, p.label, int(msg.result), p.attempts)
+        if res.accepted and p.orbit is not None:
+            self.active_orbit = p.orbit
+        if not res.accepted:
+            self.log(f"{p.label} not accepted by the vehicle: {res.result_name}")
+        self._finish(p, res)
+        return res
+
+    def poll(self, *, now_s: float) -> list[CommandResult]:
+        """Resend commands whose ack is overdue; give up after ``max_retries``. Returns give-ups."""
+        given_up = []
+        for p in list(self._pending.values()):
+            if now_s - p.sent_at_s < self.config.ack_timeout_s:
+                continue
+            if p.attempts > self.config.max_retries:
+                del self._pending[p.command]
+                res = CommandResult(p.command, p.label, None, p.attempts)
+                self.log(f"{p.label}: no COMMAND_ACK after {p.attempts} attempts, given up")
+                self._finish(p, res)
+                given_up.append(res)
+                continue
+            p.attempts += 1
+            p.sent_at_s = now_s
+            if p.msg.get_type() == "COMMAND_LONG":
+                p.msg.confirmation = min(p.attempts - 1, 255)
+            self.transport.send(p.msg)
+        return given_up
+
+    def suspend(self, why: str) -> None:
+        """Stop commanding (link lost, stale telemetry): drop pending commands, send nothing."""
+        if not self.suspended:
+            self.log(f"commanding suspended: {why}")
+        self.suspended = True
+        self._pending.clear()
+
+    def resume(self, why: str) -> None:
+        if self.suspended:
+            self.log(f"commanding resumed: {why}")
+        self.suspended = False
+
+    def forget_orbit(self) -> None:
+        """The vehicle is no longer on our orbit (disengaged): the next orbit is sent in full."""
+        self.active_orbit = None
+        self._last_send_vehicle_s = -math.inf
+        self._pending.pop(mavlink.MAV_CMD_DO_REPOSITION, None)
+
+    # -- internals ---------------------------------------------------------------------
+    def _send(self, p: _Pending) -> None:
+        self._pending[p.command] = p
+        self.transport.send(p.msg)
+
+    def _finish(self, p: _Pending, res: CommandResult) -> None:
+        self.results.append(res)
+        if p.on_done is not None:
+            p.on_done(res)

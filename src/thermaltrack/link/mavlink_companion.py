@@ -1,0 +1,654 @@
+"""The live loop: a MAVLink companion that tracks thermals and commands the orbit.
+
+Thesis Appendix A.1 as a companion computer beside an ArduPilot autopilot: read the
+telemetry, update the energy-rate sensor (eq. 2.14) and the thermal UKF (section 3.5),
+and, while soaring is switched on, send an orbit waypoint at the estimated centre with
+the preset's radius (Table 4.4), turning right; give control back when it is switched
+off. Section 1.2's split holds: the autopilot flies the aircraft (inner loop), the
+companion only chooses where to orbit (outer loop).
+
+One pass of the loop per position fix (``GLOBAL_POSITION_INT``):
+
+1. :class:`~thermaltrack.link.messages.TelemetryAssembler` -> ``TelemetrySample``;
+2. a telemetry gap longer than ``gap_reset_s`` (vehicle time) soft-resets the filter at
+   the aircraft and restarts the energy-rate low-pass;
+3. :class:`~thermaltrack.sensing.EnergyRate` -> ``w_hat``; :class:`ThermalUKF` step;
+4. the soaring controller (:class:`~thermaltrack.control.soaring.SoaringController`) with
+   the engage source: ``auto`` (its energy-rate rule), ``rc`` (an RC channel above a PWM
+   threshold), ``cli`` (``engage``/``disengage`` typed at the prompt) or ``off``;
+5. engage: remember the vehicle's mode and mission item, orbit with ``DO_REPOSITION``
+   (which switches ArduPlane to GUIDED); engaged: update the orbit through
+   :class:`~thermaltrack.link.commander.OrbitCommander` (safety checks, rate limit, move
+   thresholds, acks and retries); disengage: set the mission item back and the mode back;
+6. one row of the thesis's 16-column superlog.
+
+Safety, besides the commander's fence and altitude refusals: no heartbeat for
+``heartbeat_timeout_s`` (link lost) or no position fix for ``stale_telemetry_s``
+suspends all commanding, with a message, until both are back; a mode change the
+companion did not ask for while engaged (the pilot or a failsafe took over) releases the
+engagement without touching the mode; packets from other systems or components, and
+packets that do not decode, are counted and ignored. :meth:`LiveCompanion.shutdown`
+(Ctrl-C) puts an engaged vehicle back in its pre-engagement mode.
+
+Clocks: link timing (heartbeat timeout, stale telemetry, ack retries) runs on the
+companion's monotonic clock; everything about the data (filter dt, gaps, the orbit rate
+limit, the superlog) on the vehicle's ``time_boot_ms``.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from ..control.soaring import EnergyRateSwitch, ManualSwitch, OrbitParams, Reason, SoaringController
+from ..errors import ConfigurationError, LinkError
+from ..estimation import ThermalUKF
+from ..flightlog.superlog import SuperlogRow
+from ..geo import HomePoint, enu_to_geodetic
+from ..presets import get_preset
+from ..sensing.energy_rate import ENERGY_RATE_DEFAULT, EnergyRate, EnergyRateConfig
+from ..telemetry import TelemetrySample
+from .commander import CommanderConfig, OrbitCommander, OrbitRequest, Outcome, SafetyLimits
+from .messages import TelemetryAssembler, home_from_message
+
+__all__ = [
+    "AutoEngageParams",
+    "LiveConfig",
+    "LiveStatus",
+    "LiveEvent",
+    "SuperlogSink",
+    "LiveCompanion",
+    "PLANE_MODES",
+    "GUIDED_MODE",
+    "AUTO_MODE",
+]
+
+#: ArduPlane's mode numbers (HEARTBEAT.custom_mode), from pymavlink.
+PLANE_MODES: dict[int, str] = dict(mavutil.mode_mapping_apm)
+GUIDED_MODE = 15
+AUTO_MODE = 10
+
+#: Streams the loop asks for, and their share of the telemetry rate (1 = full rate).
+_STREAMS: tuple[tuple[str, float], ...] = (
+    ("GLOBAL_POSITION_INT", 1.0),
+    ("ATTITUDE", 1.0),
+    ("VFR_HUD", 1.0),
+    ("SCALED_IMU", 1.0),
+    ("WIND", 0.2),
+    ("MISSION_CURRENT", 0.1),
+    ("RC_CHANNELS", 0.2),
+)
+
+EngageSource = Literal["auto", "rc", "cli", "off"]
+
+
+class SuperlogSink(Protocol):
+    """Where the loop writes its superlog rows (the flight-log engineer's writer)."""
+
+    def write(self, row: Any) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class AutoEngageParams:
+    """The controller's automatic rule (:class:`~thermaltrack.control.soaring.EnergyRateSwitch`)."""
+
+    on_threshold_mps: float = 1.5
+    off_threshold_mps: float = 1.0
+    trigger_tau_s: float = 3.0
+    climb_tau_s: float = 30.0
+    min_on_s: float = 90.0
+    min_off_s: float = 45.0
+    max_height_m: float = math.inf
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """Everything the live loop needs to know, as data.
+
+    preset, model : the thermal filter (default: the thesis's flight code, Wharington)
+    energy_rate : the energy-rate sensor's configuration (polar, low-pass)
+    engage : ``"auto"``, ``"rc"``, ``"cli"`` or ``"off"`` (never command)
+    auto : the automatic rule's parameters (``engage="auto"``)
+    rc_channel, rc_on_pwm, rc_off_pwm : RC engage switch: on above ``rc_on_pwm``, off
+        below ``rc_off_pwm`` [us] (the gap is the hysteresis)
+    stream_rate_hz : telemetry rate asked for with SET_MESSAGE_INTERVAL [Hz] (10-20)
+    heartbeat_timeout_s : link lost after this long without a vehicle HEARTBEAT [s, wall]
+    stale_telemetry_s : telemetry stale after this long without a position fix [s, wall]
+    gap_reset_s : a gap longer than this between fixes resets the filter [s, vehicle]
+    connect_timeout_s : how long to wait for the first heartbeat [s, wall]
+    home_timeout_s : how long to wait for HOME_POSITION before taking the first fix [s]
+    home : the ENU origin and fence centre; None asks the vehicle (HOME_POSITION)
+    orbit_alt_m : orbit altitude above home [m]; None: the aircraft's current height
+    limits, commander : :class:`SafetyLimits`, :class:`CommanderConfig`
+    target_system : the vehicle's system id; None takes the first autopilot heard
+    status_interval_s : how often the status callback is called [s, wall]
+    """
+
+    preset: str = "FLIGHT_CODE"
+    model: str = "wharington"
+    energy_rate: EnergyRateConfig = ENERGY_RATE_DEFAULT
+    engage: EngageSource = "auto"
+    auto: AutoEngageParams = AutoEngageParams()
+    rc_channel: int = 7
+    rc_on_pwm: int = 1700
+    rc_off_pwm: int = 1300
+    stream_rate_hz: float = 10.0
+    heartbeat_timeout_s: float = 3.0
+    stale_telemetry_s: float = 2.0
+    gap_reset_s: float = 3.0
+    connect_timeout_s: float = 30.0
+    home_timeout_s: float = 3.0
+    home: HomePoint | None = None
+    orbit_alt_m: float | None = None
+    limits: SafetyLimits = SafetyLimits()
+    commander: CommanderConfig = CommanderConfig()
+    target_system: int | None = None
+    status_interval_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        get_preset(self.preset)
+        if self.engage not in ("auto", "rc", "cli", "off"):
+            raise ConfigurationError(f"engage must be auto, rc, cli or off, got {self.engage!r}")
+        if not 1 <= self.rc_channel <= 18:
+            raise ConfigurationError(f"rc_channel must be 1..18, got {self.rc_channel}")
+        if not self.rc_off_pwm < self.rc_on_pwm:
+            raise ConfigurationError(f"need rc_off_pwm < rc_on_pwm, got {self.rc_off_pwm}, {self.rc_on_pwm}")
+        if not 0.5 <= self.stream_rate_hz <= 50.0:
+            raise ConfigurationError(f"stream_rate_hz must be 0.5..50 Hz, got {self.stream_rate_hz}")
+        for name in ("heartbeat_timeout_s", "stale_telemetry_s", "gap_reset_s", "connect_timeout_s", "status_interval_s"):
+            if not getattr(self, name) > 0:
+                raise ConfigurationError(f"{name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class LiveEvent:
+    """Something worth telling the operator: companion time [s], vehicle time [s], kind, text."""
+
+    wall_s: float
+    vehicle_s: float
+    kind: str
+    text: str
+
+
+@dataclass(frozen=True)
+class LiveStatus:
+    """The status line's contents."""
+
+    vehicle_time_s: float
+    w_hat_mps: float
+    strength_mps: float
+    radius_m: float
+    east_m: float
+    north_m: float
+    distance_m: float
+    height_m: float
+    engaged: bool
+    reason: str
+    mode: str
+    link: str
+
+    def line(self) -> str:
+        est = (f"W={self.strength_mps:4.2f} m/s R={self.radius_m:4.0f} m at ({self.east_m:+6.0f}, {self.north_m:+6.0f}) m"
+               if math.isfinite(self.strength_mps) else "no estimate")
+        state = "SOARING" if self.engaged else "cruise"
+        return (f"t={self.vehicle_time_s:7.1f}s w_hat={self.w_hat_mps:+5.2f} m/s {est} d={self.distance_m:4.0f} m "
+                f"h={self.height_m:5.0f} m {state}({self.reason}) mode={self.mode} link={self.link}")
+
+
+class _SendOnly:
+    """The commander's transport: the connection's encoder."""
+
+    def __init__(self, conn: Any) -> None:
+        self._conn = conn
+
+    def send(self, msg: Any) -> None:
+        self._conn.mav.send(msg)
+
+
+@dataclass
+class _Engagement:
+    prior_mode: int | None
+    prior_mission_seq: int | None
+    started_vehicle_s: float
+    guided_seen: bool = False
+
+
+class LiveCompanion:
+    """The companion loop over one pymavlink connection (see the module docstring).
+
+    Parameters
+    ----------
+    conn : a ``mavutil`` connection (``mavutil.mavlink_connection(address, ...)``)
+    config : :class:`LiveConfig`
+    superlog : a sink for the 16-column rows (or None)
+    log : called with each event's text (one line)
+    status : called with a :class:`LiveStatus` every ``status_interval_s``
+    clock : the companion's monotonic clock [s]
+    """
+
+    def __init__(self, conn: Any, config: LiveConfig = LiveConfig(), *, superlog: SuperlogSink | None = None,
+                 log: Callable[[str], None] | None = None, status: Callable[[LiveStatus], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.conn = conn
+        self.config = config
+        self.superlog = superlog
+        self._log_fn = log
+        self._status_fn = status
+        self.clock = clock
+        self.preset = get_preset(config.preset)
+        self.filter = ThermalUKF(preset=self.preset, model=config.model)
+        self.energy = EnergyRate(config.energy_rate, source=str(getattr(conn, "address", "mavlink")))
+        if config.engage == "auto":
+            a = config.auto
+            self.switch: Any = EnergyRateSwitch(a.on_threshold_mps, a.off_threshold_mps, a.trigger_tau_s,
+                                                a.climb_tau_s, a.min_on_s, a.min_off_s, a.max_height_m)
+        else:
+            self.switch = ManualSwitch()
+        self.controller = SoaringController(self.switch, OrbitParams.from_preset(self.preset))
+        self.events: deque[LiveEvent] = deque(maxlen=2000)
+        self.ignored: Counter[str] = Counter()
+        self.target_system: int | None = config.target_system
+        self.target_component: int = 1
+        self.home: HomePoint | None = config.home
+        self.assembler: TelemetryAssembler | None = None
+        self.commander: OrbitCommander | None = None
+        self.mode: int | None = None
+        self.mission_seq: int | None = None
+        self.engagement: _Engagement | None = None
+        self.link_ok = False
+        self.holds: set[str] = set()
+        self.last_heartbeat_s = -math.inf
+        self.last_fix_wall_s = -math.inf
+        self.last_sample: TelemetrySample | None = None
+        self.last_reason = "NONE"
+        self.w_hat_mps = math.nan
+        self.n_fixes = 0
+        self.n_filter_resets = 0
+        self.n_gap_resets = 0
+        self._cli_request: bool | None = None
+        self._rc_on = False
+        self._last_status_s = -math.inf
+        self._last_own_heartbeat_s = -math.inf
+        self._pending_fixes: list[TelemetrySample] = []
+        self._vehicle_s = math.nan
+        self._epoch_offset_s: float | None = None
+        # compile (or load) the filter's kernels now, not at the first fix with packets queueing
+        ThermalUKF(preset=self.preset, model=config.model).step(0.0, 0.0, 0.0, 0.1)
+
+    # -- reporting -----------------------------------------------------------------------
+    def _event(self, kind: str, text: str) -> None:
+        ev = LiveEvent(self.clock(), self._vehicle_s, kind, text)
+        self.events.append(ev)
+        if self._log_fn is not None:
+            t = f"{self._vehicle_s:8.1f}s" if math.isfinite(self._vehicle_s) else "       -"
+            self._log_fn(f"[{t}] {kind}: {text}")
+
+    def events_of(self, kind: str) -> list[LiveEvent]:
+        return [e for e in self.events if e.kind == kind]
+
+    @property
+    def engaged(self) -> bool:
+        return self.engagement is not None
+
+    # -- connection ----------------------------------------------------------------------
+    def _send_own_heartbeat(self, now: float) -> None:
+        if now - self._last_own_heartbeat_s >= 1.0:
+            self._last_own_heartbeat_s = now
+            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                         mavlink.MAV_STATE_ACTIVE)
+
+    def _is_vehicle_heartbeat(self, msg: Any) -> bool:
+        return (msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+                and msg.type not in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER))
+
+    def connect(self) -> None:
+        """Wait for the vehicle's heartbeat, then ask for the telemetry streams and home.
+
+        Raises
+        ------
+        LinkError
+            No autopilot heartbeat within ``connect_timeout_s``.
+        """
+        cfg = self.config
+        t0 = self.clock()
+        while self.target_system is None or not self.link_ok:
+            now = self.clock()
+            if now - t0 > cfg.connect_timeout_s:
+                raise LinkError(f"no heartbeat from a vehicle on {getattr(self.conn, 'address', self.conn)} "
+                                f"within {cfg.connect_timeout_s:g} s")
+            self._send_own_heartbeat(now)
+            msg = self._recv(timeout_s=0.1)
+            if msg is None:
+                continue
+            if self._is_vehicle_heartbeat(msg) and (self.target_system is None or msg.get_srcSystem() == self.target_system):
+                self.target_system = msg.get_srcSystem()
+                self.target_component = msg.get_srcComponent()
+                self.link_ok = True
+                self.last_heartbeat_s = now
+                self.mode = int(msg.custom_mode)
+        self.commander = OrbitCommander(_SendOnly(self.conn), self.home or HomePoint(0.0, 0.0, 0.0),
+                                        self.target_system, self.target_component, cfg.limits, cfg.commander,
+                                        log=lambda s: self._event("command", s))
+        self._event("link", f"vehicle {self.target_system}/{self.target_component} found, mode "
+                            f"{PLANE_MODES.get(self.mode, self.mode)}")
+        self._request_streams()
+        if self.home is None:
+            self.commander.request_message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, now_s=self.clock())
+            t1 = self.clock()
+            while self.home is None and self.clock() - t1 < cfg.home_timeout_s:
+                msg = self._recv(timeout_s=0.05)
+                if msg is not None:
+                    self.handle(msg)
+            if self.home is None and self._pending_fixes:
+                s = self._pending_fixes[0]
+                self._set_home(HomePoint(s.lat_deg, s.lon_deg, s.alt_m), "first position fix (no HOME_POSITION)")
+        if self.home is not None and self.assembler is None:
+            self._set_home(self.home, "configured")
+
+    def _request_streams(self) -> None:
+        period = 1.0 / self.config.stream_rate_hz
+        for name, share in _STREAMS:
+            msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+            # sent straight, not through the ack tracker: seven commands of the same id
+            self.conn.mav.command_long_send(self.target_system, self.target_component,
+                                            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, period / share * 1e6,
+                                            0, 0, 0, 0, 0)
+        self._event("link", f"asked for telemetry at {self.config.stream_rate_hz:g} Hz")
+
+    def _set_home(self, home: HomePoint, how: str) -> None:
+        self.home = home
+        self.assembler = TelemetryAssembler(home)
+        if self.commander is not None:
+            self.commander.home = home
+        self._event("home", f"home {home.lat_deg:.7f}, {home.lon_deg:.7f}, {home.alt_m:.1f} m ({how})")
+        pending, self._pending_fixes = self._pending_fixes, []
+        del pending  # fixes before home are not replayed: their ENU frame was unknown
+
+    def _recv(self, timeout_s: float) -> Any:
+        try:
+            if timeout_s <= 0:
+                return self.conn.recv_match(blocking=False)
+            return self.conn.recv_match(blocking=True, timeout=timeout_s)
+        except (OSError, ValueError, TypeError, IndexError, KeyError, mavlink.MAVError) as exc:
+            # a decode error deep in pymavlink is one bad packet, not the end of the flight
+            self.ignored[f"receive error: {type(exc).__name__}"] += 1
+            return None
+
+    # -- operator input ------------------------------------------------------------------
+    def request_engage(self, on: bool) -> None:
+        """The CLI's ``engage`` / ``disengage`` (only with ``engage="cli"``)."""
+        if self.config.engage != "cli":
+            self._event("engage", f"ignored {'engage' if on else 'disengage'}: engage source is {self.config.engage}")
+            return
+        self._cli_request = bool(on)
+
+    # -- the message handler -------------------------------------------------------------
+    def handle(self, msg: Any) -> None:
+        """Dispatch one received message (never raises for a bad packet)."""
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            self.ignored["malformed"] += 1
+            return
+        src = msg.get_srcSystem()
+        if src != self.target_system:
+            self.ignored[f"foreign system {src}"] += 1
+            return
+        if msg.get_srcComponent() != self.target_component:
+            self.ignored[f"component {msg.get_srcComponent()}"] += 1
+            return
+        now = self.clock()
+        try:
+            if kind == "HEARTBEAT":
+                self._on_heartbeat(msg, now)
+            elif kind == "COMMAND_ACK":
+                if self.commander is not None:
+                    self.commander.on_ack(msg, now_s=now)
+            elif kind == "HOME_POSITION":
+                home = home_from_message(msg)
+                if home is not None and self.home is None:
+                    self._set_home(home, "HOME_POSITION")
+            elif kind == "MISSION_CURRENT":
+                self.mission_seq = int(msg.seq)
+            elif kind == "RC_CHANNELS":
+                self._on_rc(msg)
+            elif kind == "STATUSTEXT":
+                self._event("vehicle", str(msg.text))
+            else:
+                if self.assembler is None:
+                    if kind == "GLOBAL_POSITION_INT":
+                        probe = TelemetryAssembler(HomePoint(0.0, 0.0, 0.0)).feed(msg)
+                        if probe is not None:
+                            self._pending_fixes = [probe]
+                    return
+                sample = self.assembler.feed(msg)
+                if sample is not None:
+                    self.last_fix_wall_s = now
+                    self._on_sample(sample, now)
+        except (AttributeError, TypeError, ValueError) as exc:
+            self.ignored[f"{kind}: {type(exc).__name__}"] += 1
+
+    def _on_heartbeat(self, msg: Any, now: float) -> None:
+        if not self._is_vehicle_heartbeat(msg):
+            return
+        self.last_heartbeat_s = now
+        if not self.link_ok:
+            self.link_ok = True
+            self._event("link", "heartbeat back: link recovered")
+            self._release_hold("link lost")
+            self._request_streams()
+        new_mode = int(msg.custom_mode)
+        if new_mode != self.mode:
+            self._event("mode", f"vehicle mode {PLANE_MODES.get(self.mode, self.mode)} -> {PLANE_MODES.get(new_mode, new_mode)}")
+        self.mode = new_mode
+        e = self.engagement
+        if e is not None:
+            if new_mode == GUIDED_MODE:
+                e.guided_seen = True
+            elif e.guided_seen:
+                # someone else (pilot, failsafe) changed the mode: hands off, do not restore
+                self._event("engage", f"mode changed to {PLANE_MODES.get(new_mode, new_mode)} by someone else: "
+                                      "soaring released, mode left as it is")
+                self._end_engagement(restore=False)
+
+    def _on_rc(self, msg: Any) -> None:
+        pwm = getattr(msg, f"chan{self.config.rc_channel}_raw", None)
+        if pwm is None or pwm in (0, 65535):
+            return
+        if pwm >= self.config.rc_on_pwm:
+            self._rc_on = True
+        elif pwm <= self.config.rc_off_pwm:
+            self._rc_on = False
+
+    # -- holds: reasons not to command --------------------------------------------------
+    def _hold(self, why: str, text: str) -> None:
+        if why not in self.holds:
+            self.holds.add(why)
+            self._event("safety", text)
+            if self.commander is not None:
+                self.commander.suspend(text)
+
+    def _release_hold(self, why: str) -> None:
+        if why in self.holds:
+            self.holds.discard(why)
+            if not self.holds and self.commander is not None:
+                self.commander.resume(f"{why} cleared")
+                self.commander.forget_orbit()  # resend the orbit in full
+
+    def check_link(self) -> None:
+        """Link and staleness checks; called every loop pass."""
+        now = self.clock()
+        cfg = self.config
+        if self.link_ok and now - self.last_heartbeat_s > cfg.heartbeat_timeout_s:
+            self.link_ok = False
+            self._hold("link lost", f"no HEARTBEAT for {now - self.last_heartbeat_s:.1f} s "
+                                    f"(timeout {cfg.heartbeat_timeout_s:g} s): link lost, commanding stopped")
+        if (self.link_ok and math.isfinite(self.last_fix_wall_s)
+                and now - self.last_fix_wall_s > cfg.stale_telemetry_s):
+            self._hold("telemetry stale", f"no position fix for {now - self.last_fix_wall_s:.1f} s "
+                                          f"(limit {cfg.stale_telemetry_s:g} s): telemetry stale, commanding stopped")
+        if self.commander is not None and not self.commander.suspended:
+            self.commander.poll(now_s=now)
+
+    # -- one position fix ----------------------------------------------------------------
+    def _on_sample(self, s: TelemetrySample, now: float) -> None:
+        self.n_fixes += 1
+        self._release_hold("telemetry stale")
+        prev = self.last_sample
+        self._vehicle_s = s.time_s
+        dt = math.nan if prev is None else s.time_s - prev.time_s
+        fresh_start = prev is None or not (0.0 < dt <= self.config.gap_reset_s)
+        if fresh_start:
+            if prev is not None:
+                self.n_gap_resets += 1
+                self._event("filter", f"telemetry gap of {dt:.1f} s (> {self.config.gap_reset_s:g} s): "
+                                      "filter reset at the aircraft")
+            self.energy.reset()
+            self.filter.reset(s.east_m, s.north_m)
+            self.n_filter_resets += 1
+            dt = 1.0 / self.config.stream_rate_hz
+        self.last_sample = s
+        try:
+            reading = self.energy.update(s)
+            w_hat = reading.w_hat_mps
+        except ValueError as exc:
+            self.ignored[f"energy rate: {type(exc).__name__}"] += 1
+            w_hat = math.nan
+        self.w_hat_mps = w_hat
+        info = self.filter.step(s.east_m, s.north_m, w_hat, dt)
+        if bool(info.soft_reset):
+            self._event("filter", "soft reset: aircraft beyond the reset distance of the estimate")
+        height = self.assembler.relative_alt_m if self.assembler is not None else math.nan
+        if isinstance(self.switch, ManualSwitch):
+            self.switch.set({"cli": bool(self._cli_request), "rc": self._rc_on}.get(self.config.engage, False))
+        dec = self.controller.decide(s.time_s, dt, info.state[None, :], np.array([w_hat]), np.array([height]))
+        want = bool(dec.soaring[0]) and self.config.engage != "off"
+        self.last_reason = Reason(int(dec.reason[0])).name
+        req = OrbitRequest(float(dec.centre_east_m[0]), float(dec.centre_north_m[0]), float(dec.radius_m[0]),
+                           float(self.config.orbit_alt_m if self.config.orbit_alt_m is not None else height))
+        self._drive(want, req, s.time_s, now)
+        self._write_superlog(s, info, w_hat)
+        self._maybe_status(s, info, height)
+
+    def _drive(self, want: bool, req: OrbitRequest, vehicle_s: float, now: float) -> None:
+        cmd = self.commander
+        if cmd is None:
+            return
+        if want and not self.engaged:
+            if self.holds:
+                return
+            outcome = cmd.request_orbit(req, now_s=now, vehicle_time_s=vehicle_s, force=True)
+            if outcome is Outcome.SENT:
+                self.engagement = _Engagement(self.mode, self.mission_seq, vehicle_s)
+                self._event("engage", f"soaring engaged ({self.last_reason}): orbit ({req.east_m:.0f}, {req.north_m:.0f}) m "
+                                      f"radius {req.radius_m:.0f} m; was {PLANE_MODES.get(self.mode, self.mode)}, "
+                                      f"mission item {self.mission_seq}")
+        elif want and self.engaged:
+            outcome = cmd.request_orbit(req, now_s=now, vehicle_time_s=vehicle_s)
+            if outcome is Outcome.BELOW_MIN_ALT:
+                self._event("engage", "below the minimum altitude: soaring disengaged")
+                self._end_engagement(restore=True)
+        elif not want and self.engaged:
+            self._event("engage", f"soaring disengaged ({self.last_reason})")
+            self._end_engagement(restore=True)
+
+    def _end_engagement(self, *, restore: bool) -> None:
+        e = self.engagement
+        self.engagement = None
+        cmd = self.commander
+        if cmd is None or e is None:
+            return
+        cmd.forget_orbit()
+        if not restore:
+            return
+        if cmd.suspended:
+            self._event("engage", "cannot restore the mode now (commanding suspended); the vehicle keeps its last orbit")
+            return
+        now = self.clock()
+        if e.prior_mode == AUTO_MODE and e.prior_mission_seq is not None:
+            cmd.set_mission_current(e.prior_mission_seq, now_s=now)
+        if e.prior_mode is not None and e.prior_mode != GUIDED_MODE:
+            cmd.set_mode(e.prior_mode, now_s=now)
+            self._event("engage", f"restoring mode {PLANE_MODES.get(e.prior_mode, e.prior_mode)}"
+                                  + (f" at mission item {e.prior_mission_seq}" if e.prior_mode == AUTO_MODE else ""))
+
+    # -- outputs -------------------------------------------------------------------------
+    def _write_superlog(self, s: TelemetrySample, info: Any, w_hat: float) -> None:
+        if self.superlog is None or self.home is None:
+            return
+        if self._epoch_offset_s is None:
+            # column 1 is UNIX time; anchored once, then advanced by the vehicle's clock so
+            # the replayed time steps are the vehicle's (also in an accelerated simulation)
+            self._epoch_offset_s = time.time() - s.time_s
+        x = np.asarray(info.state, dtype=float)
+        lat, lon, _ = enu_to_geodetic(x[2], x[3], 0.0, self.home)
+        self.superlog.write(SuperlogRow.from_filter(
+            time_s=self._epoch_offset_s + s.time_s, soaring_latch=1.0 if self.engaged else 0.0,
+            thermal_lat_deg=float(lat), thermal_lon_deg=float(lon), state=x, covariance=info.covariance,
+            w_hat_mps=w_hat, alt_m=s.alt_m, airspeed_mps=s.airspeed_mps, lat_deg=s.lat_deg, lon_deg=s.lon_deg))
+
+    def status(self) -> LiveStatus:
+        x = np.asarray(self.filter.state, dtype=float)
+        s = self.last_sample
+        ae, an = (s.east_m, s.north_m) if s is not None else (math.nan, math.nan)
+        height = self.assembler.relative_alt_m if self.assembler is not None else math.nan
+        link = "OK" if self.link_ok and not self.holds else ("LOST" if not self.link_ok else "HOLD:" + ",".join(sorted(self.holds)))
+        return LiveStatus(self._vehicle_s, self.w_hat_mps, float(x[0]), float(x[1]), float(x[2]), float(x[3]),
+                          float(math.hypot(ae - x[2], an - x[3])), float(height), self.engaged, self.last_reason,
+                          str(PLANE_MODES.get(self.mode, self.mode)), link)
+
+    def _maybe_status(self, s: TelemetrySample, info: Any, height: float) -> None:
+        now = self.clock()
+        if self._status_fn is not None and now - self._last_status_s >= self.config.status_interval_s:
+            self._last_status_s = now
+            self._status_fn(self.status())
+
+    # -- the loop ------------------------------------------------------------------------
+    def run(self, *, duration_s: float | None = None, max_messages: int | None = None,
+            should_stop: Callable[[], bool] | None = None, max_batch: int = 200) -> None:
+        """Run the loop until ``duration_s`` (companion clock), ``max_messages`` or ``should_stop()``.
+
+        At least one of the bounds should be given for unattended use; the CLI runs until
+        Ctrl-C. Each pass handles up to ``max_batch`` queued messages, then the link checks.
+        """
+        t0 = self.clock()
+        n = 0
+        while True:
+            now = self.clock()
+            if duration_s is not None and now - t0 >= duration_s:
+                break
+            if max_messages is not None and n >= max_messages:
+                break
+            if should_stop is not None and should_stop():
+                break
+            self._send_own_heartbeat(now)
+            msg = self._recv(timeout_s=0.02)
+            k = 0
+            while msg is not None and k < max_batch:
+                self.handle(msg)
+                n += 1
+                k += 1
+                msg = self._recv(timeout_s=0.0) if k < max_batch else None
+            self.check_link()
+
+    def shutdown(self, *, wait_s: float = 2.0) -> None:
+        """Leave the vehicle as it was before engagement (mode and mission item), then close."""
+        if self.engaged:
+            self._event("engage", "shutting down: giving control back")
+            self._end_engagement(restore=True)
+            t0 = self.clock()
+            while self.commander is not None and self.commander.busy and self.clock() - t0 < wait_s:
+                msg = self._recv(timeout_s=0.05)
+                if msg is not None:
+                    self.handle(msg)
+                self.commander.poll(now_s=self.clock())
+        if self.superlog is not None:
+            self.superlog.close()

@@ -1,0 +1,516 @@
+"""A simulated ArduPlane-style vehicle speaking MAVLink over a real socket (pymavlink).
+
+It flies the closed-loop simulation's aircraft (:class:`~thermaltrack.sim.glider.PointMassGlider`
+guided by :class:`~thermaltrack.sim.autopilot.Autopilot`, sensed by
+:class:`~thermaltrack.sim.sensors.Sensors`) through an Allen
+:class:`~thermaltrack.models.field.ThermalField`, in real time or ``time_scale`` times
+faster, and talks like ArduPlane as far as the companion needs:
+
+- sends HEARTBEAT (1 Hz, ``custom_mode`` = ArduPlane mode number), GLOBAL_POSITION_INT,
+  ATTITUDE, VFR_HUD, SCALED_IMU, WIND, MISSION_CURRENT, RC_CHANNELS at the intervals
+  the ground asks for with ``MAV_CMD_SET_MESSAGE_INTERVAL`` (vehicle time), and
+  HOME_POSITION on ``MAV_CMD_REQUEST_MESSAGE``;
+- accepts ``MAV_CMD_DO_REPOSITION`` as COMMAND_INT or COMMAND_LONG with ArduPlane's
+  semantics (param2 bit 1 switches to GUIDED, param3 the loiter radius if > 0, param4
+  the direction: 0 clockwise, else counter-clockwise; DENIED outside its own fence),
+  ``MAV_CMD_DO_SET_MODE``, the ``SET_MODE`` message and ``MAV_CMD_DO_SET_MISSION_CURRENT``,
+  and acknowledges every command with COMMAND_ACK;
+- modes: AUTO flies the closed mission route; GUIDED orbits the repositioned point;
+  LOITER and CIRCLE orbit where they were entered, RTL orbits home; MANUAL, STABILIZE,
+  FBWA, FBWB, CRUISE fly wings level.
+
+The glider cannot hold an altitude: the altitude of a reposition is recorded, not flown.
+For tests it can go silent for a while (``silences``: sends nothing and hears nothing)
+and mix in undecodable bytes and packets from another system (``inject_noise``).
+:class:`SimVehicle` records what it was told (:attr:`SimVehicle.commands`) and a track
+summary (:meth:`SimVehicle.summary`).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from ..errors import ConfigurationError
+from ..geo import HomePoint, enu_to_geodetic, geodetic_to_enu
+from ..models.field import ThermalField
+from ..sensing.polar import SBXC_POLAR
+from ..sim.autopilot import Autopilot, AutopilotParams, Route
+from ..sim.glider import GliderParams, GliderState, PointMassGlider
+from ..sim.sensors import NOISELESS, PICCOLO_LIKE, Sensors
+from .messages import MILLI_G_MPS2
+
+__all__ = ["SimVehicleConfig", "SimVehicle", "THESIS_ROUTE_M", "THESIS_THERMAL_T2_M"]
+
+#: Closed-loop waypoints W0..W3 of section 4.4 (east, north) [m].
+THESIS_ROUTE_M = ((-95.6021, 593.5803), (358.1381, 315.8381), (387.5058, -108.6231), (-451.4804, 128.1535))
+#: Thermal T2 of section 4.4, at waypoint W1 (east, north) [m].
+THESIS_THERMAL_T2_M = (357.4084, 315.9495)
+
+_ORBIT_MODES = {1: "CIRCLE", 11: "RTL", 12: "LOITER", 15: "GUIDED"}
+_LEVEL_MODES = {0: "MANUAL", 2: "STABILIZE", 5: "FBWA", 6: "FBWB", 7: "CRUISE"}
+_AUTO = 10
+_GUIDED = 15
+_KNOWN_MODES = {**_ORBIT_MODES, **_LEVEL_MODES, _AUTO: "AUTO"}
+
+#: Default stream intervals [s, vehicle time] before anyone asks (ArduPilot's SRx_ defaults are similar).
+_DEFAULT_INTERVALS = {
+    "HEARTBEAT": 1.0, "GLOBAL_POSITION_INT": 0.25, "ATTITUDE": 0.25, "VFR_HUD": 0.25, "SCALED_IMU": 0.25,
+    "WIND": 1.0, "MISSION_CURRENT": 1.0, "RC_CHANNELS": 0.5,
+}
+
+
+@dataclass(frozen=True)
+class SimVehicleConfig:
+    """The simulated flight.
+
+    home : ENU origin and the vehicle's HOME_POSITION
+    route_m : mission waypoints (east, north) [m], a closed route (AUTO)
+    thermals_m : thermal centres (east, north) [m]
+    zi_m, wstar_mps, radius_gain, area_m, wind_mps : the Allen field (:class:`ThermalField`)
+    start_m : initial (east, north, height above home) [m]; start_heading_deg, start_target
+        (the mission item flown first), start_mode (ArduPlane number)
+    time_scale : simulated seconds per wall second (1 = real time)
+    physics_dt_s : integration step [s]
+    duration_s : stop after this much simulated time [s]
+    sensor_noise : ``"piccolo"`` or ``"none"``; seed : the noise's random seed
+    loiter_radius_m : orbit radius when a command gives none [m]
+    fence_radius_m : the vehicle's own fence: repositions beyond it are DENIED [m]
+    silences : ((start_s, duration_s), ...) of vehicle time with the radio dead
+    inject_noise : mix garbage bytes and a foreign system's packets into the stream
+    rc_events : ((time_s, channel, pwm), ...) RC channel changes (a pilot's switch)
+    system_id, component_id : the vehicle's MAVLink ids
+    """
+
+    home: HomePoint = HomePoint(35.7275, -78.6960, 120.0)
+    route_m: tuple[tuple[float, float], ...] = THESIS_ROUTE_M
+    thermals_m: tuple[tuple[float, float], ...] = (THESIS_THERMAL_T2_M,)
+    zi_m: float = 2000.0
+    wstar_mps: float = 3.0
+    radius_gain: float = 1.0
+    area_m: tuple[float, float, float, float] = (-2000.0, 2000.0, -2000.0, 2000.0)
+    wind_mps: tuple[float, float] = (0.0, 0.0)
+    start_m: tuple[float, float, float] = (-95.6021, 593.5803, 500.0)
+    start_heading_deg: float = 120.0
+    start_target: int = 1
+    start_mode: int = _AUTO
+    time_scale: float = 1.0
+    physics_dt_s: float = 0.05
+    duration_s: float = 3600.0
+    sensor_noise: str = "piccolo"
+    seed: int = 7
+    loiter_radius_m: float = 60.0
+    fence_radius_m: float | None = None
+    silences: tuple[tuple[float, float], ...] = ()
+    inject_noise: bool = False
+    rc_events: tuple[tuple[float, int, int], ...] = ()
+    system_id: int = 1
+    component_id: int = 1
+
+    def __post_init__(self) -> None:
+        if not (self.time_scale > 0 and math.isfinite(self.time_scale)):
+            raise ConfigurationError(f"time_scale must be > 0, got {self.time_scale}")
+        if not (0 < self.physics_dt_s <= 0.2):
+            raise ConfigurationError(f"physics_dt_s must be in (0, 0.2] s, got {self.physics_dt_s}")
+        if not self.duration_s > 0:
+            raise ConfigurationError(f"duration_s must be > 0, got {self.duration_s}")
+        if self.sensor_noise not in ("piccolo", "none"):
+            raise ConfigurationError(f"sensor_noise must be 'piccolo' or 'none', got {self.sensor_noise!r}")
+        if self.start_mode not in _KNOWN_MODES:
+            raise ConfigurationError(f"start_mode {self.start_mode} is not a mode the simulator flies: {sorted(_KNOWN_MODES)}")
+        if not 0 <= self.start_target < len(self.route_m):
+            raise ConfigurationError(f"start_target {self.start_target} is not a waypoint index of the route")
+        for a, d in self.silences:
+            if not (a >= 0 and d > 0):
+                raise ConfigurationError(f"silence ({a}, {d}) needs start >= 0 and duration > 0")
+        Route(tuple(self.route_m))  # validates
+
+
+@dataclass
+class _Orbit:
+    east_m: float
+    north_m: float
+    radius_m: float
+    ccw: bool
+
+
+class _Encoder:
+    """A MAVLink encoder writing to the connection's socket (used for the foreign system)."""
+
+    def __init__(self, write: Callable[[bytes], Any], sysid: int) -> None:
+        self._write = write
+        self.mav = mavlink.MAVLink(self, srcSystem=sysid, srcComponent=1)
+
+    def write(self, buf: bytes) -> None:
+        self._write(buf)
+
+
+class SimVehicle:
+    """The vehicle's loop over one pymavlink connection (see the module docstring).
+
+    Parameters
+    ----------
+    conn : a ``mavutil`` connection created with ``source_system=config.system_id``
+    config : :class:`SimVehicleConfig`
+    clock, sleep : wall clock and sleep (injectable for tests)
+    """
+
+    def __init__(self, conn: Any, config: SimVehicleConfig = SimVehicleConfig(), *,
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep) -> None:
+        self.conn = conn
+        self.config = config
+        self.clock = clock
+        self.sleep = sleep
+        c = config
+        self.field = ThermalField(tuple(c.thermals_m), c.zi_m, c.wstar_mps, c.area_m, radius_gain=c.radius_gain,
+                                  wind_mps=c.wind_mps)
+        self.glider = PointMassGlider(SBXC_POLAR.sink_mps, GliderParams())
+        self.route = Route(tuple(c.route_m))
+        self.autopilot = Autopilot(self.route, AutopilotParams())
+        self.sensors = Sensors(PICCOLO_LIKE if c.sensor_noise == "piccolo" else NOISELESS, np.random.default_rng(c.seed))
+        e0, n0, h0 = c.start_m
+        s = GliderState.initial(e0, n0, h0, math.radians(c.start_heading_deg), self.glider.params.airspeed_mps)
+        self.state = self.glider.trimmed(s, self.field.vertical_wind(s.east_m, s.north_m, s.height_m, 0.0))
+        self.kin: Any = None
+        self.t_s = 0.0
+        self.mode = c.start_mode
+        self.target = np.array([c.start_target])
+        self.orbit: _Orbit | None = None
+        self.intervals = dict(_DEFAULT_INTERVALS)
+        self.next_due = {k: 0.0 for k in self.intervals}
+        self.rc = [1500] * 18
+        self._rc_events = sorted(c.rc_events)
+        self.commands: list[dict[str, Any]] = []
+        self.modes: list[tuple[float, str]] = [(0.0, _KNOWN_MODES[self.mode])]
+        self.track: list[tuple[float, float, float, float, int]] = []
+        self._next_track_s = 0.0
+        self.sent: dict[str, int] = {}
+        self.received: dict[str, int] = {}
+        self.crashed = False
+        self._rng = np.random.default_rng(c.seed + 1)
+        self._foreign = _Encoder(self._raw_write, 42)
+        self._next_noise_s = 1.0
+        self._wall0: float | None = None
+        self._set_mode(self.mode, "start")
+
+    # -- radio -----------------------------------------------------------------------------
+    def silent(self) -> bool:
+        return any(a <= self.t_s < a + d for a, d in self.config.silences)
+
+    def _raw_write(self, buf: bytes) -> None:
+        try:
+            self.conn.write(buf)
+        except OSError:
+            pass  # nobody listening yet (udpout before the peer is up; tcp without a client)
+
+    def _send(self, msg: Any) -> None:
+        if self.silent():
+            return
+        try:
+            self.conn.mav.send(msg)
+        except OSError:
+            return
+        self.sent[msg.get_type()] = self.sent.get(msg.get_type(), 0) + 1
+
+    # -- modes and commands ----------------------------------------------------------------
+    def _here(self) -> tuple[float, float]:
+        return float(self.state.east_m[0]), float(self.state.north_m[0])
+
+    def _set_mode(self, mode: int, why: str) -> bool:
+        if mode not in _KNOWN_MODES:
+            return False
+        if mode in (1, 12):  # CIRCLE, LOITER: where we are
+            e, n = self._here()
+            self.orbit = _Orbit(e, n, self.config.loiter_radius_m, False)
+        elif mode == 11:  # RTL: orbit home
+            self.orbit = _Orbit(0.0, 0.0, self.config.loiter_radius_m, False)
+        elif mode == _GUIDED and (self.mode != _GUIDED or self.orbit is None):
+            e, n = self._here()
+            self.orbit = _Orbit(e, n, self.config.loiter_radius_m, False)
+        if mode != self.mode or why == "start":
+            self.modes.append((self.t_s, _KNOWN_MODES[mode]))
+        self.mode = mode
+        return True
+
+    def _ack(self, command: int, result: int) -> None:
+        self._send(mavlink.MAVLink_command_ack_message(command, result, 0, 0, 0, 0))
+
+    def _reposition(self, lat: float, lon: float, alt: float, frame: int, p: tuple[float, ...], via: str) -> int:
+        rec = {"t_s": round(self.t_s, 3), "via": via, "lat_deg": lat, "lon_deg": lon, "alt_m": alt, "frame": frame,
+               "radius_m": p[2], "direction": p[3], "flags": p[1]}
+        if not (-90 <= lat <= 90 and -180 <= lon <= 180) or frame not in (
+                mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            rec["result"] = "DENIED"
+            self.commands.append(rec)
+            return mavlink.MAV_RESULT_DENIED
+        e, n, _ = geodetic_to_enu(lat, lon, self.config.home.alt_m, self.config.home)
+        e, n = float(e), float(n)
+        rec["east_m"], rec["north_m"] = e, n
+        if self.config.fence_radius_m is not None and math.hypot(e, n) > self.config.fence_radius_m:
+            rec["result"] = "DENIED"
+            self.commands.append(rec)
+            return mavlink.MAV_RESULT_DENIED
+        if not (int(p[1]) & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) and self.mode != _GUIDED:
+            rec["result"] = "FAILED"
+            self.commands.append(rec)
+            return mavlink.MAV_RESULT_FAILED
+        radius = p[2] if (math.isfinite(p[2]) and p[2] > 0) else (self.orbit.radius_m if self.orbit else self.config.loiter_radius_m)
+        ccw = math.isfinite(p[3]) and p[3] != 0.0
+        self._set_mode(_GUIDED, "reposition")
+        self.orbit = _Orbit(e, n, float(radius), bool(ccw))
+        rec["result"] = "ACCEPTED"
+        self.commands.append(rec)
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _command(self, command: int, p: tuple[float, ...], x: float | None, y: float | None, z: float,
+                 frame: int, via: str) -> int:
+        if command == mavlink.MAV_CMD_DO_REPOSITION:
+            if x is None:  # COMMAND_LONG: params 5, 6 are degrees
+                lat, lon = p[4], p[5]
+            else:
+                lat, lon = x * 1e-7, y * 1e-7
+            return self._reposition(lat, lon, z, frame, p, via)
+        if command == mavlink.MAV_CMD_DO_SET_MODE:
+            ok = self._set_mode(int(p[1]), via)
+            self.commands.append({"t_s": round(self.t_s, 3), "via": via, "set_mode": int(p[1]), "result": "ACCEPTED" if ok else "DENIED"})
+            return mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED
+        if command == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = int(p[0])
+            ok = 0 <= seq < self.route.n
+            if ok:
+                self.target = np.array([seq])
+            self.commands.append({"t_s": round(self.t_s, 3), "via": via, "mission_current": seq, "result": "ACCEPTED" if ok else "DENIED"})
+            return mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED
+        if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            name = mavlink.mavlink_map.get(int(p[0]))
+            name = None if name is None else name.msgname
+            if name not in self.intervals:
+                return mavlink.MAV_RESULT_DENIED
+            us = p[1]
+            self.intervals[name] = _DEFAULT_INTERVALS[name] if us == 0 else (math.inf if us < 0 else us * 1e-6)
+            self.next_due[name] = self.t_s
+            return mavlink.MAV_RESULT_ACCEPTED
+        if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            if int(p[0]) == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+                self._send_home()
+                return mavlink.MAV_RESULT_ACCEPTED
+            return mavlink.MAV_RESULT_UNSUPPORTED
+        return mavlink.MAV_RESULT_UNSUPPORTED
+
+    def handle(self, msg: Any) -> None:
+        """One received message (commands addressed to another system are ignored)."""
+        kind = msg.get_type()
+        self.received[kind] = self.received.get(kind, 0) + 1
+        if kind == "COMMAND_INT" or kind == "COMMAND_LONG":
+            if msg.target_system not in (0, self.config.system_id):
+                return
+            p = (msg.param1, msg.param2, msg.param3, msg.param4)
+            if kind == "COMMAND_INT":
+                res = self._command(msg.command, p, msg.x, msg.y, msg.z, msg.frame, kind)
+            else:
+                p = p + (msg.param5, msg.param6, msg.param7)
+                res = self._command(msg.command, p, None, None, msg.param7, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, kind)
+            self._ack(msg.command, res)
+        elif kind == "SET_MODE":
+            if msg.target_system in (0, self.config.system_id):
+                self._set_mode(int(msg.custom_mode), "SET_MODE")
+
+    # -- telemetry -------------------------------------------------------------------------
+    def _send_home(self) -> None:
+        h = self.config.home
+        self._send(mavlink.MAVLink_home_position_message(
+            int(round(h.lat_deg * 1e7)), int(round(h.lon_deg * 1e7)), int(round(h.alt_m * 1000)),
+            0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(self.t_s * 1e6)))
+
+    def _emit(self, name: str) -> None:
+        ms = int(self.t_s * 1000) & 0xFFFFFFFF
+        s, kin = self.state, self.kin
+        if name == "HEARTBEAT":
+            self._send(mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                self.mode, mavlink.MAV_STATE_EMERGENCY if self.crashed else mavlink.MAV_STATE_ACTIVE, 3))
+            return
+        if name == "MISSION_CURRENT":
+            self._send(mavlink.MAVLink_mission_current_message(int(self.target[0]), self.route.n, 2, 0))
+            return
+        if name == "RC_CHANNELS":
+            self._send(mavlink.MAVLink_rc_channels_message(ms, 18, *self.rc, 255))
+            return
+        if name == "WIND":
+            we, wn = self.config.wind_mps
+            speed = math.hypot(we, wn)
+            direction = (math.degrees(math.atan2(-we, -wn)) + 360.0) % 360.0 if speed > 0 else 0.0
+            self._send(mavlink.MAVLink_wind_message(direction, speed, 0.0))
+            return
+        if kin is None:
+            return
+        f = self.sensors.measure(self.t_s, s, kin)
+        lat, lon, alt = enu_to_geodetic(f.east_m[0], f.north_m[0], f.up_m[0], self.config.home)
+        v = f.vel_ned_mps[0]
+        if name == "GLOBAL_POSITION_INT":
+            hdg = int(round((math.degrees(math.atan2(v[1], v[0])) + 360.0) % 360.0 * 100)) % 36000
+            self._send(mavlink.MAVLink_global_position_int_message(
+                ms, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), int(round(float(alt) * 1000)),
+                int(round(float(f.up_m[0]) * 1000)), *(int(round(float(c) * 100)) for c in v), hdg))
+        elif name == "ATTITUDE":
+            r, p, y = (float(a) for a in f.euler_rad[0])
+            y = (y + math.pi) % (2 * math.pi) - math.pi  # ArduPilot reports yaw in [-pi, pi)
+            self._send(mavlink.MAVLink_attitude_message(ms, r, p, y, 0.0, 0.0, 0.0))
+        elif name == "VFR_HUD":
+            heading = int(round(math.degrees(float(s.heading_rad[0])))) % 360
+            self._send(mavlink.MAVLink_vfr_hud_message(float(f.airspeed_mps[0]), float(math.hypot(v[0], v[1])), heading,
+                                                       0, float(alt), float(-v[2])))
+        elif name == "SCALED_IMU":
+            a = [int(np.clip(round(float(c) / MILLI_G_MPS2), -32767, 32767)) for c in f.accel_body_mps2[0]]
+            self._send(mavlink.MAVLink_scaled_imu_message(ms, *a, 0, 0, 0, 0, 0, 0, 0))
+
+    def _inject_noise(self) -> None:
+        if self.silent():
+            return
+        # bytes that are not MAVLink, a frame with a broken checksum, and another aircraft
+        self._raw_write(bytes(self._rng.integers(0, 256, 40, dtype=np.uint8)))
+        good = mavlink.MAVLink_heartbeat_message(1, 3, 0, 0, 4, 3).pack(self.conn.mav)
+        bad = bytearray(good)
+        bad[-1] ^= 0xFF
+        self._raw_write(bytes(bad))
+        self._raw_write(bytes([0xFD, 0x09, 0x00]))  # a truncated v2 header
+        fm = self._foreign.mav
+        fm.send(mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                  0, 11, mavlink.MAV_STATE_ACTIVE, 3))
+        h = self.config.home
+        fm.send(mavlink.MAVLink_global_position_int_message(
+            int(self.t_s * 1000), int(round((h.lat_deg + 0.05) * 1e7)), int(round((h.lon_deg + 0.05) * 1e7)),
+            int(round((h.alt_m + 900.0) * 1000)), 900000, 3000, 3000, 500, 0))
+
+    # -- physics ---------------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance the flight by one physics step."""
+        c = self.config
+        dt = c.physics_dt_s
+        s = self.state
+        if self.crashed:
+            self.t_s += dt
+            return
+        e, n = s.east_m, s.north_m
+        if self.kin is None:
+            vn = s.airspeed_mps * np.cos(s.heading_rad)
+            ve = s.airspeed_mps * np.sin(s.heading_rad)
+        else:
+            vn, ve = self.kin.vel_ned_mps[:, 0], self.kin.vel_ned_mps[:, 1]
+        if self.mode == _AUTO:
+            cmd = self.autopilot.command(e, n, (vn, ve), self.target)
+            self.target = cmd.target
+            bank, airspeed = cmd.bank_rad, cmd.airspeed_mps
+        elif self.mode in _ORBIT_MODES and self.orbit is not None:
+            o = self.orbit
+            sgn = -1.0 if o.ccw else 1.0  # a counter-clockwise orbit is the clockwise law in a mirror (east -> -east)
+            cmd = self.autopilot.command(sgn * e, n, (vn, sgn * ve), self.target, orbit=np.array([True]),
+                                         orbit_east_m=np.array([sgn * o.east_m]), orbit_north_m=np.array([o.north_m]),
+                                         orbit_radius_m=np.array([o.radius_m]))
+            bank, airspeed = sgn * cmd.bank_rad, cmd.airspeed_mps  # the mission item does not advance
+        else:
+            bank, airspeed = np.zeros(1), np.full(1, self.autopilot.params.airspeed_mps)
+        w = self.field.vertical_wind(e, n, s.height_m, self.t_s)
+        self.state, self.kin = self.glider.step(s, bank, airspeed, w, c.wind_mps, dt)
+        self.t_s += dt
+        if self.state.height_m[0] <= 0.0:
+            self.crashed = True
+
+    def _record_track(self) -> None:
+        if self.t_s >= self._next_track_s:
+            self._next_track_s += 1.0
+            s = self.state
+            self.track.append((round(self.t_s, 3), float(s.east_m[0]), float(s.north_m[0]), float(s.height_m[0]), self.mode))
+
+    # -- the loop --------------------------------------------------------------------------
+    def poll_radio(self, max_messages: int = 200) -> None:
+        for _ in range(max_messages):
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, ValueError, mavlink.MAVError):
+                return
+            if msg is None:
+                return
+            if self.silent() or msg.get_type() == "BAD_DATA":
+                continue
+            self.handle(msg)
+
+    def tick(self) -> None:
+        """One physics step plus whatever falls due at the new time (messages, RC events)."""
+        self.step()
+        self._record_track()
+        while self._rc_events and self._rc_events[0][0] <= self.t_s:
+            _, ch, pwm = self._rc_events.pop(0)
+            self.rc[int(ch) - 1] = int(pwm)
+        for name, interval in self.intervals.items():
+            if math.isfinite(interval) and self.t_s >= self.next_due[name]:
+                self.next_due[name] = max(self.next_due[name] + interval, self.t_s)
+                self._emit(name)
+        if self.config.inject_noise and self.t_s >= self._next_noise_s:
+            self._next_noise_s += 0.5
+            self._inject_noise()
+
+    def run(self, *, should_stop: Callable[[], bool] | None = None) -> None:
+        """Fly until ``duration_s`` of vehicle time (or ``should_stop()``), paced to ``time_scale``."""
+        c = self.config
+        self._wall0 = self.clock()
+        max_catch_up = max(1, int(0.25 * c.time_scale / c.physics_dt_s))
+        while self.t_s < c.duration_s:
+            if should_stop is not None and should_stop():
+                break
+            due = (self.clock() - self._wall0) * c.time_scale
+            k = 0
+            while self.t_s + c.physics_dt_s <= due and k < max_catch_up and self.t_s < c.duration_s:
+                self.tick()
+                k += 1
+            self.poll_radio()
+            wait = (self.t_s + c.physics_dt_s) / c.time_scale - (self.clock() - self._wall0)
+            if wait > 0:
+                self.sleep(min(wait, 0.01))
+
+    @property
+    def achieved_time_scale(self) -> float:
+        if self._wall0 is None:
+            return math.nan
+        wall = self.clock() - self._wall0
+        return self.t_s / wall if wall > 0 else math.nan
+
+    def summary(self) -> dict[str, Any]:
+        """What happened: configuration, track (1 s), commands received, modes, counters."""
+        cfg = asdict(self.config)
+        cfg["home"] = list(self.config.home)
+        return {
+            "config": cfg,
+            "time_s": self.t_s,
+            "achieved_time_scale": self.achieved_time_scale,
+            "crashed": self.crashed,
+            "track": [list(r) for r in self.track],
+            "commands": self.commands,
+            "modes": [list(m) for m in self.modes],
+            "sent": self.sent,
+            "received": self.received,
+        }
+
+    def write_summary(self, path: str | os.PathLike[str]) -> None:
+        """The summary as JSON, written atomically (temp file in the same folder, then rename)."""
+        path = os.fspath(path)
+        d = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(prefix=".sim_vehicle.", suffix=".json", dir=d)
+        try:
+            with os.fdopen(fd, "w") as fh:
+                json.dump(self.summary(), fh, allow_nan=True)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
