@@ -19,7 +19,6 @@ DEFAULT_OUT = "out/openloop"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The experiment's options (shared with ``thermaltrack demo``)."""
-    from ..estimation.thermal_ukf import ThermalUKF  # noqa: F401  (fail early if broken)
     from ..presets import PRESETS
     from ..sim.paths import PATH_NAMES
 
