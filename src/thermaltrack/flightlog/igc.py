@@ -1,0 +1,278 @@
+"""IGC flight records (the FAI format of glider and paraglider loggers) -> :class:`Flight`.
+
+Parsing is aerofiles' (``aerofiles.igc``): the header (``HFDTE`` UTC date, glider type...),
+the I/J extension definitions and each B (fix) record through its ``LowLevelReader``
+decoders, one line at a time so a bad line is reported with its line number. K records
+are cut out by the J-record byte positions here, because aerofiles 1.5 slices them one
+byte off (it returns ``'76'`` for a WDI field of ``276``).
+
+What is read
+------------
+* B records: UTC time of day, latitude, longitude, validity (A = 3D fix, V = 2D/no fix),
+  pressure altitude and GNSS altitude [m]; extensions TAS, IAS (airspeed), ENL, MOP
+  (engine). The UTC date comes from the ``HFDTE`` header; a time of day that goes back by
+  more than 12 h is the midnight rollover (the next UTC day).
+* K records with WDI (wind direction, degrees, *from*) and WVE (wind speed) when the
+  J record defines them.
+
+Units of extensions: the IGC TLCs for speeds are km/h with three integer digits; loggers
+that write more bytes add decimals (LX loggers write TAS in 5 bytes: 09345 = 93.45 km/h).
+So a field of ``n`` bytes is read as ``int / 10**(n - 3)`` km/h.
+
+Documented skips (counted in :attr:`Flight.skipped`, never silent):
+``malformed B record`` (a line that does not decode), ``time not increasing`` (a repeated
+or earlier fix time: loggers repeat fixes at power-up and after GPS resets),
+``invalid fix (V)``, ``position jump`` (a fix implying more than 150 m/s over the ground
+or 50 m/s vertically from the last good fix: a corrupted record, not a flight), and
+``no altitude``. Errors (:class:`~thermaltrack.errors.InputError`, naming the file and the
+record): not a text file, no B records, no HFDTE date (``require_date=True``, the default;
+without a date the fix times cannot be placed in UTC), fewer than 10 good fixes.
+Pressure altitude missing or constant (some loggers write 0): GNSS altitude is used for
+climb and a note says so; GNSS altitude missing: pressure altitude is used for ``alt_m``.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import io
+import math
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..telemetry import Telemetry
+from .flight import Flight, LoggedWind
+
+__all__ = ["read_igc", "looks_like_igc", "MAX_GROUND_SPEED_MPS", "MAX_VERTICAL_SPEED_MPS"]
+
+#: Plausibility limits for a fix relative to the last good one (a glider dives at < 80 m/s).
+MAX_GROUND_SPEED_MPS = 150.0
+MAX_VERTICAL_SPEED_MPS = 50.0
+_B_RE = re.compile(rb"^B\d{6}\d{7}[NS]\d{8}[EW][AV]", re.M)
+_KMH = 1.0 / 3.6
+
+
+def looks_like_igc(head: bytes) -> bool:
+    """Content sniff: text whose lines include an IGC B (fix) record."""
+    return b"\x00" not in head and _B_RE.search(head) is not None
+
+
+def _speed_field(value: str, nbytes: int) -> float:
+    """An IGC speed extension [km/h, 3 integer digits] -> m/s (NaN if not a number)."""
+    try:
+        v = int(value)
+    except ValueError:
+        return math.nan
+    return v / 10.0 ** max(nbytes - 3, 0) * _KMH
+
+
+def read_igc(path: str | os.PathLike[str], *, require_date: bool = True) -> Flight:
+    """Read an IGC file into a :class:`Flight` (see the module docstring for the rules).
+
+    Parameters
+    ----------
+    path : str or Path
+    require_date : bool
+        Refuse a file without the ``HFDTE`` UTC date header (default). With False, the
+        flight gets ``start_utc = None`` and relative times, and a note.
+    """
+    try:
+        from aerofiles.igc.reader import LowLevelReader, Reader
+    except ImportError as exc:  # pragma: no cover - the 'logs' extra
+        raise InputError("reading IGC needs aerofiles: pip install thermaltrack[logs]", source=str(path)) from exc
+
+    p = Path(path)
+    source = str(p)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read file ({exc.strerror})", source=source) from exc
+    if b"\x00" in raw:
+        line_no = raw[: raw.index(b"\x00")].count(b"\n") + 1
+        raise InputError("not an IGC file: binary data (NUL byte)", source=source, where=f"line {line_no}")
+    text = raw.decode("latin-1")
+    lines = text.splitlines()
+
+    # Header and extension definitions through aerofiles' full reader, on the non-B lines
+    # (fast, and its B-record error handling would hide line numbers).
+    head_lines = [ln for ln in lines if not ln.startswith("B")]
+    try:
+        parsed = Reader().read(io.StringIO("\n".join(head_lines) + "\n"))
+    except Exception as exc:  # aerofiles raises bare exceptions on some malformed headers
+        raise InputError(f"cannot parse the IGC header ({type(exc).__name__}: {exc})", source=source) from exc
+    header = parsed["header"][1] or {}
+    b_ext = parsed["fix_record_extensions"][1] or []
+    k_ext = parsed["k_record_extensions"][1] or []
+    notes: list[str] = []
+    if parsed["fix_record_extensions"][0]:
+        notes.append("I record could not be decoded: B-record extensions (TAS, ENL...) ignored")
+        b_ext = []
+
+    utc_date = header.get("utc_date")
+    if utc_date is None:
+        if require_date:
+            raise InputError("no UTC date header (HFDTE record): fix times cannot be placed in UTC",
+                             source=source, where="H records")
+        notes.append("no HFDTE date header: times are relative to the first fix")
+    ext_bytes = {e["extension_type"]: e["bytes"][1] - e["bytes"][0] + 1 for e in b_ext}
+
+    skipped = {"malformed B record": 0, "time not increasing": 0, "invalid fix (V)": 0,
+               "position jump": 0, "no altitude": 0}
+    first_bad: dict[str, int] = {}
+    cols: dict[str, list[float]] = {k: [] for k in ("t", "lat", "lon", "palt", "galt", "tas", "ias", "enl", "mop")}
+    day = 0
+    last_tod: float | None = None
+    last_good: tuple[float, float, float, float] | None = None  # t, lat, lon, alt
+    k_lines: list[tuple[int, str]] = []
+    n_b = 0
+    for lineno, line in enumerate(lines, start=1):
+        if line.startswith("K"):
+            k_lines.append((lineno, line))
+            continue
+        if not line.startswith("B"):
+            continue
+        n_b += 1
+        try:
+            rec = LowLevelReader.process_B_record(LowLevelReader.decode_B_record(line.rstrip()), b_ext)
+            tod = rec["time"].hour * 3600 + rec["time"].minute * 60 + rec["time"].second
+            lat, lon = float(rec["lat"]), float(rec["lon"])
+            if not (-90 <= lat <= 90 and -180 <= lon <= 180) or rec["validity"] not in "AV":
+                raise ValueError("coordinates out of range")
+        except Exception:
+            skipped["malformed B record"] += 1
+            first_bad.setdefault("malformed B record", lineno)
+            continue
+        if last_tod is not None and tod < last_tod - 43200:
+            day += 1  # midnight rollover (UTC)
+        t_abs = day * 86400.0 + tod
+        if cols["t"] and t_abs <= cols["t"][-1]:
+            skipped["time not increasing"] += 1
+            first_bad.setdefault("time not increasing", lineno)
+            continue
+        if rec["validity"] == "V":
+            skipped["invalid fix (V)"] += 1
+            first_bad.setdefault("invalid fix (V)", lineno)
+            continue
+        palt = float(rec["pressure_alt"])
+        galt = float(rec["gps_alt"])
+        alt_check = galt if galt != 0 else palt
+        if last_good is not None:
+            dt = t_abs - last_good[0]
+            dist = _flat_distance_m(last_good[1], last_good[2], lat, lon)
+            if dist > MAX_GROUND_SPEED_MPS * dt or abs(alt_check - last_good[3]) > MAX_VERTICAL_SPEED_MPS * dt + 20.0:
+                skipped["position jump"] += 1
+                first_bad.setdefault("position jump", lineno)
+                continue
+        last_tod = tod
+        last_good = (t_abs, lat, lon, alt_check)
+        cols["t"].append(t_abs)
+        cols["lat"].append(lat)
+        cols["lon"].append(lon)
+        cols["palt"].append(palt)
+        cols["galt"].append(galt)
+        for tlc, key in (("TAS", "tas"), ("IAS", "ias")):
+            v = rec.get(tlc)
+            cols[key].append(math.nan if v is None else _speed_field(str(v), ext_bytes[tlc]))
+        cols["enl"].append(float(rec.get("ENL", math.nan)))
+        cols["mop"].append(float(rec.get("MOP", math.nan)))
+
+    if n_b == 0:
+        raise InputError("not an IGC flight: no B (fix) records", source=source)
+    n = len(cols["t"])
+    if n < 10:
+        why = "; ".join(f"{c} {k} (first at line {first_bad[k]})" for k, c in skipped.items() if c)
+        raise InputError(f"only {n} usable fixes out of {n_b} B records" + (f": {why}" if why else ""),
+                         source=source, where=f"line {first_bad[min(first_bad, key=first_bad.get)]}" if first_bad else None)
+    for k, c in skipped.items():
+        if c:
+            notes.append(f"skipped {c} fixes: {k} (first at line {first_bad[k]})")
+
+    t_abs = np.array(cols["t"])
+    lat = np.array(cols["lat"])
+    lon = np.array(cols["lon"])
+    palt = np.array(cols["palt"])
+    galt = np.array(cols["galt"])
+    gps_ok = np.ptp(galt) > 0 and np.count_nonzero(galt) > 0.9 * n
+    p_ok = np.ptp(palt) > 0 and np.count_nonzero(palt) > 0.9 * n
+    if not gps_ok and not p_ok:
+        raise InputError("neither GNSS nor pressure altitude varies: no altitude in this file", source=source)
+    if not p_ok:
+        notes.append("pressure altitude missing or constant: GNSS altitude used for climb")
+    if not gps_ok:
+        notes.append("GNSS altitude missing: pressure altitude used as altitude")
+    alt = galt if gps_ok else palt
+
+    start = None
+    if utc_date is not None:
+        start = _dt.datetime.combine(utc_date, _dt.time(0), tzinfo=_dt.timezone.utc) + _dt.timedelta(seconds=float(t_abs[0]))
+    t = t_abs - t_abs[0]
+
+    airspeed = None
+    for key, tlc in (("tas", "TAS"), ("ias", "IAS")):
+        a = np.array(cols[key])
+        if np.any(np.isfinite(a) & (a > 5.0)):
+            a = np.where(a > 0, a, np.nan)  # 0 = no reading (on the ground, pitot not connected)
+            airspeed = np.clip(a, 0.0, 150.0)
+            notes.append(f"airspeed from the {tlc} extension" + ("" if tlc == "TAS" else " (indicated, not true)"))
+            break
+
+    engine = None
+    enl = np.array(cols["enl"])
+    mop = np.array(cols["mop"])
+    if np.any(np.isfinite(enl)) or np.any(np.isfinite(mop)):
+        # ENL/MOP are 0..999; above 500 is an engine running (IGC specification's guidance
+        # puts quiet gliding below about 200 and an engine near the top of the range)
+        engine = (np.nan_to_num(enl) > 500) | (np.nan_to_num(mop) > 500)
+
+    tel = Telemetry.from_geodetic(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, source=source,
+                                  airspeed_mps=airspeed)
+    wind = _k_record_wind(k_lines, k_ext, t_abs[0], source)
+    if wind is not None:
+        notes.append(f"K-record wind: {wind.time_s.size} records")
+    meta = {k: header.get(k) for k in ("pilot", "glider_model", "glider_registration", "competition_class",
+                                        "logger_manufacturer", "logger_model") if header.get(k)}
+    return Flight(telemetry=tel, kind="igc", start_utc=start, pressure_alt_m=palt if p_ok else None,
+                  logged_wind=wind, engine_on=engine, skipped={k: c for k, c in skipped.items() if c},
+                  notes=tuple(notes), meta=meta)
+
+
+def _flat_distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """Equirectangular distance [m]; plenty for a plausibility check between fixes."""
+    r = 6371008.8
+    x = math.radians(lon2 - lon1) * math.cos(math.radians(0.5 * (lat1 + lat2)))
+    y = math.radians(lat2 - lat1)
+    return r * math.hypot(x, y)
+
+
+def _k_record_wind(k_lines: list[tuple[int, str]], k_ext: list[dict], t0_abs: float, source: str) -> LoggedWind | None:
+    """WDI/WVE from K records by the J-record byte positions (1-based, inclusive)."""
+    pos = {e["extension_type"]: e["bytes"] for e in k_ext}
+    if "WDI" not in pos or "WVE" not in pos or not k_lines:
+        return None
+    times, east, north = [], [], []
+    day = 0
+    last = None
+    for _, line in k_lines:
+        try:
+            tod = int(line[1:3]) * 3600 + int(line[3:5]) * 60 + int(line[5:7])
+            a, b = pos["WDI"]
+            wdi = float(int(line[a - 1:b]))
+            a, b = pos["WVE"]
+            wve = _speed_field(line[a - 1:b], b - a + 1)
+        except (ValueError, IndexError):
+            continue  # a K record is optional data; a bad one only loses one wind sample
+        if last is not None and tod < last - 43200:
+            day += 1
+        last = tod
+        t = day * 86400.0 + tod - t0_abs
+        if not (0 <= wdi <= 360 and math.isfinite(wve) and 0 <= wve < 60) or (times and t <= times[-1]):
+            continue
+        d = math.radians(wdi)  # direction the wind comes FROM; the air moves the other way
+        times.append(t)
+        east.append(-wve * math.sin(d))
+        north.append(-wve * math.cos(d))
+    if not times:
+        return None
+    return LoggedWind(np.array(times), np.array(east), np.array(north), origin="IGC K record (WDI/WVE)")

@@ -1,0 +1,208 @@
+"""Energy rate (netto) for flights without an airspeed sensor: the usual IGC case.
+
+For each fix (local ENU, time ``t``; see docs/flights.md for the error budget):
+
+1. **Airspeed** ``V``: the logged TAS when the logger has one (IAS is taken as TAS, a
+   low-altitude approximation), else the wind triangle ``|v_g - w|`` with the ground
+   velocity ``v_g`` from chord velocities between fixes and the wind ``w`` from
+   :mod:`thermaltrack.flightlog.wind`. In a turn the chord is shorter than the arc;
+   the chord speed is divided by ``sin(omega dt/2) / (omega dt/2)`` (see wind.py).
+2. **Turn rate** ``omega``: the rate of change of the air-relative heading (of
+   ``v_g - w``, so a steady turn in wind has a steady rate).
+3. **Bank** from a coordinated level turn: ``tan(phi) = V omega / g``.
+4. **Total energy** (TE compensation from airspeed, as a glider's TE variometer):
+   ``h_e = h + V^2 / (2 g)`` with ``h`` the pressure altitude (GNSS altitude without
+   one); ``dh_e/dt`` by central differences.
+5. **Netto** (the air's vertical motion): ``w_hat = dh_e/dt + sink(V, phi)``, the sink
+   polar's still-air sink [m/s, positive down] at that airspeed and bank (eq. 2.14 with
+   the drag term as the polar and no thrust). Fixes with the engine on (ENL/MOP) or not
+   flying (ground speed under ``min_flying_speed_mps`` over a 30 s median) give NaN.
+6. A first-order low-pass with time constant ``time_constant_s`` (default 3 s: 1 s
+   pressure altitude is quantised to 1 m, so a 2 s difference has +-0.35 m/s of
+   quantisation noise alone).
+
+Glider-class polars (three-point polars of XCSoar's polar store, WinPilot format, at
+their reference mass, fitted exactly by a quadratic through the three points) are
+presets here: :data:`STANDARD_CLASS_15M` (Discus 2b), :data:`ASG29_18M` (ASG 29E 18 m),
+:data:`PARAGLIDER_EN_C` and :data:`PARAGLIDER_EN_B`, :data:`HANG_GLIDER`; the sensing
+module's SBXC (the thesis's UAV) stays available; any
+:class:`~thermaltrack.sensing.polar.SinkPolar` works as a user polar.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigurationError
+from ..sensing.polar import (
+    ARDUPILOT_DEFAULT_POLAR,
+    SBXC_POLAR,
+    STANDARD_GRAVITY_MPS2,
+    PolynomialPolar,
+    SinkPolar,
+    fit_polynomial_polar,
+)
+from .flight import Flight
+from .wind import WindSeries, chord_velocities
+
+__all__ = [
+    "GLIDER_POLARS", "STANDARD_CLASS_15M", "ASG29_18M", "PARAGLIDER_EN_C", "PARAGLIDER_EN_B", "HANG_GLIDER",
+    "get_polar", "guess_polar", "NettoResult", "netto_from_flight",
+]
+
+
+def _three_point(name: str, points_kmh_mps: tuple[tuple[float, float], ...], reference: str) -> PolynomialPolar:
+    v = np.array([p[0] for p in points_kmh_mps]) / 3.6
+    w = np.array([p[1] for p in points_kmh_mps])
+    return fit_polynomial_polar(v, w, name=name, reference=reference)
+
+
+_XCS = "XCSoar PolarStore (WinPilot three-point polar)"
+#: Standard class 15 m: Discus 2b, 312 kg reference: 105/150/200 km/h at 0.66/1.05/2.00 m/s.
+STANDARD_CLASS_15M = _three_point("standard class 15 m (Discus 2b)", ((105, 0.66), (150, 1.05), (200, 2.0)),
+                                  f"{_XCS}, Discus 2b, 312 kg")
+#: 18 m class: ASG 29E (18 m), 400 kg reference: 90/95.5/196.4 km/h at 0.499/0.510/2.12 m/s.
+ASG29_18M = _three_point("ASG 29E 18 m", ((90, 0.499), (95.5, 0.510), (196.4, 2.12)), f"{_XCS}, ASG-29E (18m), 400 kg")
+#: Paraglider EN C: 33/39/56 km/h at 1.0/1.2/2.3 m/s (110 kg all-up).
+PARAGLIDER_EN_C = _three_point("paraglider EN C", ((33, 1.0), (39, 1.2), (56, 2.3)), f"{_XCS}, Para EN C/DHV2")
+#: Paraglider EN B: 29.5/37/50 km/h at 1.1/1.2/2.3 m/s.
+PARAGLIDER_EN_B = _three_point("paraglider EN B", ((29.5, 1.1), (37, 1.2), (50, 2.3)), f"{_XCS}, Para EN B/DHV12")
+#: Hang glider (USHPA-3 class): 37/48.1/73 km/h at 0.95/1.15/3.6 m/s.
+HANG_GLIDER = _three_point("hang glider (USHPA-3)", ((37, 0.95), (48.1, 1.15), (73, 3.6)), f"{_XCS}, Delta USHPA-3")
+
+GLIDER_POLARS: dict[str, SinkPolar] = {
+    "standard": STANDARD_CLASS_15M,
+    "asg29": ASG29_18M,
+    "18m": ASG29_18M,
+    "paraglider": PARAGLIDER_EN_C,
+    "paraglider-en-b": PARAGLIDER_EN_B,
+    "hangglider": HANG_GLIDER,
+    "sbxc": SBXC_POLAR,
+    "ardupilot": ARDUPILOT_DEFAULT_POLAR,
+}
+
+
+def get_polar(name: str | SinkPolar) -> SinkPolar:
+    """A polar by preset name (case-insensitive; see :data:`GLIDER_POLARS`), or pass one through."""
+    if not isinstance(name, str):
+        return name
+    key = name.strip().lower().replace("_", "-").replace(" ", "-")
+    if key not in GLIDER_POLARS:
+        raise ConfigurationError(f"unknown polar {name!r}; choose one of {sorted(GLIDER_POLARS)}")
+    return GLIDER_POLARS[key]
+
+
+def guess_polar(flight: Flight) -> tuple[SinkPolar, str]:
+    """A polar from the flight itself: header glider type, else its speeds. Returns (polar, why)."""
+    text = " ".join(str(flight.meta.get(k, "")) for k in ("glider_model", "competition_class")).lower()
+    if any(s in text for s in ("para", "pg ", "en-c", "en c", "en-b", "en b")):
+        return PARAGLIDER_EN_C, f"header says {text.strip()!r}"
+    if "18" in text or "29" in text or "open" in text:
+        return ASG29_18M, f"header says {text.strip()!r}"
+    tel = flight.telemetry
+    if tel.airspeed_mps is not None and np.any(np.isfinite(tel.airspeed_mps)):
+        v = float(np.nanmedian(tel.airspeed_mps))
+    else:
+        _, ve, vn, _ = chord_velocities(tel.time_s, tel.east_m, tel.north_m)
+        s = np.hypot(ve, vn)
+        v = float(np.median(s[s > 3.0])) if np.any(s > 3.0) else 0.0
+    if v < 16.0:
+        return PARAGLIDER_EN_C, f"median speed {v:.1f} m/s (paraglider range)"
+    return STANDARD_CLASS_15M, f"median speed {v:.1f} m/s (sailplane range)"
+
+
+@dataclass(frozen=True, eq=False)
+class NettoResult:
+    """Netto and its parts at every fix [n]; NaN where not flying or with the engine on."""
+
+    time_s: np.ndarray
+    w_hat_mps: np.ndarray      #: low-passed netto (what the filter gets)
+    w_raw_mps: np.ndarray      #: before the low-pass
+    te_rate_mps: np.ndarray    #: dh_e/dt
+    sink_mps: np.ndarray       #: polar sink at (V, phi), positive down
+    airspeed_mps: np.ndarray   #: airspeed used
+    bank_rad: np.ndarray       #: bank from the turn rate
+    turn_rate_rad_s: np.ndarray
+    flying: np.ndarray         #: bool
+    airspeed_source: str
+    polar_name: str
+    n_engine: int
+
+
+def _median_filter(x: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:
+    lo = np.searchsorted(t, t - 0.5 * window_s)
+    hi = np.searchsorted(t, t + 0.5 * window_s, side="right")
+    return np.array([np.median(x[a:b]) for a, b in zip(lo, hi)])
+
+
+def netto_from_flight(flight: Flight, wind: WindSeries, polar: SinkPolar, *, time_constant_s: float = 3.0,
+                      use_logged_airspeed: bool = True, min_flying_speed_mps: float | None = None,
+                      gravity_mps2: float = STANDARD_GRAVITY_MPS2) -> NettoResult:
+    """Netto energy rate of a recorded flight (see the module docstring for each step)."""
+    tel = flight.telemetry
+    t = tel.time_s
+    n = t.size
+    g = gravity_mps2
+    tm, ve, vn, dt = chord_velocities(t, tel.east_m, tel.north_m)
+    we, wn = wind.at(tm)
+    ae, an = ve - we, vn - wn                                  # air velocity (chords)
+    heading = np.unwrap(np.arctan2(ae, an))
+    # turn rate at each fix: heading change between the chords either side
+    omega = np.zeros(n)
+    if n >= 3:
+        omega[1:-1] = np.diff(heading) / np.diff(tm)
+        omega[0], omega[-1] = omega[1], omega[-2]
+    # chord speed -> arc speed, per chord, with the turn rate of its two ends
+    om_chord = 0.5 * (omega[1:] + omega[:-1])
+    half = 0.5 * np.abs(om_chord) * dt
+    shrink = np.where(half > 1e-6, np.sin(np.minimum(half, np.pi / 2)) / np.maximum(half, 1e-12), 1.0)
+    v_chord = np.hypot(ae, an) / shrink
+    v_tri = np.interp(t, tm, v_chord)
+    source = "wind triangle"
+    v = v_tri
+    if use_logged_airspeed and tel.airspeed_mps is not None:
+        tas = np.asarray(tel.airspeed_mps, float)
+        ok = np.isfinite(tas) & (tas > 5.0)
+        if ok.mean() > 0.5:
+            v = np.where(ok, tas, v_tri)
+            source = "logged airspeed (wind triangle where missing)"
+    vmin = getattr(polar, "min_sink_speed_mps", 10.0)
+    # a quadratic polar is only good near its data: keep V within 0.8..3 x min-sink speed
+    v_pol = np.clip(v, 0.8 * vmin, 3.0 * vmin)
+    bank = np.arctan(v_pol * omega / g)
+    bank = np.clip(bank, -np.radians(70.0), np.radians(70.0))  # beyond 70 deg is not steady flight
+    h = np.asarray(flight.climb_alt_m, float)
+    he = h + v_pol ** 2 / (2.0 * g)
+    te = np.gradient(he, t) if n >= 2 else np.zeros(n)
+    sink = np.asarray(polar.sink_mps(v_pol, bank), float)
+    raw = te + sink
+    gs = np.interp(t, tm, np.hypot(ve, vn)) if n >= 2 else np.zeros(n)
+    vfly = (0.5 * vmin) if min_flying_speed_mps is None else min_flying_speed_mps
+    flying = _median_filter(gs, t, 30.0) > vfly
+    n_engine = 0
+    if flight.engine_on is not None:
+        # engine on and 30 s after it stops (the prop still windmilling / speed bleeding off)
+        eng = np.asarray(flight.engine_on, bool)
+        idx = np.flatnonzero(eng)
+        mask = np.zeros(n, bool)
+        for k in idx:
+            mask[k:np.searchsorted(t, t[k] + 30.0, side="right")] = True
+        n_engine = int(mask.sum())
+        flying &= ~mask
+    raw = np.where(flying, raw, np.nan)
+    out = np.full(n, np.nan)
+    y = np.nan
+    t_y = np.nan
+    for k in range(n):  # exact first-order low-pass over the good samples
+        x = raw[k]
+        if not np.isfinite(x):
+            continue
+        if not np.isfinite(y):
+            y = x
+        else:
+            y += (1.0 - np.exp(-(t[k] - t_y) / time_constant_s)) * (x - y)
+        t_y = t[k]
+        out[k] = y
+    return NettoResult(t, out, raw, te, sink, v_pol, bank, omega, flying, source,
+                       getattr(polar, "name", "polar"), n_engine)

@@ -1,0 +1,78 @@
+"""``load_flight(path)``: open any supported flight log, recognised by its content.
+
+Sniffing (the first 4 KiB; the file name's extension is not trusted): DataFlash binary
+(``A3 95 80``), MAVLink tlog (8-byte timestamp then a MAVLink frame start), superlog CSV
+(the 16-column header, or a first line of 16 numbers), IGC (an IGC B record among the
+first lines). Anything else is refused with one line naming the file.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..telemetry import Telemetry
+from .flight import Flight
+from .igc import looks_like_igc, read_igc
+from .mavlink import looks_like_dataflash, looks_like_tlog, read_mavlink
+from .superlog import looks_like_superlog, read_superlog
+
+__all__ = ["load_flight", "sniff_kind", "flight_from_superlog"]
+
+
+def sniff_kind(path: str | os.PathLike[str]) -> str:
+    """``"igc"``, ``"dataflash"``, ``"tlog"`` or ``"superlog"`` from the file's first bytes."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(4096)
+    except IsADirectoryError as exc:
+        raise InputError("is a directory, not a flight log", source=str(p)) from exc
+    except OSError as exc:
+        raise InputError(f"cannot read file ({exc.strerror})", source=str(p)) from exc
+    if not head:
+        raise InputError("empty file", source=str(p))
+    if looks_like_dataflash(head):
+        return "dataflash"
+    if looks_like_tlog(head):
+        return "tlog"
+    if looks_like_superlog(head):
+        return "superlog"
+    if looks_like_igc(head):
+        return "igc"
+    raise InputError("not a flight log this tool reads (IGC, DataFlash .bin, MAVLink .tlog, superlog CSV)",
+                     source=str(p), where="start of file")
+
+
+def flight_from_superlog(path: str | os.PathLike[str]) -> Flight:
+    """A superlog (e.g. written by the live link) as a Flight with its logged ``w_hat``."""
+    import datetime as _dt
+
+    log = read_superlog(path)
+    t = np.asarray(log.time_s)
+    start = None
+    if log.time_is_epoch:
+        start = _dt.datetime.fromtimestamp(float(t[0]), tz=_dt.timezone.utc)
+    ok = np.isfinite(log.lat_deg) & np.isfinite(log.lon_deg) & np.isfinite(log.alt_m)
+    if ok.sum() < 2:
+        raise InputError("superlog has fewer than 2 rows with an aircraft position", source=str(path))
+    airspeed = np.asarray(log.airspeed_mps)
+    tel = Telemetry.from_geodetic(time_s=t - t[0], lat_deg=log.lat_deg, lon_deg=log.lon_deg, alt_m=log.alt_m,
+                                  source=str(path),
+                                  airspeed_mps=None if np.all(np.isnan(airspeed)) else airspeed)
+    return Flight(telemetry=tel, kind="superlog", start_utc=start, w_hat_mps=np.asarray(log.w_hat_mps),
+                  soaring_latch=np.asarray(log.soaring_latch),
+                  skipped={"blank lines": log.n_skipped} if log.n_skipped else {},
+                  notes=("replay of a superlog: its logged w_hat is used",))
+
+
+def load_flight(path: str | os.PathLike[str], *, require_date: bool = True) -> Flight:
+    """Read any supported log into a :class:`Flight` (kind by content sniffing)."""
+    kind = sniff_kind(path)
+    if kind == "igc":
+        return read_igc(path, require_date=require_date)
+    if kind in ("dataflash", "tlog"):
+        return read_mavlink(path)
+    return flight_from_superlog(path)

@@ -1,0 +1,102 @@
+"""From a flight log to thermals: wind, energy rate, tracking, and the circling reference.
+
+:func:`analyse_flight` is what ``thermaltrack track`` runs:
+
+1. circling segments (:mod:`.circling`, the igc_lib rule) -- for the wind and as the
+   reference the thermals are compared with;
+2. wind: ``"auto"`` takes the logged wind (IGC K records, MAVLink WIND) when there is
+   one, else the circling drift; ``"log"``, ``"circling"``, ``"none"`` force one;
+3. energy rate: the logged ``w_hat`` for a superlog replay; for telemetry with airspeed,
+   attitude and accelerometer (an autopilot log) the sensing module's
+   :class:`~thermaltrack.sensing.energy_rate.EnergyRate` (eq. 2.14); otherwise the
+   no-airspeed netto path of :mod:`.igc_energy`; samples with the engine/throttle on are
+   left out;
+4. the thermal filter over the flight (:func:`.tracking.track_flight`).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigurationError, InputError
+from ..presets import ThermalFilterPreset
+from ..sensing.polar import SinkPolar
+from .circling import CirclingSegment, detect_circling
+from .flight import Flight
+from .igc_energy import NettoResult, get_polar, guess_polar, netto_from_flight
+from .tracking import RECORDED_FLIGHT, ClimbMatch, TrackResult, match_climbs, track_flight
+from .wind import WindSeries, circling_wind, wind_from_log
+
+__all__ = ["Analysis", "analyse_flight", "MIN_CLIMB_FOR_MATCH_MPS"]
+
+#: circling climbs stronger than this must be matched by a thermal record (issue 6)
+MIN_CLIMB_FOR_MATCH_MPS = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    flight: Flight
+    circling: list[CirclingSegment]
+    wind: WindSeries
+    polar: SinkPolar | None
+    polar_reason: str
+    energy_path: str
+    w_hat_mps: np.ndarray
+    netto: NettoResult | None
+    result: TrackResult
+    matches: list[ClimbMatch]
+
+    @property
+    def match_rate(self) -> float:
+        return float(np.mean([m.matched for m in self.matches])) if self.matches else float("nan")
+
+
+def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind: str = "auto",
+                   preset: ThermalFilterPreset | str = RECORDED_FLIGHT, model: str = "wharington",
+                   progress: Callable[[int], None] | None = None) -> Analysis:
+    """Run the whole chain on a flight (module docstring)."""
+    tel = flight.telemetry
+    circ = detect_circling(tel.time_s, tel.east_m, tel.north_m, flight.climb_alt_m)
+    if wind not in ("auto", "log", "circling", "none"):
+        raise ConfigurationError(f"wind must be auto, log, circling or none, got {wind!r}")
+    if wind == "none":
+        ws = WindSeries.zero()
+    elif wind == "log" or (wind == "auto" and flight.logged_wind is not None):
+        if flight.logged_wind is None:
+            raise InputError("--wind log: this file has no logged wind", source=flight.source)
+        ws = wind_from_log(flight.logged_wind)
+    else:
+        ws, _ = circling_wind(tel.time_s, tel.east_m, tel.north_m, circ)
+
+    netto = None
+    chosen: SinkPolar | None = None
+    reason = ""
+    if flight.w_hat_mps is not None:
+        w = np.asarray(flight.w_hat_mps, float)
+        path = "logged w_hat (superlog replay)"
+    else:
+        if polar is None:
+            chosen, reason = guess_polar(flight)
+        else:
+            chosen, reason = get_polar(polar), "chosen by the user"
+        if tel.airspeed_mps is not None and tel.euler_rad is not None and tel.accel_body_mps2 is not None:
+            from ..sensing.energy_rate import EnergyRate, EnergyRateConfig
+
+            cfg = EnergyRateConfig(polar=chosen, kinetic_source="accel", min_airspeed_mps=3.0, name="autopilot log")
+            w = np.array(EnergyRate(cfg, source=flight.source).compute(tel).w_hat_mps, dtype=float)
+            path = "EnergyRate (eq. 2.14: airspeed, attitude, accelerometer)"
+        else:
+            netto = netto_from_flight(flight, ws, chosen)
+            w = netto.w_hat_mps
+            path = f"no-airspeed netto ({netto.airspeed_source})"
+        if flight.engine_on is not None:
+            w = np.where(flight.engine_on, np.nan, w)
+    if np.count_nonzero(np.isfinite(w)) < 3:
+        raise InputError("fewer than 3 samples in flight with an energy rate (on the ground the whole "
+                         "time, engine running, or no airspeed): nothing to track", source=flight.source)
+    result = track_flight(flight, w, wind=None if ws.is_calm_assumption else ws, preset=preset, model=model,
+                          progress=progress)
+    climbs = [c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS]
+    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result, match_climbs(climbs, result))

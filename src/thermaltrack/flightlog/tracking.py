@@ -1,0 +1,292 @@
+"""Whole-flight thermal tracking: the thermal filter with its reset logic over a recorded
+flight, and thermal records out.
+
+The filter (:class:`~thermaltrack.estimation.ThermalUKF`) runs on every fix with a finite
+energy rate, with the preset's clamps and soft reset (Appendix A.1: reset to the aircraft
+when it is farther than max(3 R_hat, 300 m) from the estimated centre).
+
+Wind. Thermals drift with the wind (chapter 5: the thesis pushed its estimate downwind
+with the autopilot's wind and over-compensated). Here, when a wind is known, the filter
+runs in a frame that drifts with the air: the aircraft's position is
+``p_air = p_ground - D(t)`` with ``D`` the integral of the wind since take-off, so a
+thermal carried by the wind stands still in the filter's frame (its zero dynamics,
+eq. 3.30, are then right) and its ground position at time ``t`` is
+``c_air + D(t)``. The record's centre drifts over its life: ``base_lat/lon`` is where it
+was at the record's start (the bottom of the climb), ``top_lat/lon`` at its end.
+
+Records. The run is cut at every soft reset; within a piece, the samples where the
+aircraft is within ``max(2 R_hat, near_distance_m)`` of the current estimate are "in the thermal".
+(``near_distance_m``, default half the preset's minimum reset distance, when larger).
+Each run of such samples (gaps up to ``max_gap_s`` bridged) yields a record when it
+lasts at least ``min_duration_s``, the aircraft gains height over that span and the
+mean energy rate there is above ``min_strength_mps``. Reported: start/end time, centre
+(mid-time, base, top), W, R and their standard deviations, the 2x2 covariance of the
+centre (for the 2-sigma ellipse), mean climb, height gained, base and top altitudes.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..estimation.thermal_ukf import ThermalUKF
+from ..geo import enu_to_geodetic
+from ..presets import FLIGHT_CODE, ThermalFilterPreset, get_preset
+from .circling import CirclingSegment
+from .flight import Flight
+from .superlog import SuperlogRow
+from .wind import WindSeries
+
+__all__ = ["RECORDED_FLIGHT", "ThermalRecord", "TrackResult", "track_flight", "match_climbs", "ClimbMatch"]
+
+#: The flight-code preset (Appendix A.1/A.2: process noise sqrt(dt)-scaled, W clamp
+#: 0.75..8 m/s, clamps on the output only, soft reset) adapted to full-size gliders and
+#: paragliders flown by a pilot and recorded by a logger (docs/flights.md says why):
+#:
+#: * Rn 0.01 -> 0.25 (m/s)^2: netto from a logger's positions, without an airspeed
+#:   sensor, has an rms error of about 0.5 m/s, not the 0.1 m/s of the Piccolo telemetry;
+#: * initial radius 100 -> 200 m, radius clamp 50..200 -> 50..300 m (the Gedeon column
+#:   of Table 4.4), initial position variance 1000 -> 22500 m^2 (sigma 150 m): a
+#:   sailplane circles at 100-150 m radius (the thesis's 4 m UAV at about 40 m), so a
+#:   thermal it can climb in is wider than that, and the aircraft that was just reset
+#:   onto the centre estimate is on the edge of its circle, a circle radius off the centre;
+#:   with R0 = 100 m the Gaussian's gradient out there is too weak to move the estimate;
+#: * minimum reset distance 300 -> 450 m (three circle radii of a sailplane, as 300 m
+#:   was several radii of the UAV's circle): at 300 m a 4-8 s logger's next fix lands
+#:   beyond the limit from a just-reset estimate, and the filter resets every other fix.
+RECORDED_FLIGHT = FLIGHT_CODE.replace(
+    name="RECORDED_FLIGHT",
+    source="FLIGHT_CODE (Appendix A.1-A.2) adapted to logged flights: Rn 0.25, R0 200 m, R in 50..300 m, "
+           "P0 position 22500 m^2, reset at max(3 R, 450 m) (docs/flights.md)",
+    measurement_noise=0.25,
+    initial_radius_m=200.0,
+    radius_clamp_m=(50.0, 300.0),
+    initial_covariance=(1.0, 400.0, 22500.0, 22500.0),
+    reset_min_distance_m=450.0,
+)
+
+
+@dataclass(frozen=True)
+class ThermalRecord:
+    """One thermal found in a flight (times on the flight clock [s]; UTC when known)."""
+
+    index: int
+    start_s: float
+    end_s: float
+    start_utc: _dt.datetime | None
+    end_utc: _dt.datetime | None
+    lat_deg: float            #: centre at the record's mid time
+    lon_deg: float
+    base_lat_deg: float       #: centre at the start (bottom of the climb)
+    base_lon_deg: float
+    top_lat_deg: float        #: centre at the end (top of the climb)
+    top_lon_deg: float
+    east_m: float             #: centre at mid time, local ENU [m]
+    north_m: float
+    strength_mps: float       #: filter W at the end of the record
+    radius_m: float           #: filter R at the end
+    strength_sd_mps: float
+    radius_sd_m: float
+    centre_cov_m2: tuple[float, float, float]  #: (var east, var north, cov east-north) [m^2]
+    mean_climb_mps: float
+    height_gain_m: float
+    base_m: float
+    top_m: float
+    mean_w_hat_mps: float
+    drift_east_mps: float     #: wind used for the drift [m/s]
+    drift_north_mps: float
+    n_samples: int
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+    @property
+    def sigma_m(self) -> float:
+        """Position uncertainty, sqrt of the larger eigenvalue of the centre covariance [m]."""
+        ve, vn, c = self.centre_cov_m2
+        return float(np.sqrt(0.5 * (ve + vn) + np.hypot(0.5 * (ve - vn), c)))
+
+
+@dataclass(frozen=True, eq=False)
+class TrackResult:
+    """Everything one tracking run produced, per used sample ``[m]`` and per thermal."""
+
+    flight: Flight
+    index: np.ndarray          #: telemetry sample index of each filter step [m]
+    time_s: np.ndarray
+    w_hat_mps: np.ndarray
+    state: np.ndarray          #: [m, 4] reported W, R and the centre in the *ground* frame (east, north)
+    covariance: np.ndarray     #: [m, 4, 4]
+    soft_reset: np.ndarray     #: [m] bool
+    in_thermal: np.ndarray     #: [m] bool (the superlog's soaring latch)
+    thermals: list[ThermalRecord]
+    wind: WindSeries
+    preset: ThermalFilterPreset
+    model: str
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def centre_geodetic(self) -> tuple[np.ndarray, np.ndarray]:
+        tel = self.flight.telemetry
+        lat, lon, _ = enu_to_geodetic(self.state[:, 2], self.state[:, 3], np.zeros(len(self.time_s)), tel.home)
+        return lat, lon
+
+    def superlog_rows(self) -> list[SuperlogRow]:
+        """The thesis's 16-column log (Appendix A.1), one row per filter step."""
+        tel = self.flight.telemetry
+        lat_c, lon_c = self.centre_geodetic()
+        t_out = self.flight.epoch_s(self.time_s)
+        airspeed = tel.airspeed_mps
+        rows = []
+        for j, k in enumerate(self.index):
+            rows.append(SuperlogRow.from_filter(
+                time_s=t_out[j], soaring_latch=float(self.in_thermal[j]), thermal_lat_deg=lat_c[j],
+                thermal_lon_deg=lon_c[j], state=self.state[j], covariance=self.covariance[j],
+                w_hat_mps=self.w_hat_mps[j], alt_m=tel.alt_m[k],
+                airspeed_mps=None if airspeed is None else airspeed[k], lat_deg=tel.lat_deg[k], lon_deg=tel.lon_deg[k]))
+        return rows
+
+
+def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | None = None,
+                 preset: ThermalFilterPreset | str = RECORDED_FLIGHT, model: str = "wharington",
+                 min_duration_s: float = 45.0, min_strength_mps: float = 0.3, near_distance_m: float | None = None,
+                 max_gap_s: float = 20.0,
+                 progress: Callable[[int], None] | None = None, chunk: int = 1000) -> TrackResult:
+    """Run the thermal filter over a flight and cut thermal records (module docstring).
+
+    Parameters
+    ----------
+    flight : Flight
+    w_hat_mps : [n]
+        Energy rate at every telemetry sample [m/s]; NaN samples are left out (the next
+        step's dt spans them).
+    wind : WindSeries, optional
+        Wind for the drifting frame; None tracks in the ground frame.
+    progress : callable, optional
+        Called with the number of samples done after each chunk (a progress bar).
+    """
+    preset = get_preset(preset)
+    tel = flight.telemetry
+    w = np.asarray(w_hat_mps, float)
+    if w.shape != (len(tel),):
+        raise ValueError(f"w_hat_mps has shape {w.shape}, telemetry has {len(tel)} samples")
+    ok = np.isfinite(w) & np.isfinite(tel.east_m) & np.isfinite(tel.north_m)
+    idx = np.flatnonzero(ok)
+    notes: list[str] = []
+    if idx.size < 3:
+        raise ValueError(f"{tel.source}: fewer than 3 samples with an energy rate: nothing to track")
+    if idx.size < len(tel):
+        notes.append(f"{len(tel) - idx.size} samples without an energy rate left out (not flying, engine, or NaN)")
+    t = tel.time_s[idx]
+    wind = wind if wind is not None else WindSeries.zero()
+    de_all, dn_all = wind.displacement(tel.time_s)
+    de, dn = de_all[idx], dn_all[idx]
+    e_air = tel.east_m[idx] - de
+    n_air = tel.north_m[idx] - dn
+    z = w[idx]
+    dt = np.diff(t, prepend=t[0] - (t[1] - t[0]))
+    f = ThermalUKF(preset=preset, model=model)
+    states, covs, resets = [], [], []
+    for a in range(0, idx.size, chunk):
+        b = min(a + chunk, idx.size)
+        h = f.run(e_air[a:b], n_air[a:b], z[a:b], dt[a:b])
+        states.append(h.state)
+        covs.append(h.covariance)
+        resets.append(h.soft_reset)
+        if progress is not None:
+            progress(b - a)
+    x_air = np.concatenate(states)
+    P = np.concatenate(covs)
+    reset = np.concatenate(resets).astype(bool)
+    x_ground = x_air.copy()
+    x_ground[:, 2] += de
+    x_ground[:, 3] += dn
+
+    dist = np.hypot(e_air - x_air[:, 2], n_air - x_air[:, 3])
+    if near_distance_m is None:
+        near_distance_m = 0.5 * preset.reset_min_distance_m if preset.reset_min_distance_m else 150.0
+    near = dist <= np.maximum(2.0 * x_air[:, 1], near_distance_m)
+    h_climb = np.asarray(flight.climb_alt_m, float)[idx]
+    in_thermal = np.zeros(idx.size, bool)
+    records: list[ThermalRecord] = []
+    cuts = np.concatenate([[0], np.flatnonzero(reset), [idx.size]])
+    spans: list[tuple[int, int]] = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        # contiguous runs of "near" samples in this piece (gaps up to max_gap_s bridged)
+        sel = np.flatnonzero(near[a:b]) + a
+        if sel.size == 0:
+            continue
+        breaks = np.flatnonzero(np.diff(t[sel]) > max_gap_s)
+        for lo, hi in zip(np.concatenate([[0], breaks + 1]), np.concatenate([breaks, [sel.size - 1]])):
+            spans.append((int(sel[lo]), int(sel[hi])))
+    for s0, s1 in spans:
+        if s1 - s0 < 2:
+            continue
+        dur = t[s1] - t[s0]
+        if dur < min_duration_s:
+            continue
+        gain = h_climb[s1] - h_climb[s0]
+        mean_w = float(np.mean(z[s0:s1 + 1]))
+        if gain <= 0 or mean_w < min_strength_mps:
+            continue
+        in_thermal[s0:s1 + 1] = True
+        W, R, ce, cn = x_air[s1]
+        tm = 0.5 * (t[s0] + t[s1])
+        d_mid = (np.interp(tm, t, de), np.interp(tm, t, dn))
+        pts_e = np.array([ce + de[s0], ce + d_mid[0], ce + de[s1]])
+        pts_n = np.array([cn + dn[s0], cn + d_mid[1], cn + dn[s1]])
+        lat, lon, _ = enu_to_geodetic(pts_e, pts_n, np.zeros(3), tel.home)
+        Pc = P[s1]
+        alt = tel.alt_m[idx[s0:s1 + 1]]
+        we, wn = wind.at(tm)
+        records.append(ThermalRecord(
+            index=len(records) + 1, start_s=float(t[s0]), end_s=float(t[s1]),
+            start_utc=flight.utc(t[s0]), end_utc=flight.utc(t[s1]),
+            lat_deg=float(lat[1]), lon_deg=float(lon[1]), base_lat_deg=float(lat[0]), base_lon_deg=float(lon[0]),
+            top_lat_deg=float(lat[2]), top_lon_deg=float(lon[2]), east_m=float(pts_e[1]), north_m=float(pts_n[1]),
+            strength_mps=float(W), radius_m=float(R), strength_sd_mps=float(np.sqrt(Pc[0, 0])),
+            radius_sd_m=float(np.sqrt(Pc[1, 1])), centre_cov_m2=(float(Pc[2, 2]), float(Pc[3, 3]), float(Pc[2, 3])),
+            mean_climb_mps=float(gain / dur), height_gain_m=float(gain), base_m=float(np.min(alt)), top_m=float(np.max(alt)),
+            mean_w_hat_mps=mean_w, drift_east_mps=float(we), drift_north_mps=float(wn), n_samples=int(s1 - s0 + 1)))
+    return TrackResult(flight=flight, index=idx, time_s=t, w_hat_mps=z, state=x_ground, covariance=P,
+                       soft_reset=reset, in_thermal=in_thermal, thermals=records, wind=wind, preset=preset,
+                       model=str(model), notes=tuple(notes))
+
+
+@dataclass(frozen=True)
+class ClimbMatch:
+    """A circling climb and whether a thermal record matched it."""
+
+    climb: CirclingSegment
+    matched: bool
+    overlap_fraction: float
+    distance_m: float   #: from the climb's mean aircraft position to the nearest overlapping record's centre
+
+
+def match_climbs(climbs: list[CirclingSegment], result: TrackResult, *, min_overlap: float = 0.5,
+                 max_distance_m: float = 600.0) -> list[ClimbMatch]:
+    """Match circling climbs to thermal records.
+
+    A climb is matched when the thermal records cover at least ``min_overlap`` of its
+    duration and the nearest overlapping record's centre track (ground frame, at the
+    climb's times) passes within ``max_distance_m`` of where the aircraft circled.
+    """
+    out = []
+    for c in climbs:
+        covered = 0.0
+        best = np.inf
+        for r in result.thermals:
+            lo, hi = max(c.start_s, r.start_s), min(c.end_s, r.end_s)
+            if hi <= lo:
+                continue
+            covered += hi - lo
+            m = (result.time_s >= lo) & (result.time_s <= hi)
+            ce = result.state[m, 2]
+            cn = result.state[m, 3]
+            if ce.size:
+                best = min(best, float(np.hypot(np.mean(ce) - c.east_m, np.mean(cn) - c.north_m)))
+        frac = covered / c.duration_s if c.duration_s > 0 else 0.0
+        out.append(ClimbMatch(c, bool(frac >= min_overlap and best <= max_distance_m), float(frac), float(best)))
+    return out
