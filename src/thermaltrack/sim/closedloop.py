@@ -150,7 +150,7 @@ class ClosedLoopConfig:
     wind_mps: tuple[float, float] = (0.0, 0.0)
     start_height_m: float = 450.0
     telemetry_hz: float = 1.0
-    sim_dt_s: float = 0.1
+    sim_dt_s: float = 0.2
     noise: SensorNoise = PICCOLO_LIKE
     polar: object = SBXC_POLAR
     energy_rate: EnergyRateConfig | None = None
@@ -386,7 +386,8 @@ class ClosedLoopResult:
         for k in range(self.thermal_centres_m.shape[1]):
             row = {"thermal": k + 1, "soared": k in best, "soaring_start_s": None, "soaring_end_s": None,
                    "time_to_converge_s": None, "converged_error_m": None, "height_gained_m": None,
-                   "final_error_m": None, "max_error_after_convergence_m": None}
+                   "final_error_m": None, "max_error_after_convergence_m": None,
+                   "height_gained_after_convergence_m": None}
             if k in best:
                 a, b = best[k]
                 row["soaring_start_s"] = float(t[a])
@@ -399,6 +400,7 @@ class ClosedLoopResult:
                     row["time_to_converge_s"] = float(t[a + kc] - t[a])
                     row["converged_error_m"] = float(np.median(e))
                     row["max_error_after_convergence_m"] = float(np.max(e))
+                    row["height_gained_after_convergence_m"] = float(self.height_m[b - 1, i] - self.height_m[a + kc, i])
             rows.append(row)
         return rows
 
