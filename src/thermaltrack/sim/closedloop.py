@@ -168,19 +168,19 @@ class ClosedLoopConfig:
             raise ConfigurationError(f"closed loop: filter_model must be 'wharington' or 'gedeon', got {self.filter_model!r}")
         if not (np.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigurationError(f"closed loop: duration must be > 0 s, got {self.duration_s!r}")
-        if not (np.isfinite(self.telemetry_hz) and 0 < self.telemetry_hz <= 1.0 / self.sim_dt_s + 1e-9):
-            raise ConfigurationError(
-                f"closed loop: telemetry rate must be > 0 Hz and at most the integration rate {1.0 / self.sim_dt_s:g} Hz, got {self.telemetry_hz!r}"
-            )
+        if not (np.isfinite(self.telemetry_hz) and 0 < self.telemetry_hz <= 100.0):
+            # above 1 / sim_dt_s the integration step shrinks to one step per telemetry sample
+            raise ConfigurationError(f"closed loop: telemetry rate must be in (0, 100] Hz, got {self.telemetry_hz!r}")
         if not (self.sim_dt_s > 0 and self.sim_dt_s <= 0.2):
             raise ConfigurationError(f"closed loop: integration step must be in (0, 0.2] s, got {self.sim_dt_s!r}")
         if self.switch not in ("operator", "schedule", "auto"):
             raise ConfigurationError(f"closed loop: switch must be 'operator', 'schedule' or 'auto', got {self.switch!r}")
         if self.start_height_m <= 0:
             raise ConfigurationError(f"the aircraft cannot start at or below ground: start height {self.start_height_m:g} m")
-        for v in self.operator.visits:
+        for v in self.operator.visits if self.switch == "operator" else ():
             if not 1 <= v.thermal <= len(self.thermals_m):
                 raise ConfigurationError(f"closed loop: operator visit to thermal {v.thermal}, but there are {len(self.thermals_m)} thermals")
+        Route(self.waypoints_m)
         if not 0 <= self.start_waypoint < len(self.waypoints_m):
             raise ConfigurationError(f"closed loop: start_waypoint {self.start_waypoint} is not a waypoint index")
         get_preset(self.filter_preset)

@@ -218,15 +218,21 @@ class PointMassGlider:
         # energy balance in the air mass; the mean airspeed makes h + V^2/2g exact over the step
         climb = w - sink - 0.5 * (V + s.airspeed_mps) * v_dot / G_MPS2
 
-        vn0, ve0, _ = _ground_velocity(s.airspeed_mps, s.heading_rad, s.climb_mps, w, we, wn)
+        vh0 = np.sqrt(np.maximum(s.airspeed_mps**2 - (s.climb_mps - w) ** 2, 0.0))
         vn, ve, vz_air = _ground_velocity(V, psi, climb, w, we, wn)
+        vh = np.hypot(vn - wn, ve - we)
         east = s.east_m + ve * dt_s
         north = s.north_m + vn * dt_s
         height = s.height_m + climb * dt_s
         m = V.shape[0] if V.ndim else 1
+        # Horizontal acceleration analytically at the new state (a backward difference of the
+        # velocity would be biased in a turn: Vi . a would read V^2 psi_dot^2 dt / 2 too high);
+        # the vertical one by differencing the climb rate (it changes slowly).
+        psi_dot = G_MPS2 * np.tan(phi) / V
+        vh_dot = (vh - vh0) / dt_s
         accel = np.empty((m, 3))
-        accel[:, 0] = (vn - vn0) / dt_s
-        accel[:, 1] = (ve - ve0) / dt_s
+        accel[:, 0] = vh_dot * np.cos(psi) - vh * np.sin(psi) * psi_dot
+        accel[:, 1] = vh_dot * np.sin(psi) + vh * np.cos(psi) * psi_dot
         accel[:, 2] = -(climb - s.climb_mps) / dt_s
         vel = np.empty((m, 3))
         vel[:, 0], vel[:, 1], vel[:, 2] = vn, ve, -climb
