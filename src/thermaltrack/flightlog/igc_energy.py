@@ -94,7 +94,14 @@ def get_polar(name: str | SinkPolar) -> SinkPolar:
 
 
 def guess_polar(flight: Flight) -> tuple[SinkPolar, str]:
-    """A polar from the flight itself: header glider type, else its speeds. Returns (polar, why)."""
+    """A polar from the flight itself. Returns (polar, why).
+
+    ArduPilot logs get ArduPilot's default soaring polar; IGC files the class their
+    header names (paraglider, 18 m / ASG 29 / open), else by median airspeed or ground
+    speed in flight: below 16 m/s a paraglider, above a standard-class sailplane.
+    """
+    if flight.kind in ("dataflash", "tlog"):
+        return ARDUPILOT_DEFAULT_POLAR, "ArduPilot log: ArduPilot's default soaring polar (SOAR_POLAR_CD0/B/K)"
     text = " ".join(str(flight.meta.get(k, "")) for k in ("glider_model", "competition_class")).lower()
     if any(s in text for s in ("para", "pg ", "en-c", "en c", "en-b", "en b")):
         return PARAGLIDER_EN_C, f"header says {text.strip()!r}"

@@ -18,8 +18,10 @@ Records. The run is cut at every soft reset; within a piece, the samples where t
 aircraft is within ``max(2 R_hat, near_distance_m)`` of the current estimate are "in the thermal".
 (``near_distance_m``, default half the preset's minimum reset distance, when larger).
 Each run of such samples (gaps up to ``max_gap_s`` bridged) yields a record when it
-lasts at least ``min_duration_s``, the aircraft gains height over that span and the
-mean energy rate there is above ``min_strength_mps``. Reported: start/end time, centre
+lasts at least ``min_duration_s``, the aircraft gains height over that span, the
+mean energy rate there is above ``min_strength_mps``, and the ground track turns by at
+least ``min_turn_deg`` (one full circle, net): in straight flight the centre is not
+observable (section 4.1), and a straight climb is a winch launch or a tow, not a thermal. Reported: start/end time, centre
 (mid-time, base, top), W, R and their standard deviations, the 2x2 covariance of the
 centre (for the 2-sigma ellipse), mean climb, height gained, base and top altitudes.
 """
@@ -152,7 +154,7 @@ class TrackResult:
 def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | None = None,
                  preset: ThermalFilterPreset | str = RECORDED_FLIGHT, model: str = "wharington",
                  min_duration_s: float = 45.0, min_strength_mps: float = 0.3, near_distance_m: float | None = None,
-                 max_gap_s: float = 20.0,
+                 max_gap_s: float = 20.0, min_turn_deg: float = 360.0,
                  progress: Callable[[int], None] | None = None, chunk: int = 1000) -> TrackResult:
     """Run the thermal filter over a flight and cut thermal records (module docstring).
 
@@ -209,6 +211,9 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
         near_distance_m = 0.5 * preset.reset_min_distance_m if preset.reset_min_distance_m else 150.0
     near = dist <= np.maximum(2.0 * x_air[:, 1], near_distance_m)
     h_climb = np.asarray(flight.climb_alt_m, float)[idx]
+    # net turn of the ground track between used samples [rad], for the "circled" test
+    heading = np.arctan2(np.diff(tel.east_m[idx], prepend=np.nan), np.diff(tel.north_m[idx], prepend=np.nan))
+    dpsi = np.nan_to_num((np.diff(heading, prepend=np.nan) + np.pi) % (2 * np.pi) - np.pi)
     in_thermal = np.zeros(idx.size, bool)
     records: list[ThermalRecord] = []
     cuts = np.concatenate([[0], np.flatnonzero(reset), [idx.size]])
@@ -231,6 +236,8 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
         mean_w = float(np.mean(z[s0:s1 + 1]))
         if gain <= 0 or mean_w < min_strength_mps:
             continue
+        if abs(np.sum(dpsi[s0 + 1:s1 + 1])) < np.radians(min_turn_deg):
+            continue  # no full circle: the centre is not observable (thesis 4.1), e.g. a launch
         in_thermal[s0:s1 + 1] = True
         W, R, ce, cn = x_air[s1]
         tm = 0.5 * (t[s0] + t[s1])

@@ -1,0 +1,90 @@
+"""``thermaltrack track FILE``: thermals from a recorded flight.
+
+FILE is an IGC file, an ArduPilot DataFlash ``.bin``, a MAVLink ``.tlog``, or a
+``superlog.csv`` written by the live link (replayed from its logged ``w_hat``); the kind
+is recognised from the content. Prints a table of thermals and writes into ``--out``:
+thermals.csv, thermals.geojson, thermals.kml, thermals.cup, superlog.csv, the figures
+(track_energy.png, altitude_time.png, altitude_distance.png) and track_summary.json.
+Bad input: one line naming the file and the record, exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("track", help="find thermals in a recorded flight (IGC, .bin, .tlog, superlog.csv)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", help="flight log (IGC, DataFlash .bin, MAVLink .tlog, or superlog.csv)")
+    p.add_argument("--polar", default=None,
+                   help="sink polar preset: standard, asg29 (18m), paraglider, paraglider-en-b, hangglider, sbxc, "
+                        "ardupilot (default: from the file's glider type, else its speeds)")
+    p.add_argument("--out", default=None, help="output directory (default: out/track/<file stem>)")
+    p.add_argument("--wind", default="auto", choices=["auto", "log", "circling", "none"],
+                   help="wind source for the drifting frame and the wind triangle (default auto: logged, else circling)")
+    p.add_argument("--preset", default="RECORDED_FLIGHT", type=str.upper,
+                   help="filter preset (default RECORDED_FLIGHT; any of thermaltrack.presets)")
+    p.add_argument("--model", default="wharington", choices=["wharington", "gedeon"])
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--allow-no-date", action="store_true",
+                   help="accept an IGC file without its HFDTE date (times relative to the first fix)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _fmt_table(analysis) -> str:
+    rows = [("#", "start UTC", "min", "lat", "lon", "climb m/s", "gain m", "base m", "top m", "W m/s", "R m", "2sig m")]
+    for th in analysis.result.thermals:
+        start = th.start_utc.strftime("%H:%M:%S") if th.start_utc else f"+{th.start_s:.0f}s"
+        rows.append((str(th.index), start, f"{th.duration_s / 60:.1f}", f"{th.lat_deg:.5f}", f"{th.lon_deg:.5f}",
+                     f"{th.mean_climb_mps:.2f}", f"{th.height_gain_m:.0f}", f"{th.base_m:.0f}", f"{th.top_m:.0f}",
+                     f"{th.strength_mps:.2f}", f"{th.radius_m:.0f}", f"{2 * th.sigma_m:.0f}"))
+    widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..flightlog.load import load_flight
+    from ..flightlog.pipeline import analyse_flight
+    from ..presets import get_preset
+    from ..report.exports import write_exports
+
+    path = Path(args.file)
+    if args.preset == "RECORDED_FLIGHT":
+        from ..flightlog.tracking import RECORDED_FLIGHT as preset
+    else:
+        preset = get_preset(args.preset)
+    flight = load_flight(path, require_date=not args.allow_no_date)
+    n = len(flight.telemetry)
+    bar = None
+    if not args.quiet and n > 2000:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n, desc=f"tracking {path.name}", unit="fix", file=sys.stderr, leave=False)
+    try:
+        analysis = analyse_flight(flight, polar=args.polar, wind=args.wind, preset=preset, model=args.model,
+                                  progress=None if bar is None else bar.update)
+    finally:
+        if bar is not None:
+            bar.close()
+    out = Path(args.out) if args.out else Path("out") / "track" / path.stem
+    paths = write_exports(analysis.result, out)
+    if not args.no_figures:
+        from ..report.track_figures import plot_track
+
+        paths.update(plot_track(analysis.result, out, w_hat_mps=analysis.w_hat_mps))
+    print(flight.summary())
+    for note in flight.notes + analysis.result.notes:
+        print(f"  note: {note}")
+    pol = f"; polar {analysis.polar.name} ({analysis.polar_reason})" if analysis.polar is not None else ""
+    print(f"energy rate: {analysis.energy_path}{pol}; wind: {analysis.wind.origin}")
+    print(f"{len(analysis.result.thermals)} thermals; {sum(m.matched for m in analysis.matches)} of "
+          f"{len(analysis.matches)} circling climbs > 0.5 m/s matched")
+    if analysis.result.thermals:
+        print(_fmt_table(analysis))
+    print(f"wrote {len(paths)} files to {out}")
+    return 0

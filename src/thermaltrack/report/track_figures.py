@@ -1,0 +1,112 @@
+"""Figures of a tracked flight, in the style of the thesis's chapter 5.
+
+* ``track_energy.png``: the ground track coloured by energy rate, thermal centres and
+  their 2-sigma position ellipses (from the filter's centre covariance at the end of
+  each thermal), drift lines base -> top;
+* ``altitude_time.png``: altitude over time, thermals shaded (Figures 5.1, 5.3);
+* ``altitude_distance.png``: altitude over distance along the course (cumulative
+  ground distance), where thermals stand as near-vertical columns (Figures 5.2, 5.4);
+* ``track_summary.json``: the numbers behind them.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..flightlog.tracking import TrackResult
+from .io import save_figure, write_json
+
+__all__ = ["plot_track", "ellipse_points"]
+
+
+def ellipse_points(cov2: tuple[float, float, float], n_sigma: float = 2.0, n: int = 72) -> tuple[np.ndarray, np.ndarray]:
+    """Points (east, north offsets [m]) of the ``n_sigma`` ellipse of a 2x2 covariance (var_e, var_n, cov_en)."""
+    ve, vn, c = cov2
+    vals, vecs = np.linalg.eigh(np.array([[ve, c], [c, vn]]))
+    a = np.linspace(0, 2 * np.pi, n)
+    circle = np.stack([np.cos(a), np.sin(a)])
+    pts = vecs @ (np.sqrt(np.maximum(vals, 0.0))[:, None] * circle) * n_sigma
+    return pts[0], pts[1]
+
+
+def plot_track(result: TrackResult, out_dir: str | os.PathLike[str], *, w_hat_mps: np.ndarray | None = None) -> dict[str, Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fl = result.flight
+    tel = fl.telemetry
+    w = np.asarray(w_hat_mps if w_hat_mps is not None else np.interp(tel.time_s, result.time_s, result.w_hat_mps))
+    name = Path(tel.source).name
+    paths: dict[str, Path] = {}
+
+    # 1. track coloured by energy rate
+    fig, ax = plt.subplots(figsize=(8, 7))
+    e, n = tel.east_m / 1000.0, tel.north_m / 1000.0
+    seg = np.stack([np.column_stack([e[:-1], n[:-1]]), np.column_stack([e[1:], n[1:]])], axis=1)
+    wc = 0.5 * (w[:-1] + w[1:])
+    lim = max(1.0, float(np.nanpercentile(np.abs(wc), 98))) if np.any(np.isfinite(wc)) else 1.0
+    lc = LineCollection(seg, cmap="RdYlBu_r", norm=plt.Normalize(-lim, lim), linewidths=1.2)
+    lc.set_array(np.where(np.isfinite(wc), wc, 0.0))
+    ax.add_collection(lc)
+    fig.colorbar(lc, ax=ax, label="energy rate w_hat [m/s]")
+    for th in result.thermals:
+        de, dn = ellipse_points(th.centre_cov_m2, 2.0)
+        ax.plot((th.east_m + de) / 1000.0, (th.north_m + dn) / 1000.0, "k-", lw=0.8)
+        ax.plot(th.east_m / 1000.0, th.north_m / 1000.0, "k+", ms=8)
+        ax.annotate(f"T{th.index}", (th.east_m / 1000.0, th.north_m / 1000.0), fontsize=7, xytext=(3, 3),
+                    textcoords="offset points")
+    ax.set_xlim(np.nanmin(e) - 0.5, np.nanmax(e) + 0.5)
+    ax.set_ylim(np.nanmin(n) - 0.5, np.nanmax(n) + 0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east [km]")
+    ax.set_ylabel("north [km]")
+    ax.set_title(f"{name}\ntrack by energy rate; thermal centres (+) with 2-sigma ellipses")
+    ax.grid(True, alpha=0.3)
+    paths["track_energy"] = save_figure(fig, out / "track_energy.png")
+
+    # 2. altitude over time (Figures 5.1, 5.3)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    th_h = tel.time_s / 3600.0
+    ax.plot(th_h, tel.alt_m, "b-", lw=0.8, label="altitude")
+    for k, th in enumerate(result.thermals):
+        ax.axvspan(th.start_s / 3600.0, th.end_s / 3600.0, color="orange", alpha=0.35, lw=0,
+                   label="thermal (tracked)" if k == 0 else None)
+    ax.set_xlabel("time since start [h]" + (f" (start {fl.start_utc:%Y-%m-%d %H:%M} UTC)" if fl.start_utc else ""))
+    ax.set_ylabel("altitude [m]")
+    ax.set_title(f"{name}: altitude trace")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    paths["altitude_time"] = save_figure(fig, out / "altitude_time.png")
+
+    # 3. altitude over distance along the course (Figures 5.2, 5.4)
+    dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(tel.east_m), np.diff(tel.north_m)))]) / 1000.0
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(dist, tel.alt_m, "b-", lw=0.8)
+    for th in result.thermals:
+        m = (tel.time_s >= th.start_s) & (tel.time_s <= th.end_s)
+        ax.plot(dist[m], tel.alt_m[m], "-", color="orange", lw=1.6)
+    ax.set_xlabel("distance along the course [km]")
+    ax.set_ylabel("altitude [m]")
+    ax.set_title(f"{name}: altitude over distance flown (thermals in orange)")
+    ax.grid(True, alpha=0.3)
+    paths["altitude_distance"] = save_figure(fig, out / "altitude_distance.png")
+
+    summary = {
+        "source": name, "n_samples": len(tel), "duration_s": tel.duration_s,
+        "distance_km": float(dist[-1]) if dist.size else 0.0,
+        "start_utc": fl.start_utc.isoformat() if fl.start_utc else None,
+        "n_thermals": len(result.thermals), "preset": result.preset.name, "model": result.model,
+        "wind": result.wind.origin, "n_soft_resets": int(result.soft_reset.sum()),
+        "thermals": [{"index": t.index, "start_s": t.start_s, "end_s": t.end_s, "east_m": t.east_m, "north_m": t.north_m,
+                      "mean_climb_mps": t.mean_climb_mps, "height_gain_m": t.height_gain_m,
+                      "centre_2sigma_major_m": 2.0 * t.sigma_m} for t in result.thermals],
+    }
+    paths["summary"] = write_json(out / "track_summary.json", summary)
+    return paths
