@@ -54,6 +54,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rc", type=lambda t: _floats(t, 3, "--rc"), action="append", metavar="TIME,CHANNEL,PWM",
                    help="set an RC channel at a simulated time (repeatable)")
     p.add_argument("--sysid", type=int, default=1, help="the vehicle's MAVLink system id")
+    p.add_argument("--start-now", action="store_true",
+                   help="start flying at once (default: when a ground station first asks for telemetry, as SITL waits)")
     p.add_argument("--summary", default=None, metavar="PATH", help="write a JSON summary (track, commands) at exit")
     p.add_argument("--quiet", action="store_true")
 
@@ -81,7 +83,8 @@ def build_config(args: argparse.Namespace) -> Any:
         radius_gain=args.radius_gain, wind_mps=tuple(args.wind), start_heading_deg=args.heading,
         sensor_noise=args.noise, seed=args.seed, fence_radius_m=args.fence_radius,
         silences=tuple(tuple(s) for s in (args.silence or ())), inject_noise=args.inject_noise,
-        rc_events=tuple((r[0], int(r[1]), int(r[2])) for r in (args.rc or ())), system_id=args.sysid, **kw)
+        rc_events=tuple((r[0], int(r[1]), int(r[2])) for r in (args.rc or ())), system_id=args.sysid,
+        start_on="now" if args.start_now else "request", **kw)
 
 
 def _address(text: str) -> str:

@@ -281,6 +281,7 @@ class LiveCompanion:
         self._pending_fixes: list[TelemetrySample] = []
         self._vehicle_s = math.nan
         self._epoch_offset_s: float | None = None
+        self._shutting_down = False
         # compile (or load) the filter's kernels now, not at the first fix with packets queueing
         ThermalUKF(preset=self.preset, model=config.model).step(0.0, 0.0, 0.0, 0.1)
 
@@ -540,7 +541,7 @@ class LiveCompanion:
 
     def _drive(self, want: bool, req: OrbitRequest, vehicle_s: float, now: float) -> None:
         cmd = self.commander
-        if cmd is None:
+        if cmd is None or self._shutting_down:
             return
         if want and not self.engaged:
             if self.holds:
@@ -641,6 +642,7 @@ class LiveCompanion:
 
     def shutdown(self, *, wait_s: float = 2.0) -> None:
         """Leave the vehicle as it was before engagement (mode and mission item), then close."""
+        self._shutting_down = True
         if self.engaged:
             self._event("engage", "shutting down: giving control back")
             self._end_engagement(restore=True)

@@ -88,6 +88,9 @@ class SimVehicleConfig:
     inject_noise : mix garbage bytes and a foreign system's packets into the stream
     rc_events : ((time_s, channel, pwm), ...) RC channel changes (a pilot's switch)
     system_id, component_id : the vehicle's MAVLink ids
+    start_on : ``"request"``: the flight (and its clock) starts when a ground station
+        first asks for a stream (SET_MESSAGE_INTERVAL), as SITL waits for its ground
+        station; until then only heartbeats go out, once a wall second. ``"now"``: at once.
     """
 
     home: HomePoint = HomePoint(35.7275, -78.6960, 120.0)
@@ -114,6 +117,7 @@ class SimVehicleConfig:
     rc_events: tuple[tuple[float, int, int], ...] = ()
     system_id: int = 1
     component_id: int = 1
+    start_on: str = "request"
 
     def __post_init__(self) -> None:
         if not (self.time_scale > 0 and math.isfinite(self.time_scale)):
@@ -122,6 +126,8 @@ class SimVehicleConfig:
             raise ConfigurationError(f"physics_dt_s must be in (0, 0.2] s, got {self.physics_dt_s}")
         if not self.duration_s > 0:
             raise ConfigurationError(f"duration_s must be > 0, got {self.duration_s}")
+        if self.start_on not in ("request", "now"):
+            raise ConfigurationError(f"start_on must be 'request' or 'now', got {self.start_on!r}")
         if self.sensor_noise not in ("piccolo", "none"):
             raise ConfigurationError(f"sensor_noise must be 'piccolo' or 'none', got {self.sensor_noise!r}")
         if self.start_mode not in _KNOWN_MODES:
@@ -199,6 +205,7 @@ class SimVehicle:
         self._foreign = _Encoder(self._raw_write, 42)
         self._next_noise_s = 1.0
         self._wall0: float | None = None
+        self.started = config.start_on == "now"
         self._set_mode(self.mode, "start")
 
     # -- radio -----------------------------------------------------------------------------
@@ -298,6 +305,7 @@ class SimVehicle:
             us = p[1]
             self.intervals[name] = _DEFAULT_INTERVALS[name] if us == 0 else (math.inf if us < 0 else us * 1e-6)
             self.next_due[name] = self.t_s
+            self.started = True
             return mavlink.MAV_RESULT_ACCEPTED
         if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
             if int(p[0]) == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
@@ -460,9 +468,23 @@ class SimVehicle:
             self._next_noise_s += 0.5
             self._inject_noise()
 
-    def run(self, *, should_stop: Callable[[], bool] | None = None) -> None:
-        """Fly until ``duration_s`` of vehicle time (or ``should_stop()``), paced to ``time_scale``."""
+    def run(self, *, should_stop: Callable[[], bool] | None = None, max_wait_s: float = 600.0) -> None:
+        """Fly until ``duration_s`` of vehicle time (or ``should_stop()``), paced to ``time_scale``.
+
+        With ``start_on="request"`` it first waits (at most ``max_wait_s`` of wall time)
+        for a ground station to ask for telemetry, sending a heartbeat every wall second.
+        """
         c = self.config
+        t_wait = self.clock()
+        next_hb = t_wait
+        while not self.started:
+            if (should_stop is not None and should_stop()) or self.clock() - t_wait > max_wait_s:
+                return
+            if self.clock() >= next_hb:
+                next_hb += 1.0
+                self._emit("HEARTBEAT")
+            self.poll_radio()
+            self.sleep(0.005)
         self._wall0 = self.clock()
         max_catch_up = max(1, int(0.25 * c.time_scale / c.physics_dt_s))
         while self.t_s < c.duration_s:
