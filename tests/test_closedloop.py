@@ -198,3 +198,21 @@ def test_bad_operator_schedule():
         OperatorSchedule(())
     with pytest.raises(ConfigurationError, match="thermal 5"):
         WHARINGTON_RUN.replace(operator=OperatorSchedule((ThermalVisit(5, None),)))
+
+
+# ---- CLI and report --------------------------------------------------------------------
+
+def test_cli_writes_figures_and_summary(tmp_path, capsys):
+    from thermaltrack.cli import main
+
+    out = tmp_path / "cl"
+    rc = main(["closedloop", "--duration", "120", "--out", str(out), "--dpi", "30"])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert [r["thermal"] for r in s["thermals"]] == [1, 2, 3]
+    assert s["thermals"][0]["soared"]  # the operator engages thermal 1 at about 20 s
+    for f in ("energy_rate_track.png", "overview.png", "altitude.png", "thermal_1.png", "history.csv"):
+        assert (out / f).stat().st_size > 0
+    assert "thermal" in capsys.readouterr().out
+    assert main(["closedloop", "--duration", "-5", "--out", str(out)]) == 2
+    assert "duration" in capsys.readouterr().err

@@ -1,0 +1,125 @@
+"""``thermaltrack closedloop``: the closed-loop experiment of thesis section 4.4.
+
+A simulated SBXC sailplane flies Table 4.3's route through three Allen thermals; the
+thermal UKF runs on the energy rate of its noisy telemetry and the soaring controller
+orbits the estimate when soaring is on. Prints the per-thermal numbers (time to converge,
+converged error, height gained) and writes the figures (Figures 4.7-4.17 style),
+``summary.json`` and ``history.csv`` into ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import ConfigurationError
+
+__all__ = ["register", "run", "add_arguments", "run_experiment", "demo_blocks", "format_rows"]
+
+DEFAULT_OUT = "out/closedloop"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--filter-model", default="wharington", choices=["wharington", "gedeon"],
+                   help="the thesis's run to do: Wharington filter (section 4.4.1, 1400 s) or Gedeon filter "
+                        "with environmental sink (section 4.4.2, 2600 s) (default wharington)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the thesis's run length)")
+    p.add_argument("--telemetry-hz", type=float, default=1.0, help="telemetry rate [Hz]: 1 as Table 4.3, or 20 (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed of the (first) run (default 0)")
+    p.add_argument("--seeds", type=int, default=1, help="Monte-Carlo: this many seeds from --seed, run as one batch (default 1)")
+    p.add_argument("--switch", default="operator", choices=["operator", "auto"],
+                   help="soaring switch: the thesis's manual operator (emulated) or the automatic energy-rate rule (default operator)")
+    p.add_argument("--wind", type=float, nargs=2, default=(0.0, 0.0), metavar=("EAST", "NORTH"),
+                   help="uniform horizontal wind [m/s] carrying thermals and aircraft (default 0 0, as the thesis)")
+    p.add_argument("--dpi", type=int, default=90, help="figure resolution (default 90)")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "closedloop",
+        help="closed-loop soaring experiment (thesis section 4.4, Tables 4.3-4.4)",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    add_arguments(p)
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
+    p.set_defaults(func=run)
+
+
+def _config(args: argparse.Namespace):
+    from ..sim.closedloop import CLOSED_LOOP_RUNS
+
+    cfg = CLOSED_LOOP_RUNS[args.filter_model]
+    changes = {"telemetry_hz": float(args.telemetry_hz), "switch": args.switch, "wind_mps": tuple(float(v) for v in args.wind)}
+    if args.duration is not None:
+        changes["duration_s"] = float(args.duration)
+    return cfg.replace(**changes)
+
+
+def run_experiment(args: argparse.Namespace, out_dir: Path, *, progress: bool = True):
+    """Run and write the experiment for parsed ``args``; returns the ``ClosedLoopReport``."""
+    from tqdm import tqdm
+
+    from ..report.closedloop_figures import write_closedloop_report
+    from ..sim.closedloop import run_closed_loop
+
+    if args.seeds < 1:
+        raise ConfigurationError(f"--seeds must be at least 1, got {args.seeds}")
+    if args.dpi < 10:
+        raise ConfigurationError(f"--dpi must be at least 10, got {args.dpi}")
+    cfg = _config(args)
+    seeds = tuple(range(args.seed, args.seed + args.seeds))
+    total = int(cfg.duration_s * cfg.telemetry_hz) + 1
+    with tqdm(total=total, unit="sample", desc=f"closed loop ({cfg.filter_model})", disable=not progress, leave=False) as bar:
+        result = run_closed_loop(cfg, seeds=seeds, progress=bar.update)
+    return write_closedloop_report(result, out_dir, dpi=args.dpi)
+
+
+def _fmt(v, unit: str = "", digits: int = 1) -> str:
+    return "-" if v is None else f"{v:.{digits}f}{unit}"
+
+
+def format_rows(summary: dict) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the per-thermal table (medians over the seeds when several)."""
+    header = ["thermal", "time to converge [s]", "converged error [m]", "height gained [m]"]
+    rows = [[str(r["thermal"]), _fmt(r["time_to_converge_s"]), _fmt(r["converged_error_m"]), _fmt(r["height_gained_m"])]
+            for r in summary["thermals"]]
+    return header, rows
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    rep = run_experiment(args, out)
+    s = rep.summary
+    header, rows = format_rows(s)
+    width = [max(len(h), *(len(r[j]) for r in rows)) for j, h in enumerate(header)]
+    c = s["config"]
+    print(f"Closed loop (thesis section 4.4): {c['filter_model']} filter, preset {c['filter_preset']}, "
+          f"environmental sink {'on' if c['environmental_sink'] else 'off'}, {c['duration_s']:g} s at "
+          f"{c['telemetry_hz']:g} Hz telemetry, seeds {s['seeds'][0]}..{s['seeds'][-1]}")
+    print("  ".join(h.rjust(w) for h, w in zip(header, width)))
+    for r in rows:
+        print("  ".join(v.rjust(w) for v, w in zip(r, width)))
+    p0 = s["per_seed"][0]
+    print(f"height {p0['height_start_m']:.0f} m -> {p0['height_end_m']:.0f} m (max {p0['height_max_m']:.0f} m); "
+          f"converged: {s['definition_converged']}")
+    print(f"wrote {out / rep.summary_file}, {out / rep.history_file} and {len(rep.figures)} figures in {out}")
+    return 0
+
+
+def demo_blocks(section_dir: Path, args: argparse.Namespace) -> list:
+    """The demo's closed-loop section: both thesis runs, each figure beside its numbers."""
+    from .demo import Figure, Paragraph, Table
+
+    blocks: list = [Paragraph(
+        "Closed loop, thesis section 4.4: a simulated SBXC sailplane flies Table 4.3's route through three Allen "
+        "thermals; the thermal UKF sees only the energy rate of the noisy 1 Hz telemetry; when the (emulated) "
+        "operator switches soaring on, the autopilot orbits the estimated centre, turning right (docs/closedloop.md)."
+    )]
+    for model in ("wharington", "gedeon"):
+        ns = argparse.Namespace(filter_model=model, duration=None, telemetry_hz=1.0, seed=0, seeds=1,
+                                switch="operator", wind=(0.0, 0.0), dpi=getattr(args, "dpi", 90))
+        rep = run_experiment(ns, section_dir / model, progress=False)
+        header, rows = format_rows(rep.summary)
+        blocks.append(Table(header, rows, caption=f"{model} filter: per-thermal results ({rep.summary['definition_converged']})"))
+        for key, file in rep.figures.items():
+            blocks.append(Figure(f"{model}/{file}", f"{model} filter: {key.replace('_', ' ')}"))
+    return blocks
