@@ -1,0 +1,238 @@
+"""The batch regression baseline of section 4.2 (ALOFT; Edwards 2008).
+
+A nonlinear least-squares fit of the thermal model, w(aircraft) = f(r; W, R, x, y)
+(eq. 2.3 / 2.4), over a queue of recent samples: at most ``queue_size`` = 90 samples
+taken at 2 Hz, i.e. every ``decimation`` = 10th sample of the 20 Hz stream (45 s of
+flight). Each time a sample joins the queue the fit is redone with
+``scipy.optimize.least_squares`` and the model's analytic Jacobian, warm-started from the
+previous fit (and, as a second start, from the strongest sample in the queue; the lower
+cost wins). W and R are bounded, the centre to the neighbourhood of the queued samples. It has the streaming shape of the filters (``update`` per sample, ``state``)
+so the three estimators run on identical samples.
+
+Its known weakness, which the thesis shows (Figures 4.5, 4.6) and our tests show too:
+the queue forgets. Once the aircraft leaves the thermal, new samples (far away, w ~ 0)
+push the informative ones near the core out of the queue, and the fit degrades or
+becomes undetermined, while a recursive filter keeps what it learned.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+
+from ..errors import ConfigurationError
+from ..models.filter_models import FilterModel, get_filter_model
+from ..presets import TABLE_4_1, ThermalFilterPreset, get_preset
+from .thermal_ukf import validate_dt
+
+__all__ = ["BatchFitConfig", "BatchThermalFit", "SECTION_4_2"]
+
+
+@dataclass(frozen=True)
+class BatchFitConfig:
+    """How the batch fit samples and fits.
+
+    Attributes
+    ----------
+    queue_size : samples kept (section 4.2: 90, i.e. 45 s at 2 Hz)
+    decimation : keep every n-th incoming sample (20 Hz -> 2 Hz: 10)
+    min_samples : samples needed before the first fit (4 parameters; 6 by default)
+    strength_bounds_mps, radius_bounds_m : bounds of W and R in the fit when the preset has
+        no clamps. Without bounds a queue that does not pin the thermal down lets the fit
+        run off to W -> infinity with the centre far away, where exp(-d/R^2) is tiny;
+        ALOFT's fit is bounded the same way.
+    centre_margin_m : the centre is bounded to the box around the queued samples widened
+        by this margin: a thermal is looked for where it was measured
+    max_nfev : function evaluations per fit (least_squares)
+    """
+
+    queue_size: int = 90
+    decimation: int = 10
+    min_samples: int = 6
+    strength_bounds_mps: tuple[float, float] = (0.0, 10.0)
+    radius_bounds_m: tuple[float, float] = (10.0, 1000.0)
+    centre_margin_m: float = 300.0
+    max_nfev: int = 100
+
+    def __post_init__(self) -> None:
+        if self.queue_size < 4 or self.decimation < 1 or not 4 <= self.min_samples <= self.queue_size:
+            raise ConfigurationError(f"batch fit: need queue_size >= min_samples >= 4 and decimation >= 1, got {self}")
+        (wl, wh), (rl, rh) = self.strength_bounds_mps, self.radius_bounds_m
+        if not (wl < wh and 0 < rl < rh) or self.max_nfev < 1 or not self.centre_margin_m > 0:
+            raise ConfigurationError("batch fit: need ordered bounds with R > 0, and max_nfev >= 1")
+
+
+#: section 4.2: a queue of 90 samples at 2 Hz out of the 20 Hz stream
+SECTION_4_2 = BatchFitConfig()
+
+
+class _OneFit:
+    """Queue and current fit of one estimator."""
+
+    def __init__(self, preset: ThermalFilterPreset, config: BatchFitConfig) -> None:
+        self.queue: deque[tuple[float, float, float]] = deque(maxlen=config.queue_size)
+        self.theta = np.full(4, np.nan)
+        self.cov = np.diag(np.asarray(preset.initial_covariance, dtype=float))
+        self.seen = 0
+        self.n_fits = 0
+        self.last_cost = np.nan
+
+
+class BatchThermalFit:
+    """Batch least-squares thermal estimator over a sliding queue (section 4.2).
+
+    Parameters
+    ----------
+    preset : initial guess [W0, R0, first aircraft position] and initial covariance come
+        from it (default ``TABLE_4_1``, as section 4.2); its W and R clamps, when present,
+        bound the fit (else ``config``'s bounds)
+    model : ``"wharington"`` or ``"gedeon"``
+    batch : ``None`` for one estimator or ``M`` independent ones (a Python loop over
+        ``M`` fits; the fit is the expensive part)
+    config : queue size, decimation, fit limits (:data:`SECTION_4_2`)
+
+    ``update`` takes every sample of the stream; every ``decimation``-th valid sample
+    (the first, the 11th, ...) joins the queue and triggers a fit. NaN samples are
+    skipped; ``dt_s <= 0`` raises. ``covariance`` is the fit's (J^T J)^-1 s^2.
+    """
+
+    def __init__(
+        self,
+        preset: ThermalFilterPreset | str = TABLE_4_1,
+        model: FilterModel | str = "wharington",
+        batch: int | None = None,
+        config: BatchFitConfig = SECTION_4_2,
+    ) -> None:
+        self.preset = get_preset(preset)
+        self.model = get_filter_model(model)
+        self.config = config
+        if batch is not None and (int(batch) != batch or batch < 1):
+            raise ConfigurationError(f"batch must be a positive integer or None, got {batch!r}")
+        self.batch = None if batch is None else int(batch)
+        self._fits = [_OneFit(self.preset, config) for _ in range(1 if batch is None else self.batch)]
+        w_b = self.preset.strength_clamp_mps or config.strength_bounds_mps
+        r_b = self.preset.radius_clamp_m or config.radius_bounds_m
+        lo = [w_b[0], r_b[0], -np.inf, -np.inf]
+        hi = [w_b[1], r_b[1], np.inf, np.inf]
+        self._bounds = (np.array(lo), np.array(hi))
+
+    # -- shape helpers ------------------------------------------------------------------
+    def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
+        m = len(self._fits)
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 0:
+            return np.full(m, float(arr))
+        arr = arr.reshape(-1) if self.batch is None and arr.size == 1 else arr
+        if arr.shape != (m,):
+            raise ValueError(f"{name} must be a scalar or an array of shape ({m},), got shape {arr.shape}")
+        return arr
+
+    def _out(self, arr: NDArray) -> NDArray:
+        return arr[0] if self.batch is None else arr
+
+    # -- public state -------------------------------------------------------------------
+    @property
+    def state(self) -> NDArray:
+        """Current fit ``[..., 4]``: W [m/s], R [m], east [m], north [m] (NaN before any sample)."""
+        return self._out(np.array([f.theta for f in self._fits]))
+
+    @property
+    def covariance(self) -> NDArray:
+        return self._out(np.array([f.cov for f in self._fits]))
+
+    @property
+    def queue_length(self) -> NDArray:
+        return self._out(np.array([len(f.queue) for f in self._fits]))
+
+    @property
+    def n_fits(self) -> NDArray:
+        return self._out(np.array([f.n_fits for f in self._fits]))
+
+    def queue(self, i: int = 0) -> NDArray:
+        """The queue of estimator ``i`` as ``[Q, 3]``: east [m], north [m], w_hat [m/s]."""
+        return np.array(self._fits[i].queue, dtype=float).reshape(-1, 3)
+
+    def reset(self, east_m: ArrayLike, north_m: ArrayLike) -> None:
+        """Empty the queues and start again from [W0, R0, east, north]."""
+        e = self._per_filter(east_m, "east_m")
+        n = self._per_filter(north_m, "north_m")
+        if not np.all(np.isfinite(e) & np.isfinite(n)):
+            raise ValueError("reset position must be finite")
+        for f, ee, nn in zip(self._fits, e, n):
+            f.queue.clear()
+            f.seen = 0
+            f.theta = self.preset.initial_state(ee, nn)
+            f.cov = self.preset.initial_covariance_matrix.copy()
+
+    # -- the fit ------------------------------------------------------------------------
+    def _fit(self, f: _OneFit) -> None:
+        q = np.array(f.queue)
+        e, n, w = q[:, 0], q[:, 1], q[:, 2]
+        model = self.model
+
+        def residual(theta: NDArray) -> NDArray:
+            return model.measure(theta, e, n) - w
+
+        def jac(theta: NDArray) -> NDArray:
+            return model.jacobian(theta, e, n)
+
+        lo, hi = self._bounds[0].copy(), self._bounds[1].copy()
+        pad = self.config.centre_margin_m
+        lo[2:] = e.min() - pad, n.min() - pad
+        hi[2:] = e.max() + pad, n.max() + pad
+        # warm start from the previous fit; a second start at the strongest queued sample
+        # gets the fit out of a basin where the centre sits far off with a tiny R (no
+        # gradient left); the lower cost wins
+        best = None
+        j = int(np.argmax(w))
+        starts = (f.theta, np.array([w[j], self.preset.initial_radius_m, e[j], n[j]]))
+        for x0 in starts:
+            x0 = np.clip(x0, lo, hi)
+            sol = least_squares(residual, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+                                max_nfev=self.config.max_nfev)  # fmt: skip
+            if best is None or sol.cost < best.cost:
+                best = sol
+        sol = best
+        f.theta = sol.x
+        f.n_fits += 1
+        f.last_cost = float(sol.cost)
+        dof = max(len(w) - 4, 1)
+        s2 = 2.0 * sol.cost / dof
+        with np.errstate(all="ignore"):  # an undetermined fit has an (honestly) huge covariance
+            f.cov = np.linalg.pinv(sol.jac.T @ sol.jac) * s2
+
+    def update(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
+        """Offer one sample (ENU [m], energy rate [m/s], dt [s]); returns the current fit ``[..., 4]``."""
+        self._per_filter(validate_dt(dt_s), "dt_s")
+        e = self._per_filter(east_m, "east_m")
+        n = self._per_filter(north_m, "north_m")
+        z = self._per_filter(w_hat_mps, "w_hat_mps")
+        for f, ee, nn, zz in zip(self._fits, e, n, z):
+            if not (np.isfinite(ee) and np.isfinite(nn) and np.isfinite(zz)):
+                continue
+            if f.seen == 0 and not np.all(np.isfinite(f.theta)):
+                f.theta = self.preset.initial_state(ee, nn)
+            take = f.seen % self.config.decimation == 0
+            f.seen += 1
+            if take:
+                f.queue.append((float(ee), float(nn), float(zz)))
+                if len(f.queue) >= self.config.min_samples:
+                    self._fit(f)
+        return self.state
+
+    def run(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
+        """Feed a whole sequence ``[T]`` or ``[T, M]``; returns the fit after each sample ``[T, ..., 4]``."""
+        e = np.asarray(east_m, dtype=float)
+        n = np.asarray(north_m, dtype=float)
+        z = np.asarray(w_hat_mps, dtype=float)
+        dt = validate_dt(dt_s)
+        if dt.ndim == 0:
+            dt = np.full(e.shape[0], float(dt))
+        return np.array([self.update(e[k], n[k], z[k], dt[k]) for k in range(e.shape[0])])
+
+    def __repr__(self) -> str:
+        shape = "single" if self.batch is None else f"batch={self.batch}"
+        return f"BatchThermalFit(preset={self.preset.name}, model={self.model.name}, {shape}, queue={self.config.queue_size})"

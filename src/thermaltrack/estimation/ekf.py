@@ -1,0 +1,197 @@
+"""Extended Kalman filter comparator on the same four states [W, R, x, y].
+
+The approach of ArduPilot's soaring estimator (``libraries/AP_Soaring``,
+``ExtendedKalmanFilter``): identity dynamics with additive process noise (eq. 3.30-3.32),
+and a measurement update linearised with the analytic Jacobian of the thermal model
+(:meth:`FilterModel.jacobian`, eq. 3.34-3.35) at the predicted state:
+
+    P- = P + Rv
+    H  = dz/dx (x-),  S = H P- H^T + Rn,  K = P- H^T / S
+    x+ = x- + K (w_hat - h(x-)),  P+ = (I - K H) P- (I - K H)^T + K Rn K^T   (Joseph form)
+
+It takes the same preset as :class:`~thermaltrack.estimation.ThermalUKF` (noise, initial
+state and covariance, clamps, soft reset) and has the same streaming shape: ``reset``,
+``update``, ``step``, ``run``, ``state``, ``covariance``, ``batch=M``. Batches are
+vectorised with numpy.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigurationError
+from ..models.filter_models import FilterModel, get_filter_model
+from ..presets import TABLE_4_1, ThermalFilterPreset, get_preset
+from .thermal_ukf import FilterHistory, UpdateInfo, _reported, validate_dt
+
+__all__ = ["ThermalEKF", "ekf_step"]
+
+
+def ekf_step(
+    x: NDArray,
+    P: NDArray,
+    east_m: NDArray,
+    north_m: NDArray,
+    w_hat_mps: NDArray,
+    dt_s: NDArray,
+    preset: ThermalFilterPreset,
+    model: FilterModel,
+) -> tuple[NDArray, NDArray, dict[str, NDArray]]:
+    """One reset test + predict + update + clamp for a batch ``x [B, 4]``, ``P [B, 4, 4]``.
+
+    The rules around the estimator are those of :func:`thermal_step_reference`: the soft
+    reset is tested on the reported state before the update, NaN samples are skipped.
+    """
+    ok = np.isfinite(east_m) & np.isfinite(north_m) & np.isfinite(w_hat_mps)
+    e = np.where(ok, east_m, 0.0)
+    n = np.where(ok, north_m, 0.0)
+    z = np.where(ok, w_hat_mps, 0.0)
+    reset = np.zeros(x.shape[0], dtype=bool)
+    rep = _reported(x, preset)
+    limit = preset.reset_distance_m(rep[:, 1])
+    if limit is not None:
+        reset = ok & (np.hypot(e - rep[:, 2], n - rep[:, 3]) > limit)
+        if np.any(reset):
+            x = np.where(reset[:, None], preset.initial_state(e, n), x)
+            P = np.where(reset[:, None, None], preset.initial_covariance_matrix, P)
+
+    Pp = P + preset.process_noise_matrix(dt_s)  # eq. 3.31
+    H = model.jacobian(x, e, n)  # [B, 4]
+    z_hat = model.measure(x, e, n)
+    PHt = np.einsum("bij,bj->bi", Pp, H)
+    S = np.einsum("bi,bi->b", H, PHt) + preset.measurement_noise
+    K = PHt / S[:, None]
+    nu = z - z_hat
+    x_new = x + K * nu[:, None]
+    if preset.clamp_mode == "state":
+        x_new = _reported(x_new, preset)
+    A = np.eye(4) - K[:, :, None] * H[:, None, :]
+    P_new = A @ Pp @ np.swapaxes(A, -1, -2) + preset.measurement_noise * K[:, :, None] * K[:, None, :]
+    P_new = 0.5 * (P_new + np.swapaxes(P_new, -1, -2))
+    x_out = np.where(ok[:, None], x_new, x)
+    P_out = np.where(ok[:, None, None], P_new, P)
+    info = {
+        "predicted_mps": np.where(ok, z_hat, np.nan),
+        "innovation_mps": np.where(ok, nu, np.nan),
+        "innovation_var": np.where(ok, S, np.nan),
+        "soft_reset": reset,
+        "skipped": ~ok,
+    }
+    return x_out, P_out, info
+
+
+class ThermalEKF:
+    """Streaming EKF thermal tracker, one filter or ``batch=M`` independent filters.
+
+    Parameters
+    ----------
+    preset : a :class:`~thermaltrack.presets.ThermalFilterPreset` or its name
+    model : ``"wharington"`` or ``"gedeon"`` (any :class:`FilterModel` with a Jacobian)
+    batch : ``None`` for one filter (state ``[4]``) or ``M`` (state ``[M, 4]``)
+
+    A filter that was never reset starts at the aircraft's first position; NaN samples
+    are skipped and counted; ``dt_s <= 0`` raises ``ValueError``.
+    """
+
+    def __init__(
+        self,
+        preset: ThermalFilterPreset | str = TABLE_4_1,
+        model: FilterModel | str = "wharington",
+        batch: int | None = None,
+    ) -> None:
+        self.preset = get_preset(preset)
+        self.model = get_filter_model(model)
+        if batch is not None and (int(batch) != batch or batch < 1):
+            raise ConfigurationError(f"batch must be a positive integer or None, got {batch!r}")
+        self.batch = None if batch is None else int(batch)
+        m = 1 if batch is None else self.batch
+        self._x = np.full((m, 4), np.nan)
+        self._P = np.broadcast_to(self.preset.initial_covariance_matrix, (m, 4, 4)).copy()
+        self._initialized = np.zeros(m, dtype=bool)
+        self.n_updates = np.zeros(m, dtype=np.int64)
+        self.n_skipped = np.zeros(m, dtype=np.int64)
+        self.n_soft_resets = np.zeros(m, dtype=np.int64)
+
+    @property
+    def _m(self) -> int:
+        return self._x.shape[0]
+
+    def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 0:
+            return np.full(self._m, float(arr))
+        arr = arr.reshape(-1) if self.batch is None and arr.size == 1 else arr
+        if arr.shape != (self._m,):
+            raise ValueError(f"{name} must be a scalar or an array of shape ({self._m},), got shape {arr.shape}")
+        return arr
+
+    def _out(self, arr: NDArray) -> NDArray:
+        return arr[0] if self.batch is None else arr
+
+    @property
+    def state(self) -> NDArray:
+        """Reported estimate ``[..., 4]``: W [m/s], R [m], east [m], north [m] (clamped)."""
+        return self._out(_reported(self._x, self.preset))
+
+    @property
+    def covariance(self) -> NDArray:
+        return self._out(self._P.copy())
+
+    def reset(self, east_m: ArrayLike, north_m: ArrayLike, mask: ArrayLike | None = None) -> None:
+        """Full reset to [W0, R0, east, north] and P0 (``mask`` selects filters of a batch)."""
+        e = self._per_filter(east_m, "east_m")
+        n = self._per_filter(north_m, "north_m")
+        sel = np.ones(self._m, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(self._m)
+        if not np.all(np.isfinite(e[sel]) & np.isfinite(n[sel])):
+            raise ValueError("reset position must be finite")
+        self._x[sel] = self.preset.initial_state(e[sel], n[sel])
+        self._P[sel] = self.preset.initial_covariance_matrix
+        self._initialized[sel] = True
+
+    def step(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> UpdateInfo:
+        """One predict + update at the aircraft's position (ENU [m]), energy rate [m/s], dt [s]."""
+        dt = self._per_filter(validate_dt(dt_s), "dt_s")
+        e = self._per_filter(east_m, "east_m")
+        n = self._per_filter(north_m, "north_m")
+        z = self._per_filter(w_hat_mps, "w_hat_mps")
+        fresh = ~self._initialized & np.isfinite(e) & np.isfinite(n)
+        if np.any(fresh):
+            self.reset(e, n, mask=fresh)
+        self._x, self._P, info = ekf_step(self._x, self._P, e, n, z, dt, self.preset, self.model)
+        self.n_updates += ~info["skipped"]
+        self.n_skipped += info["skipped"]
+        self.n_soft_resets += info["soft_reset"]
+        return UpdateInfo(
+            state=self.state,
+            covariance=self.covariance,
+            predicted_mps=self._out(info["predicted_mps"]),
+            innovation_mps=self._out(info["innovation_mps"]),
+            innovation_var=self._out(info["innovation_var"]),
+            soft_reset=self._out(info["soft_reset"]),
+            skipped=self._out(info["skipped"]),
+        )
+
+    def update(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
+        """One predict + update; returns the reported state ``[..., 4]``."""
+        return self.step(east_m, north_m, w_hat_mps, dt_s).state
+
+    def run(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> FilterHistory:
+        """Run over inputs ``[T]`` or ``[T, M]`` (``dt_s`` may be scalar); the history after each step."""
+        e = np.asarray(east_m, dtype=float)
+        n = np.asarray(north_m, dtype=float)
+        z = np.asarray(w_hat_mps, dtype=float)
+        dt = validate_dt(dt_s)
+        if dt.ndim == 0:
+            dt = np.full(e.shape[0], float(dt))
+        infos = [self.step(e[k], n[k], z[k], dt[k]) for k in range(e.shape[0])]
+        return FilterHistory(
+            np.array([i.state for i in infos]),
+            np.array([i.covariance for i in infos]),
+            np.array([i.innovation_mps for i in infos]),
+            np.array([i.soft_reset for i in infos]),
+            np.array([i.skipped for i in infos]),
+        )
+
+    def __repr__(self) -> str:
+        shape = "single" if self.batch is None else f"batch={self.batch}"
+        return f"ThermalEKF(preset={self.preset.name}, model={self.model.name}, {shape})"
