@@ -21,7 +21,9 @@ So a field of ``n`` bytes is read as ``int / 10**(n - 3)`` km/h.
 
 Documented skips (counted in :attr:`Flight.skipped`, never silent):
 ``malformed B record`` (a line that does not decode), ``time not increasing`` (a repeated
-or earlier fix time: loggers repeat fixes at power-up and after GPS resets),
+or earlier fix time -- loggers repeat fixes at power-up and after GPS resets -- or one
+more than 12 h after the last good fix, which is how an earlier fix from before
+midnight would otherwise look),
 ``invalid fix (V)``, ``position jump`` (a fix implying more than 150 m/s over the ground
 or 50 m/s vertically from the last good fix: a corrupted record, not a flight), and
 ``no altitude``. Errors (:class:`~thermaltrack.errors.InputError`, naming the file and the
@@ -147,7 +149,9 @@ def read_igc(path: str | os.PathLike[str], *, require_date: bool = True) -> Flig
         if last_tod is not None and tod < last_tod - 43200:
             day += 1  # midnight rollover (UTC)
         t_abs = day * 86400.0 + tod
-        if cols["t"] and t_abs <= cols["t"][-1]:
+        if cols["t"] and not (0.0 < t_abs - cols["t"][-1] <= 43200.0):
+            # repeated, earlier, or "12 h later": an earlier fix from before midnight
+            # would otherwise look like a jump forward by a day
             skipped["time not increasing"] += 1
             first_bad.setdefault("time not increasing", lineno)
             continue

@@ -119,6 +119,7 @@ def _read(conn, kind: str, source: str) -> Flight:
         s[name][1].append(v)
 
     vehicle: tuple[int, int] | None = None
+    gcs: set[tuple[int, int]] = set()
     n_gcs = 0
     n_msgs = 0
     n_bad = 0
@@ -135,8 +136,13 @@ def _read(conn, kind: str, source: str) -> Flight:
         n_msgs += 1
         if kind == "tlog":
             sysid, comp = msg.get_srcSystem(), msg.get_srcComponent()
+            if mtype == "HEARTBEAT" and msg.type == 6:
+                gcs.add((sysid, comp))
             if mtype == "HEARTBEAT" and vehicle is None and msg.type != 6:
                 vehicle = (sysid, comp)
+            if (sysid, comp) in gcs:
+                n_gcs += 1
+                continue
             if vehicle is not None and (sysid, comp) != vehicle:
                 n_gcs += 1
                 continue

@@ -210,7 +210,9 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
     if near_distance_m is None:
         near_distance_m = 0.5 * preset.reset_min_distance_m if preset.reset_min_distance_m else 150.0
     near = dist <= np.maximum(2.0 * x_air[:, 1], near_distance_m)
-    h_climb = np.asarray(flight.climb_alt_m, float)[idx]
+    # record altitudes (gain, mean climb, base, top) all from alt_m (GNSS, MSL, when the log
+    # has it): one datum for the four numbers and for KML/CUP, which want MSL heights
+    h_climb = np.asarray(tel.alt_m, float)[idx]
     # net turn of the ground track between used samples [rad], for the "circled" test
     heading = np.arctan2(np.diff(tel.east_m[idx], prepend=np.nan), np.diff(tel.north_m[idx], prepend=np.nan))
     dpsi = np.nan_to_num((np.diff(heading, prepend=np.nan) + np.pi) % (2 * np.pi) - np.pi)
