@@ -1,0 +1,121 @@
+"""Shared pieces of the live-link tests: free loopback ports, bounded subprocesses, analysis.
+
+Every socket is on 127.0.0.1; every process is started with a wall-clock bound and
+killed by its owner (the fixture) whatever happens.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from thermaltrack.flightlog.superlog import read_superlog
+from thermaltrack.geo import geodetic_to_enu
+
+LOOPBACK = "127.0.0.1"
+
+#: The e2e flight: the thesis's route with one strong, wide Allen thermal at W1 (T2).
+#: Chosen so the Wharington orbit at R_hat (Table 4.4) lies inside the lift: at the
+#: start height the Allen outer radius is about 0.102 (z/zi)^(1/3) (1 - z/4zi) zi * gain
+#: = 240 m, so an orbit of at most the 200 m clamp keeps r/r2 below 0.85.
+THERMAL_ARGS = ["--wstar", "3.5", "--zi", "3000", "--radius-gain", "1.5"]
+THERMAL_M = (357.4084, 315.9495)
+TIME_SCALE = 20.0
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((LOOPBACK, 0))
+        return int(s.getsockname()[1])
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((LOOPBACK, 0))
+        return int(s.getsockname()[1])
+
+
+class Procs:
+    """Processes started by one test; :meth:`close` ends each one by its own pid."""
+
+    def __init__(self, workdir: Path) -> None:
+        self.workdir = workdir
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+
+    def start(self, name: str, argv: list[str], cwd: Path | None = None) -> subprocess.Popen:
+        out = open(self.workdir / f"{name}.out", "w")
+        err = open(self.workdir / f"{name}.err", "w")
+        env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+        p = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, cwd=cwd or self.workdir,
+                             env=env, start_new_session=True)
+        out.close()
+        err.close()
+        self.procs.append((name, p))
+        return p
+
+    def wait(self, name: str, timeout_s: float) -> int:
+        p = dict(self.procs)[name]
+        return p.wait(timeout=timeout_s)
+
+    def text(self, name: str, stream: str = "err") -> str:
+        return (self.workdir / f"{name}.{stream}").read_text()
+
+    def close(self) -> None:
+        for _, p in self.procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + 5.0
+        for _, p in self.procs:
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5.0)
+
+
+def vehicle_argv(listen: str, summary: Path, duration_s: float, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "thermaltrack.cli.sim_vehicle", "--listen", listen, "--time-scale", str(TIME_SCALE),
+            "--duration", str(duration_s), "--summary", str(summary), "--quiet", *THERMAL_ARGS, *extra]
+
+
+def live_argv(connect: str, superlog: Path, duration_s: float, *extra: str) -> list[str]:
+    # the automatic rule's dwell times are in vehicle seconds; at 20x a 60 s minimum soaring
+    # time is 3 s of wall time. auto-off 0.5 m/s: about the SBXC's sink in a 30 deg turn.
+    return [sys.executable, "-m", "thermaltrack.cli.live", "--connect", connect, "--superlog", str(superlog),
+            "--duration", str(duration_s), "--min-on", "60", "--min-off", "20", "--auto-off", "0.5", "--quiet",
+            "--connect-timeout", "20", *extra]
+
+
+def analyse(summary_path: Path, superlog_path: Path) -> dict:
+    """Numbers the e2e tests assert on, from the vehicle's truth and the companion's superlog."""
+    d = json.loads(summary_path.read_text())
+    track = np.array(d["track"], dtype=float)  # t, east, north, height, mode
+    home = d["config"]["home"]
+    s = read_superlog(superlog_path)
+    te, tn, _ = geodetic_to_enu(s.thermal_lat_deg, s.thermal_lon_deg, np.full(len(s), home[2]), home)
+    err = np.hypot(te - THERMAL_M[0], tn - THERMAL_M[1])
+    latch = s.soaring_latch > 0.5
+    guided = track[:, 4] == 15
+    out = {"summary": d, "n_rows": len(s), "latch": latch, "error_m": err, "track": track, "guided": guided}
+    if guided.any():
+        g = np.flatnonzero(guided)
+        out["guided_s"] = float(track[g[-1], 0] - track[g[0], 0])
+        out["height_gain_m"] = float(track[g[-1], 3] - track[g[0], 3])
+        out["guided_start_s"] = float(track[g[0], 0])
+    if latch.any():
+        k = np.flatnonzero(latch)
+        second_half = k[len(k) // 2:]
+        out["median_error_m"] = float(np.median(err[second_half]))
+        out["final_error_m"] = float(err[k[-1]])
+    return out
+
+
+def orbit_commands(summary: dict) -> list[dict]:
+    return [c for c in summary["commands"] if "radius_m" in c]

@@ -1,0 +1,161 @@
+"""End to end over UDP on loopback: ``sim-vehicle`` and ``live`` as separate processes (and,
+for link loss and safety, the companion in this process), time accelerated 20x.
+
+Physics behind the thresholds: the SBXC polar sinks about 0.6-0.8 m/s in a 20-30 degree
+turn, so an orbit in still air loses more than 100 m over the soaring time of these runs;
+a net height gain is only possible inside the thermal. The thesis tracks the centre
+"within about 20 m" once converged (section 4.4); the GPS noise of the simulated sensors
+(1.5 m) is far below that.
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from _live_helpers import (  # noqa: E402
+    LOOPBACK, THERMAL_M, Procs, analyse, free_udp_port, live_argv, orbit_commands, vehicle_argv,
+)
+from pymavlink import mavutil  # noqa: E402
+
+from thermaltrack.geo import geodetic_to_enu  # noqa: E402
+from thermaltrack.link.commander import CommanderConfig, SafetyLimits  # noqa: E402
+from thermaltrack.link.mavlink_companion import AutoEngageParams, LiveCompanion, LiveConfig  # noqa: E402
+
+
+@pytest.fixture
+def procs(tmp_path):
+    p = Procs(tmp_path)
+    yield p
+    p.close()
+
+
+def test_auto_engage_climb_converge_and_restore(procs, tmp_path):
+    port = free_udp_port()
+    summary, superlog = tmp_path / "vehicle.json", tmp_path / "superlog.csv"
+    procs.start("vehicle", vehicle_argv(f"udpin:{LOOPBACK}:{port}", summary, 240.0))
+    procs.start("live", live_argv(f"udpout:{LOOPBACK}:{port}", superlog, 10.0))
+    assert procs.wait("live", 40.0) == 0, procs.text("live")
+    assert procs.wait("vehicle", 40.0) == 0, procs.text("vehicle")
+    a = analyse(summary, superlog)
+    s = a["summary"]
+    live_log = procs.text("live")
+    print(f"e2e: soaring {a.get('guided_s')} s from t = {a.get('guided_start_s')} s, gain {a.get('height_gain_m')} m, "
+          f"median centre error {a.get('median_error_m')} m, achieved {s['achieved_time_scale']:.1f}x")
+
+    # engaged automatically, the vehicle went to GUIDED on our DO_REPOSITION
+    assert "soaring engaged (THERMAL_FOUND)" in live_log
+    assert a["guided"].any() and a["latch"].any()
+    orbits = orbit_commands(s)
+    assert orbits and all(c["via"] == "COMMAND_INT" and c["result"] == "ACCEPTED" for c in orbits)
+    assert all(c["direction"] == 0.0 and c["flags"] == 1.0 and c["radius_m"] >= 50.0 for c in orbits)
+    # the glider was commanded into the thermal: orbit centres near the true centre
+    last = orbits[-1]
+    assert math.hypot(last["east_m"] - THERMAL_M[0], last["north_m"] - THERMAL_M[1]) < 40.0
+    # at most about one update per vehicle second (rate limit), and only when it moved
+    t_cmd = np.array([c["t_s"] for c in orbits])
+    assert np.all(np.diff(t_cmd) >= 0.9)
+    # it climbed while soaring (still air would have cost > 0.6 m/s * soaring time)
+    assert a["guided_s"] > 100.0
+    assert a["height_gain_m"] > 0.15 * a["guided_s"], a["height_gain_m"]
+    # the estimate converged on the thermal
+    assert a["median_error_m"] < 25.0, a["median_error_m"]
+    # Ctrl-C-like stop (end of --duration): back in AUTO at the mission item it had
+    assert s["modes"][-1][1] == "AUTO"
+    restores = [c for c in s["commands"] if "mission_current" in c]
+    assert restores and restores[-1]["mission_current"] == 1 and restores[-1]["result"] == "ACCEPTED"
+    # the superlog replays with `thermaltrack track`
+    out = tmp_path / "track"
+    r = subprocess.run([sys.executable, "-m", "thermaltrack.cli", "track", str(superlog), "--out", str(out),
+                        "--no-figures", "--quiet"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    rows = (out / "thermals.csv").read_text().strip().splitlines()
+    assert len(rows) >= 2  # header + at least one thermal
+
+
+def _companion(connect: str, **overrides) -> LiveCompanion:
+    conn = mavutil.mavlink_connection(connect, source_system=1, source_component=191)
+    cfg = dict(auto=AutoEngageParams(off_threshold_mps=0.5, min_on_s=60.0, min_off_s=20.0), connect_timeout_s=20.0)
+    cfg.update(overrides)
+    return LiveCompanion(conn, LiveConfig(**cfg))
+
+
+class _Recorder:
+    """Wraps the commander's transport and stamps every message it sends (companion clock)."""
+
+    def __init__(self, inner, clock):
+        self.inner, self.clock, self.sent = inner, clock, []
+
+    def send(self, msg):
+        self.sent.append((self.clock(), msg.get_type(), getattr(msg, "command", None)))
+        self.inner.send(msg)
+
+
+def test_link_loss_stops_commanding_and_recovers(procs, tmp_path):
+    port = free_udp_port()
+    summary = tmp_path / "vehicle.json"
+    # radio dead for 40 vehicle seconds (2 s of wall time at 20x), while soaring
+    procs.start("vehicle", vehicle_argv(f"udpin:{LOOPBACK}:{port}", summary, 170.0, "--silence", "70,40"))
+    comp = _companion(f"udpout:{LOOPBACK}:{port}", heartbeat_timeout_s=0.6)
+    try:
+        comp.connect()
+        rec = _Recorder(comp.commander.transport, comp.clock)
+        comp.commander.transport = rec
+        comp.run(duration_s=9.0)
+    finally:
+        comp.shutdown(wait_s=1.0)
+        comp.conn.close()
+    lost = [e for e in comp.events_of("safety") if "link lost" in e.text]
+    back = [e for e in comp.events_of("link") if "recovered" in e.text]
+    assert len(lost) == 1 and len(back) == 1, [e.text for e in comp.events]
+    # reported within the timeout (plus one loop pass of 20 ms and scheduling slack)
+    assert "no HEARTBEAT for" in lost[0].text
+    detect_s = float(lost[0].text.split("no HEARTBEAT for ")[1].split(" s")[0])
+    assert 0.6 <= detect_s < 0.6 + 0.5
+    # nothing at all was commanded while the link was down
+    silent_sends = [r for r in rec.sent if lost[0].wall_s < r[0] < back[0].wall_s]
+    assert silent_sends == []
+    # commanding resumed: orbit updates after the recovery, and the 40 s gap reset the filter
+    assert any(r[0] > back[0].wall_s and r[2] == 192 for r in rec.sent)
+    assert any("telemetry gap" in e.text for e in comp.events_of("filter"))
+    assert comp.n_gap_resets >= 1
+
+
+def test_geofence_refusals_and_foreign_or_malformed_packets(procs, tmp_path):
+    port = free_udp_port()
+    summary = tmp_path / "vehicle.json"
+    procs.start("vehicle", vehicle_argv(f"udpin:{LOOPBACK}:{port}", summary, 110.0, "--inject-noise"))
+    # the thermal centre is 477 m from home: with a 500 m fence an orbit of >= 50 m radius
+    # around it leaves the fence, so every orbit the controller wants is refused
+    limits = SafetyLimits(fence_radius_m=500.0, min_alt_m=60.0)
+    comp = _companion(f"udpout:{LOOPBACK}:{port}", limits=limits)
+    try:
+        comp.connect()
+        comp.run(duration_s=5.0)
+    finally:
+        comp.shutdown(wait_s=1.0)
+        comp.conn.close()
+    procs.wait("vehicle", 20.0)
+    s = json.loads(summary.read_text())
+    assert comp.commander.n_refused > 0
+    assert any("orbit refused (OUTSIDE_FENCE)" in e.text for e in comp.events_of("command"))
+    # no orbit ever reached the vehicle outside the fence (here: none at all), it stayed in AUTO
+    for c in orbit_commands(s):
+        e, n, _ = geodetic_to_enu(c["lat_deg"], c["lon_deg"], 0.0, s["config"]["home"])
+        assert math.hypot(e, n) + c["radius_m"] <= limits.fence_radius_m
+        assert c["alt_m"] >= limits.min_alt_m
+    assert [m[1] for m in s["modes"]][-1] == "AUTO"
+    assert not comp.engaged
+    # garbage and another aircraft's packets were seen and ignored, without a traceback
+    assert comp.ignored["malformed"] > 0
+    assert comp.ignored["foreign system 42"] > 0
+    assert comp.n_fixes > 500
+    assert comp.assembler.rejected.total() == 0  # the foreign fixes never reached the assembler
