@@ -9,8 +9,10 @@
 * ``thermals.cup``: SeeYou CUP waypoints (XCSoar, SeeYou, LK8000) through aerofiles'
   CUP writer: header ``name,code,country,lat,lon,elev,style,...``, latitude
   ``DDMM.mmmN``, longitude ``DDDMM.mmmE``, elevation with its unit (``1234.0m``; the
-  thermal's base). The CUP format has no thermal style: style 18 ("marker") is used and
-  the description says what it is (climb, gain, top, time);
+  thermal's base). The CUP format has no thermal style: style 18 ("marker", one of the
+  styles 18-21 the newer CUP specification added; older readers such as aerofiles 1.5's
+  show it as 0, "unknown", i.e. a plain waypoint) is used and the description says what
+  it is (climb, gain, top, time);
 * ``superlog.csv``: the thesis's 16 columns (:mod:`thermaltrack.flightlog.superlog`).
 
 Every file is written atomically (temporary file in the same directory, then rename).

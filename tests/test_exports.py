@@ -1,0 +1,98 @@
+"""Exports: CSV (ISO 8601 times), GeoJSON, KML (parses as KML 2.2), CUP (read back by aerofiles)."""
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import io
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from thermaltrack.flightlog.superlog import read_superlog
+from thermaltrack.flightlog.tracking import ThermalRecord
+from thermaltrack.report.exports import (
+    CSV_COLUMNS,
+    CUP_STYLE_THERMAL,
+    thermals_csv,
+    thermals_cup,
+    thermals_geojson,
+    thermals_kml,
+    write_exports,
+)
+
+T0 = dt.datetime(2011, 9, 2, 10, 20, 35, tzinfo=dt.timezone.utc)
+
+
+def rec(k=1, lat=-35.98226731, lon=146.352903, base=280.0, top=599.0):
+    return ThermalRecord(
+        index=k, start_s=100.0, end_s=400.0, start_utc=T0, end_utc=T0 + dt.timedelta(seconds=300),
+        lat_deg=lat, lon_deg=lon, base_lat_deg=lat - 0.001, base_lon_deg=lon - 0.002, top_lat_deg=lat + 0.001,
+        top_lon_deg=lon + 0.002, east_m=10.0, north_m=20.0, strength_mps=3.2, radius_m=180.0, strength_sd_mps=0.4,
+        radius_sd_m=12.0, centre_cov_m2=(400.0, 900.0, 100.0), mean_climb_mps=1.7, height_gain_m=top - base,
+        base_m=base, top_m=top, mean_w_hat_mps=2.4, drift_east_mps=-1.2, drift_north_mps=-1.5, n_samples=75)
+
+
+def test_csv_has_the_required_columns_and_iso_times():
+    rows = list(csv.DictReader(io.StringIO(thermals_csv([rec(1), rec(2)]))))
+    assert len(rows) == 2
+    for col in ("start_utc", "end_utc", "lat", "lon", "strength_mps", "radius_m", "mean_climb_mps", "height_gain_m"):
+        assert col in rows[0]
+    assert tuple(rows[0]) == CSV_COLUMNS
+    start = dt.datetime.fromisoformat(rows[0]["start_utc"].replace("Z", "+00:00"))
+    assert start == T0
+    assert float(rows[0]["height_gain_m"]) == pytest.approx(319.0)
+
+
+def test_geojson_is_lon_lat_and_json_clean():
+    gj = json.loads(thermals_geojson([rec()]))
+    assert gj["type"] == "FeatureCollection"
+    pt = [f for f in gj["features"] if f["geometry"]["type"] == "Point"][0]
+    assert pt["geometry"]["coordinates"] == pytest.approx([146.352903, -35.9822673])
+    assert pt["properties"]["strength_mps"] == 3.2
+
+
+def test_kml_parses_with_placemarks_at_absolute_altitude():
+    text = thermals_kml([rec(1), rec(2)], track=(np.array([-35.9, -35.91]), np.array([146.3, 146.31]), np.array([300.0, 310.0])))
+    root = ET.fromstring(text.encode())
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    marks = root.findall(".//k:Placemark", ns)
+    assert len(marks) == 5                         # 2 thermals + 2 drift lines + the track
+    coords = marks[0].find(".//k:Point/k:coordinates", ns).text.split(",")
+    assert [float(c) for c in coords] == pytest.approx([146.352903, -35.9822673, 599.0])
+    assert marks[0].find(".//k:altitudeMode", ns).text == "absolute"
+
+
+def test_cup_reads_back_with_aerofiles():
+    from aerofiles.seeyou import Reader
+
+    data = thermals_cup([rec(1), rec(2, lat=53.768571, lon=-2.417222, base=957.0)])
+    assert data.splitlines()[0].decode() == "name,code,country,lat,lon,elev,style,rwdir,rwlen,freq,desc"
+    line = data.splitlines()[1].decode()
+    assert ",3558.936S,14621.174E,280.0m,18," in line        # DDMM.mmm, DDDMM.mmm, elevation with unit
+    wps = Reader().read(io.StringIO(data.decode()))["waypoints"]
+    assert len(wps) == 2
+    assert wps[0]["latitude"] == pytest.approx(-35.98226731, abs=1e-5)   # 0.001 min = 1.9 m
+    assert wps[1]["longitude"] == pytest.approx(-2.417222, abs=1e-5)
+    assert wps[1]["elevation"]["value"] == pytest.approx(957.0)
+    # style 18 ("marker", CUP's newer styles 18-21); aerofiles' reader knows 1-17 and reads
+    # it as 0 ("unknown"), which readers still display as a plain waypoint
+    assert line.split(",")[6] == str(CUP_STYLE_THERMAL) and wps[0]["style"] in (0, CUP_STYLE_THERMAL)
+
+
+def test_write_exports_from_a_tracked_flight(tmp_path):
+    from test_tracking import WIND, synthetic_flight
+    from thermaltrack.flightlog.tracking import track_flight
+    from thermaltrack.flightlog.wind import WindSeries
+
+    fl, w_hat, _ = synthetic_flight()
+    res = track_flight(fl, w_hat, wind=WindSeries(np.array([0.0]), np.array([WIND[0]]), np.array([WIND[1]]), "k"))
+    paths = write_exports(res, tmp_path / "out")
+    assert {p.name for p in paths.values()} == {"thermals.csv", "thermals.geojson", "thermals.kml", "thermals.cup", "superlog.csv"}
+    assert not list((tmp_path / "out").glob(".*tmp"))
+    log = read_superlog(paths["superlog"])
+    assert len(log) == len(res.time_s)
+    assert np.allclose(log.w_hat_mps, res.w_hat_mps)
+    assert np.allclose(log.strength_mps, res.state[:, 0]) and np.allclose(log.cov_east_m2, res.covariance[:, 2, 2])
+    assert set(np.unique(log.soaring_latch)) == {0.0, 1.0}
