@@ -80,8 +80,8 @@ class Procs:
                 p.wait(timeout=5.0)
 
 
-def vehicle_argv(listen: str, summary: Path, duration_s: float, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "thermaltrack.cli.sim_vehicle", "--listen", listen, "--time-scale", str(TIME_SCALE),
+def vehicle_argv(listen: str, summary: Path, duration_s: float, *extra: str, time_scale: float = TIME_SCALE) -> list[str]:
+    return [sys.executable, "-m", "thermaltrack.cli.sim_vehicle", "--listen", listen, "--time-scale", str(time_scale),
             "--duration", str(duration_s), "--summary", str(summary), "--quiet", *THERMAL_ARGS, *extra]
 
 

@@ -1,0 +1,74 @@
+"""The e2e run routed through MAVProxy, the router ArduPilot users put between vehicle and
+companion: sim-vehicle listens on TCP as SITL does, MAVProxy (headless, ``--daemon
+--non-interactive``) takes it as ``--master`` and forwards to the companion with ``--out``.
+The companion runs unchanged (same command line, only the address differs).
+Thresholds as in test_live_e2e.py.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from _live_helpers import (  # noqa: E402
+    LOOPBACK, THERMAL_M, Procs, analyse, free_tcp_port, free_udp_port, live_argv, orbit_commands, vehicle_argv,
+)
+
+
+def _mavproxy() -> list[str] | None:
+    exe = Path(sys.executable).with_name("mavproxy.py")
+    if exe.exists():
+        return [sys.executable, str(exe)]
+    found = shutil.which("mavproxy.py")
+    return [sys.executable, found] if found else None
+
+
+@pytest.fixture
+def procs(tmp_path):
+    p = Procs(tmp_path)
+    yield p
+    p.close()
+
+
+def test_companion_through_mavproxy(procs, tmp_path):
+    mp = _mavproxy()
+    if mp is None:
+        pytest.skip("mavproxy.py not installed (PyPI MAVProxy, in the test extra)")
+    vport, cport = free_tcp_port(), free_udp_port()
+    summary, superlog = tmp_path / "vehicle.json", tmp_path / "superlog.csv"
+    # 10x, not 20x: MAVProxy parses and logs every packet in Python, and three processes
+    # share two cores; at 20x the vehicle could not keep its pace
+    procs.start("vehicle", vehicle_argv(f"tcpin:{LOOPBACK}:{vport}", summary, 240.0, time_scale=10.0))
+    time.sleep(0.3)  # the vehicle's TCP port must be listening before MAVProxy dials it
+    procs.start("mavproxy", mp + [f"--master=tcp:{LOOPBACK}:{vport}", f"--out=udp:{LOOPBACK}:{cport}",
+                                  "--daemon", "--non-interactive", f"--state-basedir={tmp_path}"], cwd=tmp_path)
+    procs.start("live", live_argv(f"udpin:{LOOPBACK}:{cport}", superlog, 20.0))
+    rc = procs.wait("live", 60.0)
+    mp_log = procs.text("mavproxy", "out") + procs.text("mavproxy", "err")
+    if rc != 0 and "Detected vehicle" not in mp_log:
+        pytest.skip(f"MAVProxy did not start or never saw the vehicle: {mp_log[-400:]!r}")
+    assert rc == 0, procs.text("live") + mp_log[-2000:]
+    assert procs.wait("vehicle", 40.0) == 0, procs.text("vehicle")
+    assert "Detected vehicle 1:1" in mp_log
+    a = analyse(summary, superlog)
+    s = a["summary"]
+    print(f"mavproxy: soaring {a.get('guided_s')} s from t = {a.get('guided_start_s')} s, gain "
+          f"{a.get('height_gain_m')} m, median centre error {a.get('median_error_m')} m, "
+          f"achieved {s['achieved_time_scale']:.1f}x")
+    assert "soaring engaged (THERMAL_FOUND)" in procs.text("live")
+    orbits = orbit_commands(s)
+    assert orbits and all(c["result"] == "ACCEPTED" for c in orbits)
+    last = orbits[-1]
+    assert math.hypot(last["east_m"] - THERMAL_M[0], last["north_m"] - THERMAL_M[1]) < 40.0
+    assert np.all(np.diff([c["t_s"] for c in orbits]) >= 0.9)
+    assert a["guided_s"] > 100.0
+    assert a["height_gain_m"] > 0.15 * a["guided_s"]
+    assert a["median_error_m"] < 25.0
+    assert s["modes"][-1][1] == "AUTO"
