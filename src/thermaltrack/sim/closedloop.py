@@ -394,7 +394,8 @@ class ClosedLoopResult:
                 row["soaring_end_s"] = float(t[b - 1])
                 row["height_gained_m"] = float(self.height_m[b - 1, i] - self.height_m[a, i])
                 row["final_error_m"] = float(err_all[b - 1, k])
-                kc = _settle_index(t[a:b], est[a:b, 2], est[a:b, 3], self.config.settle_radius_m, self.config.settle_window_s)
+                kc = _settle_index(t[a:b], est[a:b, 2], est[a:b, 3], self.config.settle_radius_m, self.config.settle_window_s,
+                                   self.config.wind_mps)
                 if kc is not None:
                     e = err_all[a + kc:b, k]
                     row["time_to_converge_s"] = float(t[a + kc] - t[a])
@@ -439,8 +440,12 @@ class ClosedLoopResult:
         }
 
 
-def _settle_index(t: NDArray, e: NDArray, n: NDArray, radius_m: float, window_s: float) -> int | None:
-    """First index k with |est(j) - est(k)| <= radius for every j with t_k <= t_j <= t_k + window."""
+def _settle_index(t: NDArray, e: NDArray, n: NDArray, radius_m: float, window_s: float,
+                  wind_mps: tuple[float, float] = (0.0, 0.0)) -> int | None:
+    """First index k with |est(j) - est(k) - wind (t_j - t_k)| <= radius for every j in [t_k, t_k + window].
+
+    In wind the thermal drifts, so the estimate is judged in the frame that drifts with it.
+    """
     m = t.shape[0]
     if m == 0 or t[-1] - t[0] < window_s:
         return None
@@ -448,7 +453,8 @@ def _settle_index(t: NDArray, e: NDArray, n: NDArray, radius_m: float, window_s:
     for k in range(m):
         if t[k] + window_s > t[-1] + 1e-9:
             return None
-        d = np.hypot(e[k:j_end[k]] - e[k], n[k:j_end[k]] - n[k])
+        dt = t[k:j_end[k]] - t[k]
+        d = np.hypot(e[k:j_end[k]] - e[k] - wind_mps[0] * dt, n[k:j_end[k]] - n[k] - wind_mps[1] * dt)
         if np.all(d <= radius_m):
             return k
     return None
