@@ -5,8 +5,8 @@ A nonlinear least-squares fit of the thermal model, w(aircraft) = f(r; W, R, x, 
 taken at 2 Hz, i.e. every ``decimation`` = 10th sample of the 20 Hz stream (45 s of
 flight). Each time a sample joins the queue the fit is redone with
 ``scipy.optimize.least_squares`` and the model's analytic Jacobian, warm-started from the
-previous fit (and, as a second start, from the strongest sample in the queue; the lower
-cost wins). W and R are bounded, the centre to the neighbourhood of the queued samples. It has the streaming shape of the filters (``update`` per sample, ``state``)
+previous fit (and, when that start already beats the warm fit, from the strongest sample
+in the queue; the lower cost wins). W and R are bounded, the centre to the neighbourhood of the queued samples. It has the streaming shape of the filters (``update`` per sample, ``state``)
 so the three estimators run on identical samples.
 
 Its known weakness, which the thesis shows (Figures 4.5, 4.6) and our tests show too:
@@ -183,19 +183,21 @@ class BatchThermalFit:
         pad = self.config.centre_margin_m
         lo[2:] = e.min() - pad, n.min() - pad
         hi[2:] = e.max() + pad, n.max() + pad
-        # warm start from the previous fit; a second start at the strongest queued sample
+        def fit_from(x0: NDArray):
+            return least_squares(residual, np.clip(x0, lo, hi), jac=jac, bounds=(lo, hi), method="trf",
+                                 x_scale="jac", max_nfev=self.config.max_nfev)  # fmt: skip
+
+        # warm start from the previous fit. A second start at the strongest queued sample
         # gets the fit out of a basin where the centre sits far off with a tiny R (no
-        # gradient left); the lower cost wins
-        best = None
+        # gradient left); it is tried only when its starting cost already beats the warm
+        # fit's optimum, and the lower cost wins
+        sol = fit_from(f.theta)
         j = int(np.argmax(w))
-        starts = (f.theta, np.array([w[j], self.preset.initial_radius_m, e[j], n[j]]))
-        for x0 in starts:
-            x0 = np.clip(x0, lo, hi)
-            sol = least_squares(residual, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
-                                max_nfev=self.config.max_nfev)  # fmt: skip
-            if best is None or sol.cost < best.cost:
-                best = sol
-        sol = best
+        cold = np.clip(np.array([w[j], self.preset.initial_radius_m, e[j], n[j]]), lo, hi)
+        if 0.5 * np.sum(residual(cold) ** 2) < sol.cost:
+            other = fit_from(cold)
+            if other.cost < sol.cost:
+                sol = other
         f.theta = sol.x
         f.n_fits += 1
         f.last_cost = float(sol.cost)
