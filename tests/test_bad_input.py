@@ -44,10 +44,12 @@ def test_flipped_bytes_never_give_a_silent_wrong_fix(tmp_path):
     lines[k] = ln[:8] + ("9" if ln[8] != "9" else "1") + ln[9:]   # latitude degrees digit: a 100 km jump
     k2 = b_idx[2000]
     lines[k2] = lines[k2][:10] + "X" + lines[k2][11:]             # not a digit at all
+    k3 = b_idx[3000]
+    lines[k3] = lines[k3][:12] + "\x00" + lines[k3][13:]          # a NUL byte inside a record
     p = tmp_path / "flip.igc"
     p.write_text("\n".join(lines) + "\n")
     fl = read_igc(p)
-    assert fl.skipped == {"position jump": 1, "malformed B record": 1}
+    assert fl.skipped == {"position jump": 1, "malformed B record": 2}
     assert np.max(np.abs(np.diff(fl.telemetry.lat_deg))) < 0.01
 
 

@@ -56,9 +56,21 @@ _B_RE = re.compile(rb"^B\d{6}\d{7}[NS]\d{8}[EW][AV]", re.M)
 _KMH = 1.0 / 3.6
 
 
+def _binary_fraction(data: bytes) -> float:
+    """Share of bytes that are neither printable ASCII nor line/tab characters."""
+    if not data:
+        return 0.0
+    text = data.translate(None, bytes(range(32, 127)) + b"\r\n\t")
+    return len(text) / len(data)
+
+
 def looks_like_igc(head: bytes) -> bool:
-    """Content sniff: text whose lines include an IGC B (fix) record."""
-    return b"\x00" not in head and _B_RE.search(head) is not None
+    """Content sniff: mostly text, with an IGC B (fix) record among the first lines.
+
+    A few stray bytes (a flipped bit in a record) do not make it binary: those records
+    are skipped and counted by the reader.
+    """
+    return _binary_fraction(head) <= 0.05 and _B_RE.search(head) is not None
 
 
 def _speed_field(value: str, nbytes: int) -> float:
@@ -91,9 +103,8 @@ def read_igc(path: str | os.PathLike[str], *, require_date: bool = True) -> Flig
         raw = p.read_bytes()
     except OSError as exc:
         raise InputError(f"cannot read file ({exc.strerror})", source=source) from exc
-    if b"\x00" in raw:
-        line_no = raw[: raw.index(b"\x00")].count(b"\n") + 1
-        raise InputError("not an IGC file: binary data (NUL byte)", source=source, where=f"line {line_no}")
+    if _binary_fraction(raw) > 0.05:
+        raise InputError("not an IGC file: binary data", source=source, where="start of file")
     text = raw.decode("latin-1")
     lines = text.splitlines()
 
