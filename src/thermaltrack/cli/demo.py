@@ -97,8 +97,16 @@ def openloop_section(section_dir: Path, args: argparse.Namespace) -> list[Block]
 
 
 #: the demo's sections, in page order
+def closedloop_section(section_dir: Path, args: argparse.Namespace) -> list[Block]:
+    """Thesis section 4.4: the Wharington and Gedeon closed-loop runs on Table 4.3."""
+    from .closedloop import demo_blocks
+
+    return demo_blocks(section_dir, args)
+
+
 SECTIONS: list[DemoSection] = [
     DemoSection("openloop", "Open-loop tracking (thesis section 4.1, Tables 4.1-4.2, Figures 4.1-4.3)", openloop_section),
+    DemoSection("closedloop", "Closed loop (thesis section 4.4, Tables 4.3-4.4, Figures 4.7-4.17)", closedloop_section),
 ]
 
 
