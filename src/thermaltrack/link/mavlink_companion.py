@@ -282,6 +282,7 @@ class LiveCompanion:
         self._vehicle_s = math.nan
         self._epoch_offset_s: float | None = None
         self._shutting_down = False
+        self._released_by_other = False
         # compile (or load) the filter's kernels now, not at the first fix with packets queueing
         ThermalUKF(preset=self.preset, model=config.model).step(0.0, 0.0, 0.0, 0.1)
 
@@ -459,6 +460,7 @@ class LiveCompanion:
                 self._event("engage", f"mode changed to {PLANE_MODES.get(new_mode, new_mode)} by someone else: "
                                       "soaring released, mode left as it is")
                 self._end_engagement(restore=False)
+                self._released_by_other = True
 
     def _on_rc(self, msg: Any) -> None:
         pwm = getattr(msg, f"chan{self.config.rc_channel}_raw", None)
@@ -543,9 +545,11 @@ class LiveCompanion:
         cmd = self.commander
         if cmd is None or self._shutting_down:
             return
+        if not want:
+            self._released_by_other = False
         if want and not self.engaged:
-            if self.holds:
-                return
+            if self.holds or self._released_by_other:
+                return  # after a takeover, wait for the switch to go off and on again
             outcome = cmd.request_orbit(req, now_s=now, vehicle_time_s=vehicle_s, force=True)
             if outcome is Outcome.SENT:
                 self.engagement = _Engagement(self.mode, self.mission_seq, vehicle_s)
