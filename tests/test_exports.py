@@ -96,3 +96,20 @@ def test_write_exports_from_a_tracked_flight(tmp_path):
     assert np.allclose(log.w_hat_mps, res.w_hat_mps)
     assert np.allclose(log.strength_mps, res.state[:, 0]) and np.allclose(log.cov_east_m2, res.covariance[:, 2, 2])
     assert set(np.unique(log.soaring_latch)) == {0.0, 1.0}
+
+
+def test_figure_geometry_helpers():
+    from thermaltrack.report.track_figures import course_distance_m, ellipse_points
+
+    # a circle of 120 m radius drifting 2 m/s east for 300 s: the course is the drift, 600 m
+    t = np.arange(0.0, 300.0, 1.0)
+    om = 2 * np.pi / 25.0
+    e = 120 * np.sin(om * t) + 2.0 * t
+    n = 120 * np.cos(om * t)
+    d = course_distance_m(t, e, n)
+    path = np.sum(np.hypot(np.diff(e), np.diff(n)))
+    assert path > 8000 and d[-1] == pytest.approx(600.0 - 120.0, abs=200.0)   # the 2 x 60 s window trims the ends
+    assert course_distance_m(t, 30.0 * t, 0 * t)[-1] == pytest.approx(30.0 * 299, rel=0.2)  # ends of the window trimmed
+    # 2-sigma ellipse of diag(400, 900) m^2: semi-axes 40 m east, 60 m north
+    de, dn = ellipse_points((400.0, 900.0, 0.0))
+    assert np.max(np.abs(de)) == pytest.approx(40.0, rel=1e-3) and np.max(np.abs(dn)) == pytest.approx(60.0, rel=1e-3)

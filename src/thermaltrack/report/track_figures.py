@@ -4,8 +4,9 @@
   their 2-sigma position ellipses (from the filter's centre covariance at the end of
   each thermal), drift lines base -> top;
 * ``altitude_time.png``: altitude over time, thermals shaded (Figures 5.1, 5.3);
-* ``altitude_distance.png``: altitude over distance along the course (cumulative
-  ground distance), where thermals stand as near-vertical columns (Figures 5.2, 5.4);
+* ``altitude_distance.png``: altitude over distance along the course (the path length
+  of the track averaged over 60 s, so circles add no distance), where thermals stand as
+  near-vertical columns (Figures 5.2, 5.4);
 * ``track_summary.json``: the numbers behind them.
 """
 from __future__ import annotations
@@ -18,7 +19,31 @@ import numpy as np
 from ..flightlog.tracking import TrackResult
 from .io import save_figure, write_json
 
-__all__ = ["plot_track", "ellipse_points"]
+__all__ = ["plot_track", "ellipse_points", "course_distance_m"]
+
+
+def course_distance_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray, window_s: float = 60.0) -> np.ndarray:
+    """Distance along the course [m]: path length of the track averaged over ``window_s``.
+
+    A centred moving average (applied twice) over about two circles collapses each
+    circle onto its drift, so circling adds (almost) no distance and a climb stands as a column, as in
+    Figures 5.2 and 5.4; straight legs keep their length.
+    """
+    t = np.asarray(time_s, float)
+    lo = np.searchsorted(t, t - 0.5 * window_s)
+    hi = np.searchsorted(t, t + 0.5 * window_s, side="right")
+    cnt = hi - lo
+
+    def box(x: np.ndarray) -> np.ndarray:
+        c = np.concatenate([[0.0], np.cumsum(x)])
+        return (c[hi] - c[lo]) / cnt
+
+    # two passes of the box (a triangular window): a circle that does not fit the window
+    # a whole number of times leaves a residual of sinc^2 (2 % of its radius) instead of
+    # sinc (13 %), which would otherwise add its own path length turn after turn
+    es = box(box(np.asarray(east_m, float)))
+    ns = box(box(np.asarray(north_m, float)))
+    return np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(es), np.diff(ns)))])
 
 
 def ellipse_points(cov2: tuple[float, float, float], n_sigma: float = 2.0, n: int = 72) -> tuple[np.ndarray, np.ndarray]:
@@ -86,7 +111,7 @@ def plot_track(result: TrackResult, out_dir: str | os.PathLike[str], *, w_hat_mp
     paths["altitude_time"] = save_figure(fig, out / "altitude_time.png")
 
     # 3. altitude over distance along the course (Figures 5.2, 5.4)
-    dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(tel.east_m), np.diff(tel.north_m)))]) / 1000.0
+    dist = course_distance_m(tel.time_s, tel.east_m, tel.north_m) / 1000.0
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.plot(dist, tel.alt_m, "b-", lw=0.8)
     for th in result.thermals:
