@@ -1,0 +1,269 @@
+"""Speed of the thermal filter's implementations, side by side on identical data.
+
+    python benchmarks/run.py [--quick] [--out benchmarks/results.json]
+
+Every row runs the same filter (TABLE_4_1, Wharington) on the same noisy samples of the
+thesis's circling path (600 samples at 20 Hz, repeated as needed), from Python, on this
+machine. Streaming rows time one update call at a time (the median over calls is what a
+real-time loop sees); whole-array and batched rows time one call over many updates and
+divide. The batch least-squares row times one fit of the full 90-sample queue.
+
+Writes ``benchmarks/results.json`` (CPU model, library versions, every row) and prints a
+markdown table (us per update, updates per second, ratio to filterpy).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "src"))
+
+from thermaltrack import ThermalUKF, __version__, presets  # noqa: E402
+from thermaltrack.estimation import kernels  # noqa: E402
+from thermaltrack.estimation.batch_fit import BatchThermalFit  # noqa: E402
+from thermaltrack.estimation.ekf import ThermalEKF  # noqa: E402
+from thermaltrack.estimation.thermal_ukf import thermal_step_reference  # noqa: E402
+from thermaltrack.models import wharington  # noqa: E402
+from thermaltrack.sim.paths import circling  # noqa: E402
+
+PRESET = presets.TABLE_4_1
+DT = 0.05
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version(), "thermaltrack": __version__}
+    for name in ("numpy", "scipy", "numba", "filterpy"):
+        try:
+            out[name] = __import__(name).__version__
+        except Exception:  # noqa: BLE001 - a missing library is reported, not fatal
+            out[name] = None
+    return out
+
+
+def data(T: int, seed: int = 0):
+    p = circling()
+    reps = -(-T // p.east_m.size)
+    e = np.tile(p.east_m, reps)[:T]
+    n = np.tile(p.north_m, reps)[:T]
+    z = wharington(e - 500.0, n - 500.0, 3.0, 150.0) + np.random.default_rng(seed).normal(0, 0.1, T)
+    return e, n, z
+
+
+def time_calls(fn, args_list, repeat: int = 1) -> np.ndarray:
+    """Per-call times [s] of fn(*args) over args_list (repeated), perf_counter resolution."""
+    clock = time.perf_counter
+    out = []
+    for _ in range(repeat):
+        for args in args_list:
+            t0 = clock()
+            fn(*args)
+            out.append(clock() - t0)
+    return np.array(out)
+
+
+def time_loop(fn, args_list) -> float:
+    """Mean time per call [s] of a tight loop (no per-call timer overhead)."""
+    clock = time.perf_counter
+    t0 = clock()
+    for args in args_list:
+        fn(*args)
+    return (clock() - t0) / len(args_list)
+
+
+def bench(quick: bool) -> list[dict]:
+    rows = []
+    Ts = 600 if quick else 3000
+    e, n, z = data(Ts)
+    args = list(zip(e.tolist(), n.tolist(), z.tolist(), [DT] * Ts))
+
+    def row(name, kind, per_update_s, note, median_s=None):
+        rows.append({"name": name, "kind": kind, "us_per_update": per_update_s * 1e6,
+                     "median_us": None if median_s is None else median_s * 1e6,
+                     "updates_per_s": 1.0 / per_update_s, "note": note})  # fmt: skip
+        print(f"  {name:<44} {per_update_s * 1e6:10.3f} us", flush=True)
+
+    # filterpy 2.0.0's UKF, same filter (sigma points redrawn after predict, as ours)
+    try:
+        from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+        pts = MerweScaledSigmaPoints(4, alpha=PRESET.alpha, beta=PRESET.beta, kappa=PRESET.kappa)
+
+        def hx(s, east, north):
+            return np.array([wharington(east - s[2], north - s[3], s[0], s[1])])
+
+        ukf = UnscentedKalmanFilter(dim_x=4, dim_z=1, dt=DT, hx=hx, fx=lambda s, dt: s, points=pts)
+        ukf.x = PRESET.initial_state(e[0], n[0]).copy()
+        ukf.P = PRESET.initial_covariance_matrix.copy()
+        ukf.Q = PRESET.process_noise_matrix(DT)
+        ukf.R = np.array([[PRESET.measurement_noise]])
+
+        def fp_update(ee, nn, zz, dt):
+            ukf.predict()
+            ukf.sigmas_f = pts.sigma_points(ukf.x, ukf.P)
+            ukf.update(np.array([zz]), east=ee, north=nn)
+
+        k = 300 if quick else 1000
+        t = time_calls(fp_update, args[:k])
+        row("filterpy UnscentedKalmanFilter (streaming)", "streaming", float(np.median(t)), "filterpy predict+update per sample", float(np.median(t)))
+    except ImportError:
+        print("  filterpy not installed: its row is skipped")
+
+    # the generic numpy UKF, the readable reference (thermal_step_reference)
+    ref = ThermalUKF(PRESET, backend="numpy")
+    ref.reset(e[0], n[0])
+    k = 300 if quick else 1000
+    t = time_calls(ref.update, args[:k])
+    row("generic numpy UKF, ThermalUKF(backend='numpy')", "streaming", float(np.median(t)), "thermal_step_reference on ukf_predict/ukf_update", float(np.median(t)))
+    x, P = ref._x.copy(), ref._P.copy()
+    step_args = [(x, P, np.array([a[0]]), np.array([a[1]]), np.array([a[2]]), np.array([DT]), PRESET, ref.model, ref.points) for a in args[:k]]
+    t = time_calls(thermal_step_reference, step_args)
+    row("thermal_step_reference (bare function)", "streaming", float(np.median(t)), "no ThermalUKF wrapper", float(np.median(t)))
+
+    # compiled: the public object path, then the lean call
+    f = ThermalUKF(PRESET)
+    f.reset(e[0], n[0])
+    f.update(*args[0])
+    t = time_calls(f.update, args, repeat=3)
+    row("ThermalUKF.update (numba, streaming)", "streaming", float(np.median(t)), "public API, returns a new [4] array", float(np.median(t)))
+    loop = time_loop(f.update, args * 3)
+    row("ThermalUKF.update (numba, tight loop mean)", "streaming", loop, "mean of a loop without per-call timer")
+    p = kernels.pack_params(f.preset, f.model, f.points)
+    s = kernels.new_state(1, p)[0]
+    su = kernels.stream_update
+    su(p, s, *args[0])
+    lean = [(p, s) + a for a in args]
+    t = time_calls(su, lean, repeat=3)
+    row("kernels.stream_update (numba, lean streaming)", "streaming", float(np.median(t)), "one dispatch, scalars in, status out", float(np.median(t)))
+    loop = time_loop(su, lean * 3)
+    row("kernels.stream_update (numba, tight loop mean)", "streaming", loop, "mean of a loop without per-call timer")
+
+    # whole-array run over a flight (one filter), full history kept
+    T = 200_000 if not quick else 20_000
+    E, N, Z = data(T, seed=1)
+    g = ThermalUKF(PRESET)
+    g.reset(E[0], N[0])
+    g.run(E[:10], N[:10], Z[:10], DT)  # compile / load
+    g.reset(E[0], N[0])
+    t0 = time.perf_counter()
+    g.run(E, N, Z, DT)
+    row(f"ThermalUKF.run, one filter, T={T} (numba)", "whole-array", (time.perf_counter() - t0) / T, "history of state, covariance, flags kept")
+    S = kernels.new_state(1, p)
+    t0 = time.perf_counter()
+    kernels.run_filters(p, S, E[:, None], N[:, None], Z[:, None], np.full((T, 1), DT), keep="none")
+    row(f"kernels.run_filters, one filter, T={T}, no history", "whole-array", (time.perf_counter() - t0) / T, "final state only")
+
+    # batched: many independent filters
+    M = 10_000 if not quick else 2_000
+    Tb = 200 if not quick else 50
+    rng = np.random.default_rng(2)
+    off = rng.uniform(-50, 50, (1, M))
+    Eb = np.ascontiguousarray(E[:Tb, None] + off)
+    Nb = np.ascontiguousarray(N[:Tb, None] + off[:, ::-1])
+    Zb = np.ascontiguousarray(Z[:Tb, None] + rng.normal(0, 0.1, (Tb, M)))
+    dtb = np.full((Tb, M), DT)
+    S = kernels.new_state(M, p)
+    kernels.run_filters(p, S[:2].copy(), Eb[:2, :2].copy(), Nb[:2, :2].copy(), Zb[:2, :2].copy(), dtb[:2, :2].copy(), keep="none")
+    t0 = time.perf_counter()
+    kernels.run_filters(p, S, Eb, Nb, Zb, dtb, keep="none")
+    row(f"kernels.run_filters, M={M} filters x T={Tb}, no history", "batched", (time.perf_counter() - t0) / (M * Tb), f"parallel over filters ({os.cpu_count()} cores)")
+    S = kernels.new_state(M, p)
+    t0 = time.perf_counter()
+    kernels.run_filters(p, S, Eb, Nb, Zb, dtb, keep="state")
+    row(f"kernels.run_filters, M={M} x T={Tb}, state history", "batched", (time.perf_counter() - t0) / (M * Tb), "per-step reported state kept")
+    fb = ThermalUKF(PRESET, batch=M)
+    fb.reset(Eb[0], Nb[0])
+    fb.update(Eb[0], Nb[0], Zb[0], DT)
+    t0 = time.perf_counter()
+    for k in range(Tb):
+        fb.update(Eb[k], Nb[k], Zb[k], DT)
+    row(f"ThermalUKF(batch={M}).update, streaming batch", "batched", (time.perf_counter() - t0) / (M * Tb), "one call per time step for all filters")
+    fr = ThermalUKF(PRESET, batch=1000, backend="numpy")
+    fr.reset(Eb[0, :1000], Nb[0, :1000])
+    t0 = time.perf_counter()
+    for k in range(20):
+        fr.update(Eb[k, :1000], Nb[k, :1000], Zb[k, :1000], DT)
+    row("ThermalUKF(batch=1000, backend='numpy').update", "batched", (time.perf_counter() - t0) / (1000 * 20), "vectorised numpy reference")
+
+    # EKF and the batch fit
+    ekf = ThermalEKF(PRESET)
+    ekf.reset(e[0], n[0])
+    t = time_calls(ekf.update, args[:k if quick else 1000])
+    row("ThermalEKF.update (numpy, streaming)", "streaming", float(np.median(t)), "analytic Jacobian, Joseph form", float(np.median(t)))
+    eb, nb, zb = data(1200 if quick else 3900, seed=3)
+    bargs = list(zip(eb.tolist(), nb.tolist(), zb.tolist(), [DT] * eb.size))
+    bf = BatchThermalFit(PRESET)
+    bf.reset(eb[0], nb[0])
+    for a in bargs[:900]:
+        bf.update(*a)  # fills the 90-sample queue (every tenth sample)
+    fits = []
+    for a in bargs[900:]:
+        before = bf.n_fits
+        t0 = time.perf_counter()
+        bf.update(*a)
+        if bf.n_fits > before:
+            fits.append(time.perf_counter() - t0)
+    med = float(np.median(fits))
+    row("BatchThermalFit, one fit of a full 90-sample queue", "batch-fit", med, "least_squares + analytic Jacobian, warm start; one fit per 10 samples", med)
+    return rows
+
+
+def markdown(rows: list[dict], meta: dict) -> str:
+    fp = next((r for r in rows if r["name"].startswith("filterpy")), None)
+    lines = [
+        f"Measured by `make bench` on {meta['cpu']} ({meta['cpu_count']} cores), Python {meta['versions']['python']}, "
+        f"numpy {meta['versions']['numpy']}, numba {meta['versions']['numba']}, filterpy {meta['versions']['filterpy']}, {meta['date']}.",
+        "",
+        "| implementation | kind | us per update | updates/s | speed-up vs filterpy |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for r in rows:
+        ratio = f"{fp['us_per_update'] / r['us_per_update']:.1f}x" if fp else "n/a"
+        lines.append(f"| {r['name']} | {r['kind']} | {r['us_per_update']:.3g} | {r['updates_per_s']:.3g} | {ratio} |")
+    lines += ["", "Streaming rows: median of individually timed calls (\"tight loop mean\": a loop's mean, "
+              "without the timer's own ~0.1 us). Batch-fit row: one fit, made once per ten 20 Hz samples."]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
+    ap.add_argument("--out", default=str(HERE / "results.json"))
+    args = ap.parse_args(argv)
+    meta = {
+        "cpu": cpu_model(), "cpu_count": os.cpu_count(), "platform": platform.platform(),
+        "versions": versions(), "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
+        "numba_threads": __import__("numba").get_num_threads() if kernels.NUMBA_AVAILABLE else None,
+    }  # fmt: skip
+    print(f"thermaltrack benchmarks on {meta['cpu']} ({meta['cpu_count']} cores)")
+    rows = bench(args.quick)
+    table = markdown(rows, meta)
+    print()
+    print(table)
+    out = Path(args.out)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(json.dumps({"meta": meta, "rows": rows, "markdown": table}, indent=2) + "\n")
+    os.replace(tmp, out)
+    print(f"\nwrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
