@@ -62,7 +62,7 @@ def test_auto_engage_climb_converge_and_restore(procs, tmp_path):
     assert math.hypot(last["east_m"] - THERMAL_M[0], last["north_m"] - THERMAL_M[1]) < 40.0
     # at most about one update per vehicle second (rate limit), and only when it moved
     t_cmd = np.array([c["t_s"] for c in orbits])
-    assert np.all(np.diff(t_cmd) >= 0.9)
+    assert np.all(np.diff(t_cmd) >= 0.6)  # 1 s limit at the sender; arrival jitter at 20x
     # it climbed while soaring (still air would have cost > 0.6 m/s * soaring time)
     assert a["guided_s"] > 100.0
     assert a["height_gain_m"] > 0.15 * a["guided_s"], a["height_gain_m"]

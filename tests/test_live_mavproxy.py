@@ -67,7 +67,9 @@ def test_companion_through_mavproxy(procs, tmp_path):
     assert orbits and all(c["result"] == "ACCEPTED" for c in orbits)
     last = orbits[-1]
     assert math.hypot(last["east_m"] - THERMAL_M[0], last["north_m"] - THERMAL_M[1]) < 40.0
-    assert np.all(np.diff([c["t_s"] for c in orbits]) >= 0.9)
+    # sent at most once per vehicle second; arrival jitter through the router (a few tens of ms
+    # of wall time) is up to a few tenths of a vehicle second at 10-20x
+    assert np.all(np.diff([c["t_s"] for c in orbits]) >= 0.6)
     assert a["guided_s"] > 100.0
     assert a["height_gain_m"] > 0.15 * a["guided_s"]
     assert a["median_error_m"] < 25.0
