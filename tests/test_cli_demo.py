@@ -6,7 +6,8 @@ from thermaltrack.cli.demo import SECTIONS, Figure, Paragraph, Table, render_htm
 
 
 def test_demo_writes_index_pages_with_every_figure(tmp_path):
-    rc = main(["demo", "--out", str(tmp_path), "--seeds", "5", "--dpi", "30"])
+    # every section, the closed-loop runs shortened so the test stays quick
+    rc = main(["demo", "--out", str(tmp_path), "--seeds", "5", "--dpi", "30", "--duration", "150"])
     assert rc == 0
     md = (tmp_path / "index.md").read_text()
     page = (tmp_path / "index.html").read_text()
@@ -27,3 +28,9 @@ def test_renderers_escape_and_lay_out_blocks():
     html = render_html([(sec, blocks, 0.1)])
     assert "| h1 | h2 |" in md and f"({sec.key}/f.png)" in md
     assert "a &lt; b" in html and "<caption>cap</caption>" in html and f'src="{sec.key}/f.png"' in html
+
+
+def test_demo_sections_option(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--sections", "nosuch"]) == 2
+    assert "unknown" in capsys.readouterr().err
+    assert not (tmp_path / "index.md").exists()

@@ -115,7 +115,7 @@ def demo_blocks(section_dir: Path, args: argparse.Namespace) -> list:
         "operator switches soaring on, the autopilot orbits the estimated centre, turning right (docs/closedloop.md)."
     )]
     for model in ("wharington", "gedeon"):
-        ns = argparse.Namespace(filter_model=model, duration=None, telemetry_hz=1.0, seed=0, seeds=1,
+        ns = argparse.Namespace(filter_model=model, duration=getattr(args, "duration", None), telemetry_hz=1.0, seed=0, seeds=1,
                                 switch="operator", wind=(0.0, 0.0), dpi=getattr(args, "dpi", 90))
         rep = run_experiment(ns, section_dir / model, progress=False)
         header, rows = format_rows(rep.summary)

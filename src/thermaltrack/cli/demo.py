@@ -164,15 +164,26 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
     p.add_argument("--seeds", type=int, default=200, help="Monte-Carlo size of the experiments (default 200)")
     p.add_argument("--dpi", type=int, default=90, help="figure resolution (default 90)")
+    p.add_argument("--sections", default=",".join(s.key for s in SECTIONS),
+                   help="comma-separated sections to run (default all: %(default)s)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time of the closed-loop runs [s] (default: the thesis's run lengths)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..report.io import write_atomic
 
+    from ..errors import ConfigurationError
+
     out = Path(args.out)
+    wanted = [k.strip() for k in str(args.sections).split(",") if k.strip()]
+    known = {s.key: s for s in SECTIONS}
+    unknown = [k for k in wanted if k not in known]
+    if unknown or not wanted:
+        raise ConfigurationError(f"--sections: unknown or empty {unknown or wanted}; choose from {sorted(known)}")
     done: list[tuple[DemoSection, list[Block], float]] = []
-    for sec in SECTIONS:
+    for sec in (known[k] for k in wanted):
         t0 = time.perf_counter()
         print(f"demo: {sec.title} ...", flush=True)
         blocks = sec.build(out / sec.key, args)
