@@ -77,6 +77,30 @@ def test_matrix_sqrt_factors_and_fallback():
     np.testing.assert_allclose((S @ np.swapaxes(S, -1, -2))[0], P[0], rtol=1e-12)
 
 
+def test_matrix_sqrt_falls_back_per_matrix():
+    """One indefinite member of a batch gets the eigen factor; the others keep Cholesky exactly."""
+    rng = np.random.default_rng(5)
+    P = random_spd(rng, 4, (3, 7))
+    bad = np.diag([1.0, -0.5, 2.0, 3.0])  # eigenvalue -0.5: LAPACK's Cholesky fails on it
+    P[1, 4] = bad
+    S = matrix_sqrt(P)
+    sym = 0.5 * (P + np.swapaxes(P, -1, -2))
+    for i in range(3):
+        for j in range(7):
+            if (i, j) == (1, 4):
+                continue
+            np.testing.assert_array_equal(S[i, j], np.linalg.cholesky(sym[i, j]))  # bit for bit
+    # the failing member: the factor of the matrix with its negative eigenvalue clipped
+    np.testing.assert_allclose(S[1, 4] @ S[1, 4].T, np.diag([1.0, 0.0, 2.0, 3.0]), atol=1e-15)
+    # several failures, including the first and last member
+    P[0, 0] = bad
+    P[2, 6] = np.diag([np.nan, 1.0, 1.0, 1.0])
+    S = matrix_sqrt(P)
+    np.testing.assert_array_equal(S[0, 1], np.linalg.cholesky(sym[0, 1]))
+    np.testing.assert_allclose(S[0, 0] @ S[0, 0].T, np.diag([1.0, 0.0, 2.0, 3.0]), atol=1e-15)
+    assert np.all(np.isfinite(S[:2]))
+
+
 def test_bad_configuration_refused():
     from thermaltrack.errors import ConfigurationError
 

@@ -22,9 +22,8 @@ non-central weights w,
 written in the same order of operations as the reference so the two agree to rounding.
 The 4x4 Cholesky factor is written out by hand; when a predicted covariance is not
 numerically positive definite the factor falls back, for that filter, to the clipped
-eigendecomposition of :func:`~thermaltrack.estimation.sigma_points.matrix_sqrt`. (The
-numpy reference switches the *whole batch* to the eigen factor when any one filter
-needs it; with every covariance positive definite, the normal case, the two agree.)
+eigendecomposition of :func:`~thermaltrack.estimation.sigma_points.matrix_sqrt`, which
+falls back per matrix too.
 
 State layout. A filter is a row of ``WIDTH`` float64 (``new_state``): mean, covariance,
 an initialised flag, counters, what the last update did, the reported (clamped) state,

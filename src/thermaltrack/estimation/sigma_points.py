@@ -51,12 +51,14 @@ class SigmaPointScheme(Protocol):
 def matrix_sqrt(P: NDArray, method: Literal["cholesky", "symmetric"] = "cholesky") -> NDArray:
     """A factor S with S S^T = P for each matrix of a batch ``[..., n, n]``.
 
-    ``"cholesky"`` gives the lower Cholesky factor of the symmetrised matrix. When any
-    matrix of the batch is not numerically positive definite, the whole batch falls back to
-    an eigendecomposition with eigenvalues clipped at zero, S = V sqrt(max(lambda, 0)),
-    which is the factor of the nearest positive semi-definite matrix: the filter keeps
-    running instead of raising inside numpy. ``"symmetric"`` is the symmetric square root
-    V sqrt(lambda) V^T, what MATLAB's ``sqrtm`` in the thesis's code computes.
+    ``"cholesky"`` gives the lower Cholesky factor of the symmetrised matrix. A matrix that
+    is not numerically positive definite (LAPACK's Cholesky fails on it) gets instead the
+    eigendecomposition with eigenvalues clipped at zero, S = V sqrt(max(lambda, 0)), the
+    factor of the nearest positive semi-definite matrix: the filter keeps running instead
+    of raising inside numpy. The fallback is per matrix: the other members of a batch keep
+    their Cholesky factors exactly, so independent filters stay independent.
+    ``"symmetric"`` is the symmetric square root V sqrt(lambda) V^T, what MATLAB's
+    ``sqrtm`` in the thesis's code computes.
     """
     P = 0.5 * (P + np.swapaxes(P, -1, -2))
     if method == "cholesky":
@@ -64,14 +66,44 @@ def matrix_sqrt(P: NDArray, method: Literal["cholesky", "symmetric"] = "cholesky
             return np.linalg.cholesky(P)
         except np.linalg.LinAlgError:
             pass
-    elif method != "symmetric":
+        n = P.shape[-1]
+        flat = P.reshape(-1, n, n)
+        S = np.empty_like(flat)
+        failed = _cholesky_or_mark(flat, S)
+        S[failed] = _eigen_factor(flat[failed])
+        return S.reshape(P.shape)
+    if method != "symmetric":
         raise ConfigurationError(f"unknown matrix square root {method!r}; use 'cholesky' or 'symmetric'")
     lam, V = np.linalg.eigh(P)
-    root = np.sqrt(np.clip(lam, 0.0, None))
-    S = V * root[..., None, :]
-    if method == "symmetric":
-        S = S @ np.swapaxes(V, -1, -2)
-    return S
+    return (V * np.sqrt(np.clip(lam, 0.0, None))[..., None, :]) @ np.swapaxes(V, -1, -2)
+
+
+def _eigen_factor(P: NDArray) -> NDArray:
+    """V sqrt(max(lambda, 0)) for symmetric ``P [..., n, n]`` (the clipped eigen factor)."""
+    lam, V = np.linalg.eigh(P)
+    return V * np.sqrt(np.clip(lam, 0.0, None))[..., None, :]
+
+
+def _cholesky_or_mark(P: NDArray, out: NDArray) -> NDArray:
+    """Cholesky factors of ``P [B, n, n]`` into ``out`` where they exist; a bool mask of the failures.
+
+    The batch is halved until each half factors or is a single failing matrix, so with k
+    failures out of B matrices it takes O(k log B) LAPACK calls, and every factor that is
+    written is exactly what ``np.linalg.cholesky`` gives for that matrix alone.
+    """
+    failed = np.zeros(P.shape[0], dtype=bool)
+    pending = [(0, P.shape[0])]
+    while pending:
+        lo, hi = pending.pop()
+        try:
+            out[lo:hi] = np.linalg.cholesky(P[lo:hi])
+        except np.linalg.LinAlgError:
+            if hi - lo == 1:
+                failed[lo] = True
+            else:
+                mid = (lo + hi) // 2
+                pending += [(lo, mid), (mid, hi)]
+    return failed
 
 
 @dataclass(frozen=True)
