@@ -50,3 +50,18 @@ def test_missing_file_exit_2(tmp_path, capsys):
     assert main(["track", str(tmp_path / "nope.igc"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "nope.igc" in err and "Traceback" not in err
+
+
+def test_polar_list_and_help_name_every_preset(capsys):
+    from thermaltrack.sensing.polar_presets import polar_names
+
+    assert main(["track", "--polar", "LIST"]) == 0
+    out = capsys.readouterr().out
+    for name in polar_names():
+        assert name in out
+    with pytest.raises(SystemExit):
+        main(["track", "--help"])
+    helptext = " ".join(capsys.readouterr().out.split())
+    assert all(name in helptext for name in polar_names())
+    assert main(["track"]) == 2
+    assert "FILE" in capsys.readouterr().err

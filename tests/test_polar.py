@@ -141,3 +141,52 @@ def test_bad_configuration_and_fit_input():
         fit_physical_polar([0.0, 12.0, 14.0], [0.5, 0.6, 0.7], k_m2ps2=90.0)
     with pytest.raises(InputError, match="3 airspeeds but 2"):
         fit_polynomial_polar([10.0, 12.0, 14.0], [0.5, 0.6])
+
+
+# ---- the preset registry (sensing.polar_presets) -----------------------------------
+
+def test_registry_glider_classes_reproduce_their_three_points():
+    from thermaltrack.sensing.polar_presets import GLIDER_CLASS_POINTS, get_polar
+
+    for key, pts in GLIDER_CLASS_POINTS.items():
+        pol = get_polar(key)
+        v = np.asarray(pts.speeds_kmh) / 3.6
+        # a quadratic through three points is exact
+        assert pol.sink_mps(v) == pytest.approx(pts.sinks_mps, abs=1e-9), key
+        assert "XCSoar" in pol.reference and f"{pts.reference_mass_kg:g} kg" in pol.reference
+        assert pol.p1 > 0 and pol.min_sink_speed_mps > 0
+
+
+@pytest.mark.parametrize("name, low, high", [
+    ("discus2b", 38, 50),          # standard class: about 42-45
+    ("asg29-18m", 45, 60),         # 18 m class: about 50
+    ("paraglider-en-c", 7, 11),
+    ("paraglider-en-b", 7, 10),
+    ("hangglider", 9, 16),
+    ("sbxc", 23.9, 24.1),          # the design value of the thesis's airframe
+])
+def test_registry_best_glide_in_the_class_range(name, low, high):
+    from thermaltrack.sensing.polar_presets import get_polar
+
+    assert low < get_polar(name).best_glide_ratio < high
+
+
+def test_registry_names_case_insensitive_aliases_and_identity():
+    from thermaltrack.flightlog import igc_energy
+    from thermaltrack.sensing.polar_presets import POLAR_ALIASES, POLAR_PRESETS, get_polar, polar_names
+
+    assert get_polar("SBXC") is SBXC_POLAR          # the object the closed-loop sim and live link import
+    assert get_polar("ArduPilot") is ARDUPILOT_DEFAULT_POLAR
+    assert get_polar(" Paraglider_EN_B ") is get_polar("paraglider-en-b")
+    assert get_polar("ASG29") is get_polar("asg29-18m") is igc_energy.ASG29_18M
+    assert get_polar("standard") is get_polar("discus2b") is igc_energy.STANDARD_CLASS_15M
+    # every old name of flightlog.igc_energy still resolves, to the registry's object
+    for old in ("standard", "asg29", "18m", "paraglider", "paraglider-en-b", "hangglider", "sbxc", "ardupilot"):
+        assert igc_energy.get_polar(old) is get_polar(old) is igc_energy.GLIDER_POLARS[old]
+    assert set(polar_names()) == set(POLAR_PRESETS)
+    assert all(v in POLAR_PRESETS for v in POLAR_ALIASES.values())
+    assert get_polar(SBXC_THESIS_POLAR) is SBXC_THESIS_POLAR   # a polar object passes through
+    with pytest.raises(ConfigurationError, match="unknown polar 'jumbo'.*discus2b"):
+        get_polar("jumbo")
+    with pytest.raises(ConfigurationError):
+        get_polar(42)  # type: ignore[arg-type]

@@ -19,10 +19,13 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     p = subparsers.add_parser("track", help="find thermals in a recorded flight (IGC, .bin, .tlog, superlog.csv)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("file", help="flight log (IGC, DataFlash .bin, MAVLink .tlog, or superlog.csv)")
-    p.add_argument("--polar", default=None,
-                   help="sink polar preset: standard, asg29 (18m), paraglider, paraglider-en-b, hangglider, sbxc, "
-                        "ardupilot (default: from the file's glider type, else its speeds)")
+    from ..sensing.polar_presets import polar_names
+
+    p.add_argument("file", nargs="?", help="flight log (IGC, DataFlash .bin, MAVLink .tlog, or superlog.csv)")
+    p.add_argument("--polar", default=None, metavar="NAME",
+                   help=f"sink polar preset, case-insensitive: {', '.join(polar_names())} "
+                        "(default: from the file's glider type, else its speeds); "
+                        "'--polar list' prints them with aliases and sources")
     p.add_argument("--out", default=None, help="output directory (default: out/track/<file stem>)")
     p.add_argument("--wind", default="auto", choices=["auto", "log", "circling", "none"],
                    help="wind source for the drifting frame and the wind triangle (default auto: logged, else circling)")
@@ -53,6 +56,16 @@ def run(args: argparse.Namespace) -> int:
     from ..presets import get_preset
     from ..report.exports import write_exports
 
+    from ..errors import ConfigurationError
+    from ..sensing.polar_presets import describe_polars, get_polar
+
+    if args.polar is not None and args.polar.strip().lower() == "list":
+        print(describe_polars())
+        return 0
+    if args.file is None:
+        raise ConfigurationError("the FILE argument is required (a flight log), unless --polar list")
+    if args.polar is not None:
+        get_polar(args.polar)  # an unknown name fails here, before the file is read
     path = Path(args.file)
     if args.preset == "RECORDED_FLIGHT":
         from ..flightlog.tracking import RECORDED_FLIGHT as preset

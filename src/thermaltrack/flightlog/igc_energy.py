@@ -21,12 +21,11 @@ For each fix (local ENU, time ``t``; see docs/flights.md for the error budget):
    pressure altitude is quantised to 1 m, so a 2 s difference has +-0.35 m/s of
    quantisation noise alone).
 
-Glider-class polars (three-point polars of XCSoar's polar store, WinPilot format, at
-their reference mass, fitted exactly by a quadratic through the three points) are
-presets here: :data:`STANDARD_CLASS_15M` (Discus 2b), :data:`ASG29_18M` (ASG 29E 18 m),
-:data:`PARAGLIDER_EN_C` and :data:`PARAGLIDER_EN_B`, :data:`HANG_GLIDER`; the sensing
-module's SBXC (the thesis's UAV) stays available; any
-:class:`~thermaltrack.sensing.polar.SinkPolar` works as a user polar.
+The polar comes from the one registry, :mod:`thermaltrack.sensing.polar_presets`
+(glider-class presets from XCSoar's polar store, the SBXC UAV, ArduPilot's default);
+:func:`guess_polar` picks one from the flight. The names ``GLIDER_POLARS``,
+``STANDARD_CLASS_15M``, ``ASG29_18M``, ``PARAGLIDER_EN_C``, ``PARAGLIDER_EN_B``,
+``HANG_GLIDER`` and ``get_polar`` are re-exported here for older imports.
 """
 from __future__ import annotations
 
@@ -34,14 +33,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigurationError
-from ..sensing.polar import (
-    ARDUPILOT_DEFAULT_POLAR,
-    SBXC_POLAR,
-    STANDARD_GRAVITY_MPS2,
-    PolynomialPolar,
-    SinkPolar,
-    fit_polynomial_polar,
+from ..sensing.polar import ARDUPILOT_DEFAULT_POLAR, STANDARD_GRAVITY_MPS2, SinkPolar
+from ..sensing.polar_presets import (
+    ASG29_18M,
+    HANG_GLIDER,
+    PARAGLIDER_EN_B,
+    PARAGLIDER_EN_C,
+    POLAR_ALIASES,
+    POLAR_PRESETS,
+    STANDARD_CLASS_15M,
+    get_polar,
 )
 from .flight import Flight
 from .wind import WindSeries, chord_velocities
@@ -51,60 +52,24 @@ __all__ = [
     "get_polar", "guess_polar", "NettoResult", "netto_from_flight",
 ]
 
-
-def _three_point(name: str, points_kmh_mps: tuple[tuple[float, float], ...], reference: str) -> PolynomialPolar:
-    v = np.array([p[0] for p in points_kmh_mps]) / 3.6
-    w = np.array([p[1] for p in points_kmh_mps])
-    return fit_polynomial_polar(v, w, name=name, reference=reference)
-
-
-_XCS = "XCSoar PolarStore (WinPilot three-point polar)"
-#: Standard class 15 m: Discus 2b, 312 kg reference: 105/150/200 km/h at 0.66/1.05/2.00 m/s.
-STANDARD_CLASS_15M = _three_point("standard class 15 m (Discus 2b)", ((105, 0.66), (150, 1.05), (200, 2.0)),
-                                  f"{_XCS}, Discus 2b, 312 kg")
-#: 18 m class: ASG 29E (18 m), 400 kg reference: 90/95.5/196.4 km/h at 0.499/0.510/2.12 m/s.
-ASG29_18M = _three_point("ASG 29E 18 m", ((90, 0.499), (95.5, 0.510), (196.4, 2.12)), f"{_XCS}, ASG-29E (18m), 400 kg")
-#: Paraglider EN C: 33/39/56 km/h at 1.0/1.2/2.3 m/s (110 kg all-up).
-PARAGLIDER_EN_C = _three_point("paraglider EN C", ((33, 1.0), (39, 1.2), (56, 2.3)), f"{_XCS}, Para EN C/DHV2")
-#: Paraglider EN B: 29.5/37/50 km/h at 1.1/1.2/2.3 m/s.
-PARAGLIDER_EN_B = _three_point("paraglider EN B", ((29.5, 1.1), (37, 1.2), (50, 2.3)), f"{_XCS}, Para EN B/DHV12")
-#: Hang glider (USHPA-3 class): 37/48.1/73 km/h at 0.95/1.15/3.6 m/s.
-HANG_GLIDER = _three_point("hang glider (USHPA-3)", ((37, 0.95), (48.1, 1.15), (73, 3.6)), f"{_XCS}, Delta USHPA-3")
-
-GLIDER_POLARS: dict[str, SinkPolar] = {
-    "standard": STANDARD_CLASS_15M,
-    "asg29": ASG29_18M,
-    "18m": ASG29_18M,
-    "paraglider": PARAGLIDER_EN_C,
-    "paraglider-en-b": PARAGLIDER_EN_B,
-    "hangglider": HANG_GLIDER,
-    "sbxc": SBXC_POLAR,
-    "ardupilot": ARDUPILOT_DEFAULT_POLAR,
-}
-
-
-def get_polar(name: str | SinkPolar) -> SinkPolar:
-    """A polar by preset name (case-insensitive; see :data:`GLIDER_POLARS`), or pass one through."""
-    if not isinstance(name, str):
-        return name
-    key = name.strip().lower().replace("_", "-").replace(" ", "-")
-    if key not in GLIDER_POLARS:
-        raise ConfigurationError(f"unknown polar {name!r}; choose one of {sorted(GLIDER_POLARS)}")
-    return GLIDER_POLARS[key]
+#: every accepted preset name -> polar (the registry's, kept under its old name)
+GLIDER_POLARS: dict[str, SinkPolar] = {a: POLAR_PRESETS[k].polar for a, k in POLAR_ALIASES.items()}
 
 
 def guess_polar(flight: Flight) -> tuple[SinkPolar, str]:
     """A polar from the flight itself. Returns (polar, why).
 
     ArduPilot logs get ArduPilot's default soaring polar; IGC files the class their
-    header names (paraglider, 18 m / ASG 29 / open), else by median airspeed or ground
-    speed in flight: below 16 m/s a paraglider, above a standard-class sailplane.
+    header names (paraglider, hang glider, 18 m / ASG 29 / open), else by median airspeed
+    or ground speed in flight: below 16 m/s a paraglider, above a standard-class sailplane.
     """
     if flight.kind in ("dataflash", "tlog"):
         return ARDUPILOT_DEFAULT_POLAR, "ArduPilot log: ArduPilot's default soaring polar (SOAR_POLAR_CD0/B/K)"
     text = " ".join(str(flight.meta.get(k, "")) for k in ("glider_model", "competition_class")).lower()
     if any(s in text for s in ("para", "pg ", "en-c", "en c", "en-b", "en b")):
         return PARAGLIDER_EN_C, f"header says {text.strip()!r}"
+    if any(s in text for s in ("hang", "delta", "hg ")):
+        return HANG_GLIDER, f"header says {text.strip()!r}"
     if "18" in text or "29" in text or "open" in text:
         return ASG29_18M, f"header says {text.strip()!r}"
     tel = flight.telemetry

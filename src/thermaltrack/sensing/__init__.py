@@ -1,7 +1,10 @@
 """Thermal sensing: telemetry -> atmospheric specific power w_hat (thesis section 2.2).
 
 * :mod:`.quaternion`: attitude quaternions, scalar first, 3-2-1 (Appendix A.3).
-* :mod:`.polar`: still-air sink polars (polynomial and CD0/B/K forms), fits, presets.
+* :mod:`.polar`: still-air sink polars (polynomial and CD0/B/K forms), fits, the SBXC and
+  ArduPilot presets.
+* :mod:`.polar_presets`: the one registry of polar presets by name (glider classes from
+  XCSoar's polar store, SBXC, ArduPilot): :func:`get_polar`, :func:`polar_names`.
 * :mod:`.energy_rate`: the :class:`EnergyRate` sensor (eq. 2.14) and its configuration.
 """
 from __future__ import annotations
@@ -25,6 +28,7 @@ from .polar import (
     fit_physical_polar,
     fit_polynomial_polar,
 )
+from .polar_presets import POLAR_PRESETS, describe_polars, get_polar, polar_names
 from .quaternion import quat_conjugate, quat_from_euler, quat_multiply, quat_to_dcm, rotate_vector
 
 __all__ = [
@@ -32,5 +36,6 @@ __all__ = [
     "ENERGY_RATE_DEFAULT", "ENERGY_RATE_THESIS",
     "SinkPolar", "PolynomialPolar", "PhysicalPolar", "fit_polynomial_polar", "fit_physical_polar",
     "SBXC_POLAR", "SBXC_POLYNOMIAL_POLAR", "SBXC_THESIS_POLAR", "ARDUPILOT_DEFAULT_POLAR",
+    "POLAR_PRESETS", "get_polar", "polar_names", "describe_polars",
     "quat_from_euler", "quat_conjugate", "quat_multiply", "rotate_vector", "quat_to_dcm",
 ]
