@@ -20,7 +20,10 @@ kernels = pytest.importorskip("thermaltrack.estimation.kernels")
 pytestmark = pytest.mark.skipif(not kernels.NUMBA_AVAILABLE, reason="numba not installed")
 
 RTOL = 1e-9
-PRESETS = [presets.TABLE_4_1, presets.FLIGHT_CODE, presets.TABLE_4_4_WHARINGTON, presets.TABLE_4_4_GEDEON]
+# one of each noise scaling: per step (TABLE_4_1, and with resets and clamps), x sqrt(dt)
+# (FLIGHT_CODE), per second (the Table 4.4 presets)
+PER_STEP_RESETS = presets.TABLE_4_4_WHARINGTON.replace(name="PER_STEP_RESETS", process_noise_scaling="per_step")
+PRESETS = [presets.TABLE_4_1, presets.FLIGHT_CODE, presets.TABLE_4_4_WHARINGTON, presets.TABLE_4_4_GEDEON, PER_STEP_RESETS]
 TRUTH = {"wharington": wharington, "gedeon": gedeon}
 
 

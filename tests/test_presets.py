@@ -29,6 +29,24 @@ def test_per_step_noise_ignores_dt():
     np.testing.assert_array_equal(q[0], q[1])
 
 
+def test_per_second_noise_is_a_random_walk():
+    """Variance added = process_noise * dt: twenty 0.05 s steps add what one 1 s step adds."""
+    p = presets.TABLE_4_1.replace(name="PS", process_noise_scaling="per_second")
+    q = p.process_noise_matrix(np.array([0.05, 1.0, 2.0]))
+    np.testing.assert_allclose(np.diag(q[0]) * 20, presets.TABLE_4_1.process_noise, rtol=1e-15)
+    np.testing.assert_array_equal(np.diag(q[1]), presets.TABLE_4_1.process_noise)  # dt = 1 s: per step
+    np.testing.assert_array_equal(np.diag(q[2]), 2 * np.array(presets.TABLE_4_1.process_noise))
+
+
+def test_closed_loop_presets_add_noise_per_second():
+    """Table 4.4's presets: Table 4.1's numbers per second (the thesis's loop ran at 1 Hz, Table 4.3)."""
+    for p in (presets.TABLE_4_4_WHARINGTON, presets.TABLE_4_4_WHARINGTON_AS_PRINTED, presets.TABLE_4_4_GEDEON):
+        assert p.process_noise_scaling == "per_second"
+        assert p.process_noise == presets.TABLE_4_1.process_noise
+        np.testing.assert_array_equal(p.process_noise_matrix(1.0), presets.TABLE_4_1.process_noise_matrix(1.0))
+    assert presets.TABLE_4_1.process_noise_scaling == "per_step"  # the open loop is defined at 20 Hz
+
+
 @pytest.mark.parametrize(
     "changes,match",
     [
@@ -39,7 +57,7 @@ def test_per_step_noise_ignores_dt():
         (dict(strength_clamp_mps=(8.0, 0.75)), "empty range"),
         (dict(radius_clamp_m=(50.0, 50.0)), "empty range"),
         (dict(reset_radius_factor=3.0), "both"),
-        (dict(process_noise_scaling="per_second"), "process_noise_scaling"),
+        (dict(process_noise_scaling="per_minute"), "process_noise_scaling"),
     ],
 )
 def test_bad_presets_refused(changes, match):

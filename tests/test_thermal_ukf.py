@@ -193,6 +193,30 @@ def test_covariance_stays_symmetric_positive_definite(preset, model):
 
 
 # --- the thesis's rules ------------------------------------------------------------------
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_per_second_equals_per_step_at_one_hertz(backend):
+    """At dt = 1 s the per-second preset is the per-step one (the thesis's 1 Hz loop); at 20 Hz it is not."""
+    if backend == "numba":
+        pytest.importorskip("numba")
+    e, n, z = circling_samples()
+    ps = presets.TABLE_4_4_WHARINGTON
+    pp = ps.replace(name="PER_STEP", process_noise_scaling="per_step")
+    hist = []
+    for preset in (ps, pp):
+        f = ThermalUKF(preset, backend=backend)
+        f.reset(e[0], n[0])
+        hist.append(f.run(e[:200], n[:200], z[:200], 1.0))
+    np.testing.assert_array_equal(hist[0].state, hist[1].state)
+    np.testing.assert_array_equal(hist[0].covariance, hist[1].covariance)
+    a, b = ThermalUKF(ps, backend=backend), ThermalUKF(pp, backend=backend)
+    for f in (a, b):
+        f.reset(e[0], n[0])
+        f.update(e[1], n[1], z[1], 0.05)
+    # at 20 Hz per second adds 1/20 of the per-step variance
+    np.testing.assert_allclose(np.diag(a.covariance)[2], 1000.0 + 0.05 * 2.0, rtol=1e-3)
+    np.testing.assert_allclose(np.diag(b.covariance)[2], 1000.0 + 2.0, rtol=1e-3)
+
+
 def test_soft_reset_when_aircraft_leaves():
     p = presets.TABLE_4_4_WHARINGTON
     f = ThermalUKF(p)

@@ -20,6 +20,9 @@ from numpy.typing import NDArray
 
 from .errors import ConfigurationError
 
+#: the ways process noise can scale with the time step (``ThermalFilterPreset.process_noise_scaling``)
+NOISE_SCALINGS = ("per_step", "sqrt_dt", "per_second")
+
 __all__ = [
     "ThermalFilterPreset",
     "TABLE_4_1",
@@ -42,7 +45,9 @@ class ThermalFilterPreset:
     name, source : what it is called and where its numbers come from
     process_noise : diagonal of the process noise Rv for [W, R, x, y] (eq. 3.32)
     process_noise_scaling : ``"per_step"`` adds ``process_noise`` at every update;
-        ``"sqrt_dt"`` adds ``process_noise * sqrt(dt)`` as the thesis's flight code does
+        ``"sqrt_dt"`` adds ``process_noise * sqrt(dt)`` as the thesis's flight code does;
+        ``"per_second"`` adds ``process_noise * dt`` (a random walk: ``process_noise`` is
+        the variance gained per second, whatever the sample rate)
     measurement_noise : Rn, the variance of the energy-rate measurement [(m/s)^2] (eq. 3.36)
     initial_strength_mps, initial_radius_m : initial W and R; the initial centre is the
         aircraft's position (no prior knowledge of the thermal)
@@ -64,7 +69,7 @@ class ThermalFilterPreset:
     initial_strength_mps: float
     initial_radius_m: float
     initial_covariance: tuple[float, float, float, float] = (1.0, 100.0, 1000.0, 1000.0)
-    process_noise_scaling: Literal["per_step", "sqrt_dt"] = "per_step"
+    process_noise_scaling: Literal["per_step", "sqrt_dt", "per_second"] = "per_step"
     strength_clamp_mps: tuple[float, float] | None = None
     radius_clamp_m: tuple[float, float] | None = None
     clamp_mode: Literal["state", "output"] = "state"
@@ -97,8 +102,8 @@ class ThermalFilterPreset:
                     raise bad(f"{label} {clamp} is an empty range (need low < high)")
         if self.radius_clamp_m is not None and self.radius_clamp_m[0] <= 0:
             raise bad(f"radius_clamp_m must stay above 0 m, got {self.radius_clamp_m}")
-        if self.process_noise_scaling not in ("per_step", "sqrt_dt"):
-            raise bad(f"process_noise_scaling must be 'per_step' or 'sqrt_dt', got {self.process_noise_scaling!r}")
+        if self.process_noise_scaling not in NOISE_SCALINGS:
+            raise bad(f"process_noise_scaling must be one of {NOISE_SCALINGS}, got {self.process_noise_scaling!r}")
         if self.clamp_mode not in ("state", "output"):
             raise bad(f"clamp_mode must be 'state' or 'output', got {self.clamp_mode!r}")
         if (self.reset_radius_factor is None) != (self.reset_min_distance_m is None):
@@ -117,12 +122,17 @@ class ThermalFilterPreset:
 
     def process_noise_matrix(self, dt_s: NDArray | float) -> NDArray:
         """Rv for a step of ``dt_s`` seconds, ``[..., 4, 4]`` (eq. 3.32)."""
-        q = np.asarray(self.process_noise, dtype=float)
-        if self.process_noise_scaling == "sqrt_dt":
-            q = q * np.sqrt(np.asarray(dt_s, dtype=float))[..., None]
-        else:
-            q = np.broadcast_to(q, np.shape(dt_s) + (4,))
+        q = np.asarray(self.process_noise, dtype=float) * self.noise_scale(dt_s)[..., None]
         return q[..., :, None] * np.eye(4)
+
+    def noise_scale(self, dt_s: NDArray | float) -> NDArray:
+        """What ``process_noise`` is multiplied by for a step of ``dt_s`` s: 1, sqrt(dt) or dt."""
+        dt = np.asarray(dt_s, dtype=float)
+        if self.process_noise_scaling == "sqrt_dt":
+            return np.sqrt(dt)
+        if self.process_noise_scaling == "per_second":
+            return dt
+        return np.ones_like(dt)
 
     def initial_state(self, east_m: NDArray | float, north_m: NDArray | float) -> NDArray:
         """[W0, R0, east, north] for filters starting at the aircraft's position."""
@@ -190,9 +200,16 @@ EQ_3_32 = ThermalFilterPreset(
 #: Closed loop with the Wharington filter, Table 4.4 on top of Table 4.1 (the thesis:
 #: "for the most part the same as Table 4.1"). Reset at max(3 R_hat, 300 m) as the code
 #: and section 4.3 say; the table's max(R_hat, 300 m) is TABLE_4_4_WHARINGTON_AS_PRINTED.
+#: Table 4.1's noise is added per second (our decision, docs/presets.md): the thesis's
+#: closed loop ran at 1 Hz telemetry (Table 4.3), where per second and per step are the
+#: same, and per second keeps that filter when the loop runs faster.
 TABLE_4_4_WHARINGTON = TABLE_4_1.replace(
     name="TABLE_4_4_WHARINGTON",
-    source="Hazard 2010, Table 4.4 (Wharington column) over Table 4.1; reset distance from section 4.3 and Appendix A.1",
+    source=(
+        "Hazard 2010, Table 4.4 (Wharington column) over Table 4.1, noise per second (1 Hz loop, Table 4.3); "
+        "reset distance from section 4.3 and Appendix A.1"
+    ),
+    process_noise_scaling="per_second",
     initial_radius_m=100.0,
     strength_clamp_mps=(0.75, 8.0),
     radius_clamp_m=(50.0, 200.0),
@@ -211,7 +228,8 @@ TABLE_4_4_WHARINGTON_AS_PRINTED = TABLE_4_4_WHARINGTON.replace(
 #: Closed loop with the Gedeon filter, Table 4.4 (Gedeon column) over Table 4.1.
 TABLE_4_4_GEDEON = TABLE_4_1.replace(
     name="TABLE_4_4_GEDEON",
-    source="Hazard 2010, Table 4.4 (Gedeon column) over Table 4.1",
+    source="Hazard 2010, Table 4.4 (Gedeon column) over Table 4.1, noise per second (1 Hz loop, Table 4.3)",
+    process_noise_scaling="per_second",
     initial_radius_m=200.0,
     strength_clamp_mps=(0.75, 8.0),
     radius_clamp_m=(50.0, 300.0),

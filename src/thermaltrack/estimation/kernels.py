@@ -3,7 +3,7 @@
 Three entry points, all implementing exactly the reference step (soft-reset test on the
 reported state before the update, reset and then predict + update the same sample,
 clamps in ``"state"`` or ``"output"`` mode, NaN samples skipped, process noise
-``"per_step"`` or ``"sqrt_dt"``, Wharington or Gedeon):
+``"per_step"``, ``"sqrt_dt"`` or ``"per_second"``, Wharington or Gedeon):
 
 - :func:`stream_update` one filter, one sample, callable from Python with one numba
   dispatch (about a third of a microsecond of call overhead on the benchmark machine);
@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..models.filter_models import FilterModel, gedeon_from_d2, wharington_from_d2
-from ..presets import ThermalFilterPreset
+from ..presets import NOISE_SCALINGS, ThermalFilterPreset
 from .sigma_points import MerweScaledSigmaPoints
 
 try:
@@ -79,7 +79,7 @@ __all__ = [
 # -- layouts ------------------------------------------------------------------------------
 # parameter vector
 _Q = 0  # 0..3 process-noise variances [W, R, x, y]
-_SQRTDT = 4  # 1.0: scale Q by sqrt(dt) ("sqrt_dt"), 0.0: per step
+_SCALING = 4  # index into presets.NOISE_SCALINGS: 0 per step, 1 x sqrt(dt), 2 x dt (per second)
 _RN = 5  # measurement noise variance
 _W0 = 6
 _R0 = 7
@@ -142,7 +142,7 @@ def pack_params(preset: ThermalFilterPreset, model: FilterModel, points: MerweSc
         raise ValueError(f"the compiled kernels implement the built-in models only, not {model.name!r}")
     p = np.zeros(N_PARAMS)
     p[_Q : _Q + 4] = preset.process_noise
-    p[_SQRTDT] = 1.0 if preset.process_noise_scaling == "sqrt_dt" else 0.0
+    p[_SCALING] = float(NOISE_SCALINGS.index(preset.process_noise_scaling))
     p[_RN] = preset.measurement_noise
     p[_W0] = preset.initial_strength_mps
     p[_R0] = preset.initial_radius_m
@@ -284,7 +284,7 @@ def _step(p, s, e, n, z, dt):
             status = 1
 
     # predict: zero dynamics, P- = P + Rv (eq. 3.30-3.32), symmetrised
-    sq = math.sqrt(dt) if p[_SQRTDT] != 0.0 else 1.0
+    sq = 1.0 if p[_SCALING] == 0.0 else (math.sqrt(dt) if p[_SCALING] == 1.0 else dt)
     for i in range(4):
         for j in range(4):
             if i == j:
