@@ -120,3 +120,15 @@ def test_bin_without_airspeed_is_a_clear_error_at_the_cli(tmp_path, capsys):
     assert any("no airspeed" in n for n in fl.notes)         # documented fallback: no-airspeed path
     err = _cli_error(p, capsys)                              # 1 s on the ground: nothing to track
     assert "nothing to track" in err
+
+
+@pytest.mark.parametrize("reader", ["read_igc", "read_mavlink", "read_superlog", "sniff_kind", "load_flight"])
+def test_every_reader_names_a_missing_file_or_a_directory(tmp_path, reader):
+    import thermaltrack.flightlog as fl
+    from thermaltrack.errors import InputError
+
+    fn = getattr(fl, reader)
+    for target, why in ((tmp_path / "nope.igc", "cannot read"), (tmp_path, "is a directory")):
+        with pytest.raises(InputError, match=why) as info:
+            fn(target)
+        assert str(target) in str(info.value)

@@ -39,12 +39,12 @@ import io
 import math
 import os
 import re
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
 from ..telemetry import Telemetry
+from ._files import read_log_bytes
 from .flight import Flight, LoggedWind
 
 __all__ = ["read_igc", "looks_like_igc", "MAX_GROUND_SPEED_MPS", "MAX_VERTICAL_SPEED_MPS"]
@@ -97,12 +97,7 @@ def read_igc(path: str | os.PathLike[str], *, require_date: bool = True) -> Flig
     except ImportError as exc:  # pragma: no cover - the 'logs' extra
         raise InputError("reading IGC needs aerofiles: pip install thermaltrack[logs]", source=str(path)) from exc
 
-    p = Path(path)
-    source = str(p)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror})", source=source) from exc
+    raw, source = read_log_bytes(path)
     if _binary_fraction(raw) > 0.05:
         raise InputError("not an IGC file: binary data", source=source, where="start of file")
     text = raw.decode("latin-1")

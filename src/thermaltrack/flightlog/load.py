@@ -8,12 +8,12 @@ first lines). Anything else is refused with one line naming the file.
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
 from ..telemetry import Telemetry
+from ._files import read_log_bytes
 from .flight import Flight
 from .igc import looks_like_igc, read_igc
 from .mavlink import looks_like_dataflash, looks_like_tlog, read_mavlink
@@ -24,16 +24,9 @@ __all__ = ["load_flight", "sniff_kind", "flight_from_superlog"]
 
 def sniff_kind(path: str | os.PathLike[str]) -> str:
     """``"igc"``, ``"dataflash"``, ``"tlog"`` or ``"superlog"`` from the file's first bytes."""
-    p = Path(path)
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(4096)
-    except IsADirectoryError as exc:
-        raise InputError("is a directory, not a flight log", source=str(p)) from exc
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror})", source=str(p)) from exc
+    head, source = read_log_bytes(path, limit=4096, what="flight log")
     if not head:
-        raise InputError("empty file", source=str(p))
+        raise InputError("empty file", source=source)
     if looks_like_dataflash(head):
         return "dataflash"
     if looks_like_tlog(head):
@@ -43,7 +36,7 @@ def sniff_kind(path: str | os.PathLike[str]) -> str:
     if looks_like_igc(head):
         return "igc"
     raise InputError("not a flight log this tool reads (IGC, DataFlash .bin, MAVLink .tlog, superlog CSV)",
-                     source=str(p), where="start of file")
+                     source=source, where="start of file")
 
 
 def flight_from_superlog(path: str | os.PathLike[str]) -> Flight:

@@ -33,12 +33,12 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
 from ..telemetry import Telemetry
+from ._files import read_log_bytes
 from .flight import Flight, LoggedWind
 
 __all__ = ["read_mavlink", "looks_like_dataflash", "looks_like_tlog"]
@@ -86,12 +86,7 @@ def read_mavlink(path: str | os.PathLike[str]) -> Flight:
         from pymavlink import mavutil
     except ImportError as exc:  # pragma: no cover - the 'logs' extra
         raise InputError("reading MAVLink logs needs pymavlink: pip install thermaltrack[logs]", source=str(path)) from exc
-    p = Path(path)
-    source = str(p)
-    try:
-        head = p.read_bytes()[:64]
-    except OSError as exc:
-        raise InputError(f"cannot read file ({exc.strerror})", source=source) from exc
+    head, source = read_log_bytes(path, limit=64)
     if looks_like_dataflash(head):
         kind = "dataflash"
     elif looks_like_tlog(head):

@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ._files import read_log_bytes
 
 __all__ = [
     "SUPERLOG_COLUMNS",
@@ -314,12 +315,7 @@ def read_superlog(path: str | os.PathLike[str]) -> Superlog:
         Naming the file and the line: wrong header, wrong number of fields, a value that
         is not a number, time not strictly increasing, or no rows at all.
     """
-    p = Path(path)
-    source = str(p)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read superlog ({exc.strerror})", source=source) from exc
+    raw, source = read_log_bytes(path, what="superlog")
     try:
         text = raw.decode("ascii")
     except UnicodeDecodeError as exc:
