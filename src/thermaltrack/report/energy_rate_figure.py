@@ -1,12 +1,21 @@
 """Figure: w_hat reconstructed from simulated telemetry beside the true vertical wind.
 
-A point-mass glider (the SBXC assumptions of :mod:`thermaltrack.sensing.polar`) flies
-straight into a Wharington thermal (eq. 2.3; W = 3 m/s, R = 150 m, at (500, 500) m as
-in the thesis's open-loop runs), circles in it, and leaves. Its telemetry (NED velocity,
-true airspeed, attitude, body specific force, at 20 Hz with noise) goes through
+The project's simulator flies the flight: :class:`~thermaltrack.sim.glider.PointMassGlider`
+with the SBXC polar (:data:`~thermaltrack.sensing.polar.SBXC_POLAR`), steered by
+:class:`~thermaltrack.sim.autopilot.Autopilot`, read by
+:class:`~thermaltrack.sim.sensors.Sensors`. It flies straight east into a Wharington
+thermal (eq. 2.3; W = 3 m/s, R = 150 m, at (500, 500) m as in the thesis's open-loop runs),
+orbits its centre (turning right, radius 30 m: about 30 deg of bank at 13 m/s) from
+t = 30 s to t = 95 s, and leaves along the leg. Its telemetry (NED velocity, true airspeed,
+attitude, body specific force, at 20 Hz with the noise below) goes through
 :class:`~thermaltrack.sensing.EnergyRate` with the default and the thesis configurations.
 The figure shows raw and low-passed w_hat beside the vertical wind at the aircraft; the
-JSON summary beside it holds the errors.
+JSON summary beside it holds the errors and the noise that was injected.
+
+The simulator's glider is an energy-balance point mass (``dh/dt = w - sink - V dV/dt / g``,
+pitch = flight-path angle): the figure checks that the sensor recovers the air from the
+telemetry such a glider produces; the sensor's own tests (tests/test_energy_rate.py)
+integrate a force-based point mass instead, for a check independent of the polar form.
 
 Run ``python -m thermaltrack.report.energy_rate_figure OUT_DIR`` to write
 ``OUT_DIR/energy_rate.png`` and ``OUT_DIR/energy_rate.json`` (atomically).
@@ -16,7 +25,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,37 +34,38 @@ from ..geo import HomePoint
 from ..models import wharington
 from ..sensing import ENERGY_RATE_DEFAULT, ENERGY_RATE_THESIS, EnergyRate, EnergyRateConfig
 from ..sensing.energy_rate import EnergyRateResult
-from ..sensing.polar import SBXC_POLAR, STANDARD_GRAVITY_MPS2
+from ..sensing.polar import SBXC_POLAR
+from ..sim.autopilot import Autopilot, AutopilotParams, Route
+from ..sim.glider import GliderParams, GliderState, PointMassGlider
+from ..sim.sensors import SensorNoise, Sensors
 from ..telemetry import Telemetry
 from .io import save_figure, write_json
 
-__all__ = ["ThermalPass", "simulate_thermal_pass", "plot_energy_rate", "write_energy_rate_figure"]
+__all__ = ["ThermalPass", "FIGURE_NOISE", "simulate_thermal_pass", "plot_energy_rate", "write_energy_rate_figure"]
 
-_G = STANDARD_GRAVITY_MPS2
-_MASS_KG = 12.0 * 0.45359237     # as SBXC_POLAR (polar.py)
-_AREA_M2 = 0.90
-_RHO = 1.225
+#: Sensor noise of the figure's run (1-sigma, white, per axis): GPS velocity 0.05 m/s,
+#: accelerometer 0.05 m/s^2, airspeed 0.1 m/s, attitude 0.1 deg; positions do not enter w_hat.
+FIGURE_NOISE = SensorNoise(gps_position_sigma_m=1.5, gps_height_sigma_m=2.5, gps_velocity_sigma_mps=0.05,
+                           airspeed_sigma_mps=0.10, attitude_sigma_rad=math.radians(0.1), accel_sigma_mps2=0.05)
 
 
 @dataclass(frozen=True, eq=False)
 class ThermalPass:
-    """A simulated flight: its telemetry and the true vertical wind at the aircraft [m/s]."""
+    """A simulated flight: its telemetry and the truth at each telemetry sample.
+
+    true_w_mps : vertical wind the aircraft flew in [m/s, up positive]
+    bank_rad : true bank [rad]
+    orbiting : [n] bool, the autopilot was orbiting the thermal centre
+    noise : the :class:`~thermaltrack.sim.sensors.SensorNoise` injected, as a dict
+    """
 
     telemetry: Telemetry
     true_w_mps: np.ndarray
     bank_rad: np.ndarray
+    true_airspeed_mps: np.ndarray
+    orbiting: np.ndarray
     noise: dict
-
-
-def _bank_schedule(t: float) -> float:
-    """Wings level, roll right to 35 deg at 10 deg/s from t = 30 s, roll out at t = 95 s."""
-    target = math.radians(35.0)
-    rate = math.radians(10.0)
-    if t < 30.0:
-        return 0.0
-    if t < 95.0:
-        return min(target, rate * (t - 30.0))
-    return max(0.0, target - rate * (t - 95.0))
+    orbit_radius_m: float
 
 
 def simulate_thermal_pass(
@@ -63,100 +73,90 @@ def simulate_thermal_pass(
     seed: int = 0,
     duration_s: float = 120.0,
     rate_hz: float = 20.0,
+    sim_dt_s: float = 0.01,
     airspeed_mps: float = 13.0,
     strength_mps: float = 3.0,
     radius_m: float = 150.0,
     centre_en_m: tuple[float, float] = (500.0, 500.0),
-    sigma_vel_mps: float = 0.05,
-    sigma_accel_mps2: float = 0.05,
-    sigma_airspeed_mps: float = 0.10,
+    orbit_radius_m: float = 30.0,
+    orbit_window_s: tuple[float, float] = (30.0, 95.0),
+    noise: SensorNoise = FIGURE_NOISE,
 ) -> ThermalPass:
-    """Fly the point-mass glider through a Wharington thermal; return noisy telemetry.
+    """Fly the simulator's glider into a Wharington thermal, orbit it, leave; noisy telemetry out.
 
-    The glider is integrated in the inertial NED frame (RK4, 5 sub-steps per sample):
-    ``m dVi/dt = L + D + m g`` with lift perpendicular to the local air-relative velocity,
-    banked by the schedule above, CL held at the still-air equilibrium of the commanded
-    airspeed and bank, parabolic drag CD0 + B CL^2 of ``SBXC_POLAR``. Body axes are the
-    wind axes (alpha = beta = 0); the accelerometer reads (L + D) / m in them.
+    Start 420 m west of the centre at 400 m, heading east on a leg through the centre; the
+    autopilot orbits the centre during ``orbit_window_s`` and otherwise follows the leg.
+    Integration at ``sim_dt_s`` with the autopilot on the true state (as the closed-loop
+    sim), telemetry every ``1 / rate_hz`` s; the glider flies one second before t = 0 so
+    the first sample has settled kinematics.
     """
-    rng = np.random.default_rng(seed)
-    cd0, b = SBXC_POLAR.cd0, SBXC_POLAR.b
     ce, cn = centre_en_m
+    steps = int(round(1.0 / (rate_hz * sim_dt_s)))
+    if steps < 1 or abs(steps * sim_dt_s * rate_hz - 1.0) > 1e-9:
+        raise ValueError(f"sim_dt_s {sim_dt_s} must divide the telemetry interval 1/{rate_hz} s")
+    glider = PointMassGlider(SBXC_POLAR.sink_mps, GliderParams(airspeed_mps=airspeed_mps))
+    ap = Autopilot(Route(((ce - 2000.0, cn), (ce + 2000.0, cn))),
+                   AutopilotParams(airspeed_mps=airspeed_mps, orbit_airspeed_mps=airspeed_mps))
+    sensors = Sensors(noise, np.random.default_rng(seed))
 
-    def w_up(p: np.ndarray) -> float:
-        return float(wharington(p[1] - ce, p[0] - cn, strength_mps, radius_m))
+    def w_up(s: GliderState) -> np.ndarray:
+        return np.asarray(wharington(s.east_m - ce, s.north_m - cn, strength_mps, radius_m), float)
 
-    def cl_for(mu: float) -> float:
-        gamma = 0.0
-        for _ in range(30):
-            cl = 2 * _MASS_KG * _G * math.cos(gamma) / (_RHO * _AREA_M2 * airspeed_mps**2 * math.cos(mu))
-            gamma = math.atan(-(cd0 + b * cl * cl) / cl / math.cos(mu))
-        return cl
-
-    def forces(state: np.ndarray, mu: float, cl: float):
-        p, vi = state[:3], state[3:]
-        va = vi - np.array([0.0, 0.0, -w_up(p)])
-        v = float(np.linalg.norm(va))
-        xa = va / v
-        up = np.array([0.0, 0.0, -1.0])
-        l0 = up - up.dot(xa) * xa
-        l0 /= np.linalg.norm(l0)
-        ldir = math.cos(mu) * l0 + math.sin(mu) * np.cross(xa, l0)
-        q = 0.5 * _RHO * v * v * _AREA_M2
-        f = q * cl * ldir - q * (cd0 + b * cl * cl) * xa
-        return f, xa, ldir, v
-
-    def deriv(state: np.ndarray, mu: float, cl: float) -> np.ndarray:
-        f, *_ = forces(state, mu, cl)
-        return np.concatenate([state[3:], f / _MASS_KG + np.array([0.0, 0.0, _G])])
-
-    cl0 = cl_for(0.0)
-    gamma0 = math.atan(-(cd0 + b * cl0 * cl0) / cl0)
-    # start 420 m west of the centre, heading east (NED: north 500, east 80), 400 m up
-    state = np.array([cn, ce - 420.0, -400.0,
-                      0.0, airspeed_mps * math.cos(gamma0), -airspeed_mps * math.sin(gamma0)])
-    state[3:] += np.array([0.0, 0.0, -w_up(state[:3])])
+    s = GliderState.initial(ce - 420.0 - airspeed_mps, cn, 400.0, math.pi / 2, airspeed_mps)
+    s = glider.trimmed(s, w_up(s))
+    target = np.array([1])
+    one = np.ones(1)
+    kin = None
+    vel_ne = (np.zeros(1), np.full(1, airspeed_mps))
     n = int(round(duration_s * rate_hz)) + 1
-    sub = 5
-    h = 1.0 / (rate_hz * sub)
-    rows = {k: np.empty((n, 3)) for k in ("p", "vi", "f_body", "euler")}
-    va_col, w_col, bank_col = np.empty(n), np.empty(n), np.empty(n)
-    from scipy.spatial.transform import Rotation
+    cols = {k: np.empty((n, 3)) for k in ("vel", "euler", "accel")}
+    east, north, up, va, w_true, bank, v_true = (np.empty(n) for _ in range(7))
+    orbiting = np.zeros(n, bool)
+    k_tel = -int(round(rate_hz))  # one second of flight before t = 0
+    t = k_tel / rate_hz
+    while True:
+        for _ in range(steps):
+            orbit = np.array([orbit_window_s[0] <= t < orbit_window_s[1]])
+            cmd = ap.command(s.east_m, s.north_m, vel_ne, target, orbit=orbit, orbit_east_m=ce * one,
+                             orbit_north_m=cn * one, orbit_radius_m=orbit_radius_m * one)
+            target = cmd.target
+            s, kin = glider.step(s, cmd.bank_rad, cmd.airspeed_mps, w_up(s), (0.0, 0.0), sim_dt_s)
+            vel_ne = (kin.vel_ned_mps[:, 0], kin.vel_ned_mps[:, 1])
+            t += sim_dt_s
+        k_tel += 1
+        t = k_tel / rate_hz  # no drift of the clock from summing sim_dt_s
+        if k_tel < 0:
+            continue
+        f = sensors.measure(t, s, kin)
+        east[k_tel], north[k_tel], up[k_tel] = f.east_m[0], f.north_m[0], f.up_m[0]
+        cols["vel"][k_tel], cols["euler"][k_tel], cols["accel"][k_tel] = f.vel_ned_mps[0], f.euler_rad[0], f.accel_body_mps2[0]
+        va[k_tel] = f.airspeed_mps[0]
+        w_true[k_tel], bank[k_tel], v_true[k_tel] = kin.w_air_mps[0], s.bank_rad[0], s.airspeed_mps[0]
+        orbiting[k_tel] = orbit_window_s[0] <= t - 1e-9 < orbit_window_s[1]
+        if k_tel == n - 1:
+            break
 
-    for k in range(n):
-        t = k / rate_hz
-        mu = _bank_schedule(t)
-        cl = cl_for(mu)
-        f, xa, ldir, v = forces(state, mu, cl)
-        zb = -ldir
-        rot = np.column_stack([xa, np.cross(zb, xa), zb])
-        yaw, pitch, roll = Rotation.from_matrix(rot).as_euler("ZYX")
-        rows["p"][k], rows["vi"][k] = state[:3], state[3:]
-        rows["f_body"][k] = rot.T @ (f / _MASS_KG)
-        rows["euler"][k] = (roll, pitch, yaw)
-        va_col[k], w_col[k], bank_col[k] = v, w_up(state[:3]), mu
-        for j in range(sub):
-            tj = t + j * h
-            mu_j = _bank_schedule(tj)
-            cl_j = cl_for(mu_j)
-            k1 = deriv(state, mu_j, cl_j)
-            k2 = deriv(state + 0.5 * h * k1, mu_j, cl_j)
-            k3 = deriv(state + 0.5 * h * k2, mu_j, cl_j)
-            k4 = deriv(state + h * k3, mu_j, cl_j)
-            state = state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-    p = rows["p"]
     tel = Telemetry.from_enu(
-        time_s=np.arange(n) / rate_hz, east_m=p[:, 1], north_m=p[:, 0], up_m=-p[:, 2],
+        time_s=np.arange(n) / rate_hz, east_m=east, north_m=north, up_m=up,
         home=HomePoint(35.7270, -78.6960, 100.0),
-        vel_ned_mps=rows["vi"] + rng.normal(0.0, sigma_vel_mps, (n, 3)),
-        airspeed_mps=va_col + rng.normal(0.0, sigma_airspeed_mps, n),
-        euler_rad=rows["euler"],
-        accel_body_mps2=rows["f_body"] + rng.normal(0.0, sigma_accel_mps2, (n, 3)),
-        source=f"simulated thermal pass (seed {seed})",
+        vel_ned_mps=cols["vel"], airspeed_mps=va, euler_rad=cols["euler"], accel_body_mps2=cols["accel"],
+        source=f"simulated thermal pass (thermaltrack.sim, seed {seed})",
     )
-    noise = {"vel_ned_mps": sigma_vel_mps, "accel_body_mps2": sigma_accel_mps2, "airspeed_mps": sigma_airspeed_mps}
-    return ThermalPass(telemetry=tel, true_w_mps=w_col, bank_rad=bank_col, noise=noise)
+    return ThermalPass(telemetry=tel, true_w_mps=w_true, bank_rad=bank, true_airspeed_mps=v_true,
+                       orbiting=orbiting, noise=asdict(noise), orbit_radius_m=float(orbit_radius_m))
+
+
+def _orbit_stats(flight: ThermalPass, *, centre_en_m: tuple[float, float], settle_s: float = 15.0) -> dict:
+    """Measured while orbiting (after ``settle_s``): median bank, distance to the centre, airspeed."""
+    t = flight.telemetry.time_s
+    sel = flight.orbiting & (t >= t[flight.orbiting][0] + settle_s) if flight.orbiting.any() else flight.orbiting
+    if not sel.any():
+        return {}
+    tel = flight.telemetry
+    d = np.hypot(tel.east_m[sel] - centre_en_m[0], tel.north_m[sel] - centre_en_m[1])
+    return {"bank_deg_while_circling": float(np.degrees(np.median(flight.bank_rad[sel]))),
+            "circle_radius_m": float(np.median(d)),
+            "airspeed_while_circling_mps": float(np.median(flight.true_airspeed_mps[sel]))}
 
 
 def _errors(res: EnergyRateResult, true_w: np.ndarray, tau_s: float, settle_s: float = 5.0) -> dict:
@@ -221,7 +221,10 @@ def write_energy_rate_figure(
     summary = {
         "what": "w_hat from simulated telemetry vs the true vertical wind at the aircraft",
         "thermal": {"model": "wharington (eq. 2.3)", "strength_mps": 3.0, "radius_m": 150.0, "centre_en_m": [500.0, 500.0]},
-        "aircraft": {"polar": SBXC_POLAR.name, "airspeed_mps": 13.0, "bank_deg_while_circling": 35.0},
+        "simulator": "thermaltrack.sim: PointMassGlider (SBXC polar), Autopilot (leg, orbit), Sensors",
+        "aircraft": {"polar": SBXC_POLAR.name, "airspeed_cmd_mps": 13.0,
+                     "orbit_radius_cmd_m": flight.orbit_radius_m, "orbit_window_s": [30.0, 95.0],
+                     **_orbit_stats(flight, centre_en_m=(500.0, 500.0))},
         "seed": seed,
         "rate_hz": 20.0,
         "noise_sigma": flight.noise,
