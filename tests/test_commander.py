@@ -308,7 +308,7 @@ def test_gap_resets_the_filter_and_min_altitude_disengages():
     f.rx(_heartbeat(AUTO_MODE))
     f.fix(1)
     assert f.c.n_gap_resets == 1
-    x = f.c.filter.state
+    x = f.c.estimate
     assert math.hypot(x[2] - f.c.last_sample.east_m, x[3] - f.c.last_sample.north_m) < 5.0
     f.c.request_engage(True)
     f.fix(1)

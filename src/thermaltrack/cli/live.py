@@ -31,6 +31,8 @@ def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..control.soaring import AutoSoaringParams
+
     p.add_argument("--connect", required=True, metavar="ADDRESS",
                    help="pymavlink connection string, e.g. udpin:127.0.0.1:14551, tcp:127.0.0.1:5760, /dev/ttyAMA0")
     p.add_argument("--baud", type=int, default=57600, help="serial baud rate (serial ports only)")
@@ -39,11 +41,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rc-channel", type=int, default=7, help="RC channel of the soaring switch (--engage rc)")
     p.add_argument("--rc-on", type=int, default=1700, help="engage above this PWM [us]")
     p.add_argument("--rc-off", type=int, default=1300, help="disengage below this PWM [us]")
-    p.add_argument("--auto-on", type=float, default=1.5, help="automatic rule: engage when w_trigger >= this [m/s]")
-    p.add_argument("--auto-off", type=float, default=0.7, help="automatic rule: disengage when w_climb < this [m/s]")
-    p.add_argument("--min-on", type=float, default=90.0, help="automatic rule: soar at least this long [s]")
-    p.add_argument("--min-off", type=float, default=45.0, help="automatic rule: stay off at least this long [s]")
-    p.add_argument("--max-height", type=float, default=math.inf, help="automatic rule: leave the thermal at this height [m]")
+    a = AutoSoaringParams()
+    p.add_argument("--auto-on", type=float, default=a.trigger_climb_mps,
+                   help="automatic rule: engage when the expected climb (w_trigger - thermalling sink) reaches this [m/s]")
+    p.add_argument("--auto-off", type=float, default=a.exit_climb_mps,
+                   help="automatic rule: leave when the expected climb (w_climb - thermalling sink) stays below this [m/s]")
+    p.add_argument("--min-on", type=float, default=a.min_thermal_s, help="automatic rule: soar at least this long [s]")
+    p.add_argument("--min-off", type=float, default=a.min_cruise_s, help="automatic rule: cruise at least this long [s]")
+    p.add_argument("--max-height", type=float, default=a.max_height_m, help="automatic rule: leave the thermal at this height [m]")
+    p.add_argument("--thermalling-speed", type=float, default=a.thermalling_airspeed_mps,
+                   help="automatic rule: the airspeed the vehicle orbits at, for the expected sink [m/s]")
+    p.add_argument("--max-orbit-radius", type=float, default=a.max_orbit_radius_m,
+                   help="automatic rule: cap on the orbit radius, keeping the orbit in the lift [m] (inf: Table 4.4)")
     p.add_argument("--preset", default="FLIGHT_CODE", help="thermal filter preset (default: the thesis's flight code)")
     p.add_argument("--model", default="wharington", choices=("wharington", "gedeon"), help="filter measurement model")
     p.add_argument("--rate", type=float, default=10.0, help="telemetry rate to ask for [Hz] (10-20)")
@@ -82,12 +91,14 @@ def build_config(args: argparse.Namespace) -> Any:
     """The :class:`LiveConfig` the arguments describe."""
     from ..geo import HomePoint
     from ..link.commander import CommanderConfig, SafetyLimits
-    from ..link.mavlink_companion import AutoEngageParams, LiveConfig
+    from ..control.soaring import AutoSoaringParams
+    from ..link.mavlink_companion import LiveConfig
 
     return LiveConfig(
         preset=args.preset, model=args.model, engage=args.engage,
-        auto=AutoEngageParams(on_threshold_mps=args.auto_on, off_threshold_mps=args.auto_off,
-                              min_on_s=args.min_on, min_off_s=args.min_off, max_height_m=args.max_height),
+        auto=AutoSoaringParams(trigger_climb_mps=args.auto_on, exit_climb_mps=args.auto_off, min_thermal_s=args.min_on,
+                               min_cruise_s=args.min_off, max_height_m=args.max_height,
+                               thermalling_airspeed_mps=args.thermalling_speed, max_orbit_radius_m=args.max_orbit_radius),
         rc_channel=args.rc_channel, rc_on_pwm=args.rc_on, rc_off_pwm=args.rc_off,
         stream_rate_hz=args.rate, heartbeat_timeout_s=args.heartbeat_timeout,
         stale_telemetry_s=args.stale_timeout, gap_reset_s=args.gap_reset, connect_timeout_s=args.connect_timeout,

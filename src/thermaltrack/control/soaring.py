@@ -4,31 +4,50 @@ The thesis's controller is simple on purpose: when soaring is on, the autopilot 
 waypoint at the estimated thermal centre, always turning right, with radius R_hat
 (Wharington) or R_hat / 2 (Gedeon), at least 50 m (Table 4.4). The filter runs all the
 time; switching soaring on and off only closes or opens the loop. The thesis switched by
-hand (a GUI button); here the switch is a separate object, one of
+hand (a GUI button). Here the switch is one of
 
-- :class:`ManualSwitch`: the caller sets it each step (a GUI, or a simulated operator);
-- :class:`ScheduleSwitch`: on inside fixed time windows;
-- :class:`EnergyRateSwitch`: automatic, on a low-passed energy rate with hysteresis and
-  minimum dwell times (rule below), in the manner of ArduPilot's ``AP_Soaring``.
+- :class:`ManualSwitch`: the caller sets it each step (a GUI, an RC switch, a simulated
+  operator) -- the thesis's way, orbiting the estimate as soon as it is on;
+- :class:`ScheduleSwitch`: on inside fixed time windows (also the thesis's way);
+- :class:`AutoSoaring`: automatic, after ArduPilot's ``AP_Soaring`` (rule below, reasons in
+  ``docs/closedloop.md``), with the parameters :class:`AutoSoaringParams`.
 
-After ArduPilot's ``AP_Soaring``: the estimator is pure maths, the controller owns modes,
-hysteresis and timers, keeps low-pass copies of the reading named for their use
-(``trigger``, ``climb``), and every decision carries a reason (:class:`Reason`).
+After ``AP_Soaring``: the estimator is pure maths, the controller owns modes, hysteresis
+and timers, keeps low-pass copies of the reading named for their use (``trigger``,
+``climb``), and every decision carries a reason (:class:`Reason`).
 
-Automatic rule (:class:`EnergyRateSwitch`): w_trigger = low-pass of w_hat with time
-constant ``trigger_tau_s``; w_climb = low-pass with ``climb_tau_s`` (both first-order,
-exact discretisation ``a = 1 - exp(-dt / tau)``), reset to the trigger value when soaring
-starts. Soaring turns **on** when w_trigger >= ``on_threshold_mps`` and the aircraft has
-been off for at least ``min_off_s`` (THERMAL_FOUND); it turns **off** when, after at least
-``min_on_s`` of soaring, w_climb < ``off_threshold_mps`` (THERMAL_WEAK), or when the height
-reaches ``max_height_m`` (ALT_TOO_HIGH). ``on_threshold_mps > off_threshold_mps`` is the
-hysteresis. The thresholds are on the *air-mass* energy rate w_hat (what the thermal
-gives), so a sensible ``off_threshold_mps`` is about the aircraft's sink in the turn.
+Automatic rule (:class:`AutoSoaring`), per aircraft, three phases:
+
+CRUISE -> CENTRING (THERMAL_FOUND)
+    when the *expected climb* ``w_trigger - s_th`` reaches ``trigger_climb_mps``, after at
+    least ``min_cruise_s`` of cruise, below ``max_height_m``. ``w_trigger`` is the
+    first-order low-pass of w_hat (time constant ``trigger_tau_s``), ``s_th`` the polar's
+    sink at the thermalling airspeed and the bank of the centring orbit (the
+    ``AP_Soaring`` trigger ``filtered_reading - expected_thermalling_sink > SOAR_VSPEED``).
+    The filter is restarted at the aircraft's position, ``restart_ahead_m`` ahead along
+    its ground track (``AP_Soaring::init_thermalling``): the estimate of the last thermal,
+    or of a soft reset far behind, says nothing about this one.
+CENTRING -> THERMALLING
+    the aircraft orbits the fixed restart point at ``centring_radius_m`` (the first circle
+    samples the lift all round it) until the filter is confident: the position standard
+    deviation ``sqrt((P_xx + P_yy) / 2)`` below ``confident_sigma_m``, or the estimate has
+    moved more than ``centring_radius_m`` from the restart point (the lift is clearly
+    elsewhere), or after ``max_centring_s``.
+THERMALLING
+    orbit the estimated centre at the preset's radius (Table 4.4) capped at
+    ``max_orbit_radius_m`` (:class:`OrbitParams`), so that the orbit stays in the lift.
+leave (-> CRUISE), after at least ``min_thermal_s`` of soaring:
+    THERMAL_WEAK when ``w_climb - s_th < exit_climb_mps`` has held for ``weak_for_s``
+    (``w_climb``: low-pass of w_hat with ``climb_tau_s``, restarted from ``w_trigger`` on
+    entry); ALT_LOST when the height is below the entry height (the thermal has not
+    paid for the circling, ``AP_Soaring``'s "not climbing"); at any time ALT_TOO_HIGH at
+    ``max_height_m``.
 
 Everything is batched: arrays ``[M]`` over independent aircraft.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -36,31 +55,46 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigurationError
+from ..sensing.polar import SBXC_POLAR, SinkPolar
 
 __all__ = [
     "Reason",
+    "Phase",
     "OrbitParams",
+    "AutoSoaringParams",
     "SoaringDecision",
     "ManualSwitch",
     "ScheduleSwitch",
-    "EnergyRateSwitch",
+    "AutoSoaring",
     "SoaringController",
 ]
 
+_G_MPS2 = 9.80665
+
 
 class Reason(IntEnum):
-    """Why the controller decided what it did (one code per aircraft and step)."""
+    """Why the controller decided what it did (one code per aircraft and step; numbers never change)."""
 
     MANUAL_OFF = 0  #: the manual switch is off: follow the route
     MANUAL_ON = 1  #: the manual switch is on: orbit the estimate
     SCHEDULE_OFF = 2  #: outside every schedule window
     SCHEDULE_ON = 3  #: inside a schedule window
     CRUISE = 4  #: automatic: no thermal found yet, follow the route
-    THERMAL_FOUND = 5  #: automatic: the trigger energy rate rose above the on-threshold
-    THERMALLING = 6  #: automatic: still in the thermal
-    THERMAL_WEAK = 7  #: automatic: the climb energy rate fell below the off-threshold
+    THERMAL_FOUND = 5  #: automatic: the expected climb rose above the trigger; filter restarted here
+    THERMALLING = 6  #: automatic: orbiting the estimate
+    THERMAL_WEAK = 7  #: automatic: the expected climb stayed below the exit threshold
     ALT_TOO_HIGH = 8  #: automatic: height at or above the ceiling
     NO_ESTIMATE = 9  #: soaring wanted, but the filter has no finite estimate: follow the route
+    CENTRING = 10  #: automatic: orbiting the restart point until the filter is confident
+    ALT_LOST = 11  #: automatic: below the height at which the thermal was entered
+
+
+class Phase(IntEnum):
+    """What the aircraft is doing (:class:`AutoSoaring`; the switches use CRUISE and THERMALLING)."""
+
+    CRUISE = 0
+    CENTRING = 1
+    THERMALLING = 2
 
 
 @dataclass(frozen=True)
@@ -69,22 +103,93 @@ class OrbitParams:
 
     orbit_radius_factor : orbit radius = factor * R_hat (1 Wharington, 0.5 Gedeon) [-]
     min_orbit_radius_m : lower bound on the orbit radius [m] (50 m in Table 4.4)
+    max_orbit_radius_m : upper bound [m]; ``inf`` (Table 4.4, the thesis) or a cap that
+        keeps the orbit inside the lift (a deviation from the thesis, used by the
+        automatic rule; ``docs/closedloop.md``)
     """
 
     orbit_radius_factor: float = 1.0
     min_orbit_radius_m: float = 50.0
+    max_orbit_radius_m: float = math.inf
 
     def __post_init__(self) -> None:
         if not (self.orbit_radius_factor > 0 and self.min_orbit_radius_m > 0):
             raise ConfigurationError("OrbitParams: orbit_radius_factor and min_orbit_radius_m must be > 0")
+        if not self.max_orbit_radius_m >= self.min_orbit_radius_m:
+            raise ConfigurationError(f"OrbitParams: max_orbit_radius_m ({self.max_orbit_radius_m}) must be >= "
+                                     f"min_orbit_radius_m ({self.min_orbit_radius_m})")
 
     @classmethod
-    def from_preset(cls, preset) -> "OrbitParams":
-        """The orbit rule carried by a :class:`~thermaltrack.presets.ThermalFilterPreset`."""
-        return cls(float(preset.orbit_radius_factor), max(float(preset.min_orbit_radius_m), 1e-9))
+    def from_preset(cls, preset, max_orbit_radius_m: float = math.inf) -> "OrbitParams":
+        """The orbit rule carried by a :class:`~thermaltrack.presets.ThermalFilterPreset` (optionally capped)."""
+        lo = max(float(preset.min_orbit_radius_m), 1e-9)
+        return cls(float(preset.orbit_radius_factor), lo, max(float(max_orbit_radius_m), lo))
 
     def radius_m(self, radius_hat_m: ArrayLike) -> NDArray:
-        return np.maximum(self.orbit_radius_factor * np.asarray(radius_hat_m, dtype=float), self.min_orbit_radius_m)
+        r = self.orbit_radius_factor * np.asarray(radius_hat_m, dtype=float)
+        return np.clip(r, self.min_orbit_radius_m, self.max_orbit_radius_m)
+
+
+@dataclass(frozen=True)
+class AutoSoaringParams:
+    """Parameters of the automatic rule (:class:`AutoSoaring`; rule in the module docstring).
+
+    trigger_climb_mps : engage when ``w_trigger - s_th`` reaches this [m/s] (``SOAR_VSPEED``)
+    exit_climb_mps : leave when ``w_climb - s_th`` stays below this [m/s]
+    trigger_tau_s, climb_tau_s : time constants of the two low-pass copies of w_hat [s]
+    weak_for_s : how long the climb must stay weak before leaving [s]
+    min_thermal_s : soar at least this long before a weak or lost thermal is left [s] (``SOAR_MIN_THML_S``)
+    min_cruise_s : after leaving, cruise at least this long (fly clear of it) [s] (``SOAR_MIN_CRSE_S``)
+    max_height_m : ceiling above home [m] (``SOAR_ALT_MAX``; ``inf`` for none)
+    thermalling_airspeed_mps : airspeed flown while orbiting [m/s], for ``s_th``
+    centring_radius_m : radius of the centring orbit about the restart point [m]
+    restart_ahead_m : the filter restarts this far ahead of the aircraft along its track [m]
+    confident_sigma_m : centring ends when the position standard deviation falls below this [m]
+    max_centring_s : ... or after this long [s]
+    max_orbit_radius_m : cap on the thermalling orbit radius [m] (see :class:`OrbitParams`)
+    """
+
+    trigger_climb_mps: float = 0.7
+    exit_climb_mps: float = 0.0
+    trigger_tau_s: float = 3.0
+    climb_tau_s: float = 30.0
+    weak_for_s: float = 20.0
+    min_thermal_s: float = 60.0
+    min_cruise_s: float = 30.0
+    max_height_m: float = math.inf
+    thermalling_airspeed_mps: float = 11.0
+    centring_radius_m: float = 50.0
+    restart_ahead_m: float = 0.0
+    confident_sigma_m: float = 10.0
+    max_centring_s: float = 90.0
+    max_orbit_radius_m: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not self.trigger_climb_mps > self.exit_climb_mps:
+            raise ConfigurationError(
+                f"AutoSoaringParams: trigger_climb_mps ({self.trigger_climb_mps}) must exceed exit_climb_mps "
+                f"({self.exit_climb_mps}): that is the hysteresis")
+        if not (self.trigger_tau_s > 0 and self.climb_tau_s > 0):
+            raise ConfigurationError("AutoSoaringParams: time constants must be > 0")
+        for name in ("weak_for_s", "min_thermal_s", "min_cruise_s", "max_centring_s", "restart_ahead_m"):
+            if not getattr(self, name) >= 0:
+                raise ConfigurationError(f"AutoSoaringParams: {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("thermalling_airspeed_mps", "centring_radius_m", "confident_sigma_m", "max_orbit_radius_m"):
+            if not (getattr(self, name) > 0):
+                raise ConfigurationError(f"AutoSoaringParams: {name} must be > 0, got {getattr(self, name)}")
+        if not self.max_height_m > 0:
+            raise ConfigurationError(f"AutoSoaringParams: max_height_m must be > 0, got {self.max_height_m}")
+
+    def replace(self, **changes) -> "AutoSoaringParams":
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+    def expected_sink_mps(self, polar: SinkPolar) -> float:
+        """``s_th``: the polar's sink at the thermalling airspeed in the centring orbit's bank [m/s]."""
+        v = self.thermalling_airspeed_mps
+        bank = math.atan(v * v / (_G_MPS2 * self.centring_radius_m))
+        return float(polar.sink_mps(v, bank))
 
 
 @dataclass(frozen=True)
@@ -93,15 +198,36 @@ class SoaringDecision:
 
     soaring : bool ``[M]``, orbit (True) or follow the route
     reason : int ``[M]``, a :class:`Reason` code
-    centre_east_m, centre_north_m : orbit centre = estimated thermal centre [m]
+    phase : int ``[M]``, a :class:`Phase` code
+    centre_east_m, centre_north_m : orbit centre [m] (the estimate, or the restart point while centring)
     radius_m : orbit radius [m]
+    restart : bool ``[M]``, restart the filter at (``restart_east_m``, ``restart_north_m``) now
     """
 
     soaring: NDArray
     reason: NDArray
+    phase: NDArray
     centre_east_m: NDArray
     centre_north_m: NDArray
     radius_m: NDArray
+    restart: NDArray
+    restart_east_m: NDArray
+    restart_north_m: NDArray
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What a switch may look at, per aircraft ``[M]``."""
+
+    t_s: NDArray
+    dt_s: NDArray
+    w_hat_mps: NDArray
+    height_m: NDArray
+    east_m: NDArray
+    north_m: NDArray
+    course_rad: NDArray
+    estimate: NDArray
+    covariance: NDArray
 
 
 class ManualSwitch:
@@ -113,7 +239,7 @@ class ManualSwitch:
     def set(self, on: ArrayLike) -> None:
         self.on = np.broadcast_to(np.asarray(on, dtype=bool), self.on.shape).copy()
 
-    def __call__(self, t_s: float, dt_s: float, w_hat_mps: NDArray, height_m: NDArray):
+    def __call__(self, ctx: _Context):
         return self.on.copy(), np.where(self.on, Reason.MANUAL_ON, Reason.MANUAL_OFF).astype(int)
 
 
@@ -132,90 +258,105 @@ class ScheduleSwitch:
     def is_on(self, t_s: float) -> bool:
         return any(a <= t_s < b for a, b in self.windows_s)
 
-    def __call__(self, t_s: float, dt_s: float, w_hat_mps: NDArray, height_m: NDArray):
-        on = np.full(np.shape(w_hat_mps), self.is_on(t_s))
+    def __call__(self, ctx: _Context):
+        on = np.array([self.is_on(float(t)) for t in ctx.t_s], dtype=bool)
         return on, np.where(on, Reason.SCHEDULE_ON, Reason.SCHEDULE_OFF).astype(int)
 
 
-class EnergyRateSwitch:
-    """Automatic soaring switch on the low-passed energy rate (rule in the module docstring).
+def _lowpass(y: NDArray, x: NDArray, dt: NDArray, tau: float) -> NDArray:
+    """First-order low-pass, exact discretisation ``a = 1 - exp(-dt / tau)``; NaN input holds, NaN state starts at x."""
+    a = 1.0 - np.exp(-dt / tau)
+    y = np.where(np.isfinite(y), y, x)
+    return np.where(np.isfinite(x), y + a * (x - y), y)
+
+
+class AutoSoaring:
+    """The automatic rule's state machine for ``batch`` aircraft (see the module docstring).
 
     Parameters
     ----------
-    on_threshold_mps : w_trigger at or above which a thermal is entered [m/s]
-    off_threshold_mps : w_climb below which it is left [m/s]; < on_threshold_mps
-    trigger_tau_s, climb_tau_s : time constants of the two low-pass copies [s]
-    min_on_s : soaring lasts at least this long (lets the filter converge) [s]
-    min_off_s : after leaving, stay off at least this long (fly clear of the thermal) [s]
-    max_height_m : ceiling [m] (``inf`` for none)
+    params : :class:`AutoSoaringParams`
+    polar : the aircraft's sink polar (for the expected thermalling sink ``s_th``)
     batch : number of aircraft M
     """
 
-    def __init__(
-        self,
-        on_threshold_mps: float = 1.5,
-        off_threshold_mps: float = 1.0,
-        trigger_tau_s: float = 3.0,
-        climb_tau_s: float = 30.0,
-        min_on_s: float = 90.0,
-        min_off_s: float = 45.0,
-        max_height_m: float = np.inf,
-        batch: int = 1,
-    ):
-        if not on_threshold_mps > off_threshold_mps:
-            raise ConfigurationError(
-                f"EnergyRateSwitch: on_threshold ({on_threshold_mps}) must exceed off_threshold ({off_threshold_mps}): that is the hysteresis"
-            )
-        if not (trigger_tau_s > 0 and climb_tau_s > 0 and min_on_s >= 0 and min_off_s >= 0):
-            raise ConfigurationError("EnergyRateSwitch: time constants must be > 0 and dwell times >= 0")
-        self.on_threshold_mps = float(on_threshold_mps)
-        self.off_threshold_mps = float(off_threshold_mps)
-        self.trigger_tau_s = float(trigger_tau_s)
-        self.climb_tau_s = float(climb_tau_s)
-        self.min_on_s = float(min_on_s)
-        self.min_off_s = float(min_off_s)
-        self.max_height_m = float(max_height_m)
-        self.on = np.zeros(batch, dtype=bool)
+    def __init__(self, params: AutoSoaringParams = AutoSoaringParams(), polar: SinkPolar = SBXC_POLAR, batch: int = 1):
+        self.params = params
+        self.expected_sink_mps = params.expected_sink_mps(polar)
+        self.phase = np.full(batch, int(Phase.CRUISE))
         self.w_trigger = np.full(batch, np.nan)
         self.w_climb = np.full(batch, np.nan)
-        self.time_in_mode_s = np.full(batch, np.inf)  # off "for ever" at the start
+        self.time_in_cruise_s = np.full(batch, np.inf)  # cruising "for ever" at the start
+        self.time_soaring_s = np.zeros(batch)
+        self.time_in_phase_s = np.zeros(batch)
+        self.weak_s = np.zeros(batch)
+        self.entry_height_m = np.full(batch, np.nan)
+        self.restart_east_m = np.full(batch, np.nan)
+        self.restart_north_m = np.full(batch, np.nan)
 
-    def __call__(self, t_s: float, dt_s: float, w_hat_mps: NDArray, height_m: NDArray):
-        w = np.asarray(w_hat_mps, dtype=float)
-        ok = np.isfinite(w)
-        a_t = 1.0 - np.exp(-dt_s / self.trigger_tau_s)
-        a_c = 1.0 - np.exp(-dt_s / self.climb_tau_s)
-        first = ~np.isfinite(self.w_trigger) & ok
-        self.w_trigger = np.where(first, w, self.w_trigger)
-        self.w_climb = np.where(first, w, self.w_climb)
-        self.w_trigger = np.where(ok, self.w_trigger + a_t * (w - self.w_trigger), self.w_trigger)
-        self.w_climb = np.where(ok, self.w_climb + a_c * (w - self.w_climb), self.w_climb)
-        self.time_in_mode_s = self.time_in_mode_s + dt_s
+    def step(self, ctx: _Context) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Advance one step; returns (phase, reason, restart mask, confident-this-step mask)."""
+        p = self.params
+        dt = ctx.dt_s
+        w = ctx.w_hat_mps
+        h = ctx.height_m
+        self.w_trigger = _lowpass(self.w_trigger, w, dt, p.trigger_tau_s)
+        self.w_climb = _lowpass(self.w_climb, w, dt, p.climb_tau_s)
+        cruise = self.phase == Phase.CRUISE
+        engaged = ~cruise
+        self.time_in_cruise_s = np.where(cruise, self.time_in_cruise_s + dt, 0.0)
+        self.time_soaring_s = np.where(engaged, self.time_soaring_s + dt, 0.0)
+        self.time_in_phase_s = self.time_in_phase_s + dt
+        s_th = self.expected_sink_mps
 
-        h = np.asarray(height_m, dtype=float)
-        too_high = h >= self.max_height_m
-        enter = ~self.on & (self.time_in_mode_s >= self.min_off_s) & (self.w_trigger >= self.on_threshold_mps) & ~too_high
-        weak = self.on & (self.time_in_mode_s >= self.min_on_s) & (self.w_climb < self.off_threshold_mps)
-        leave = (self.on & too_high) | weak
-        reason = np.where(self.on, Reason.THERMALLING, Reason.CRUISE).astype(int)
-        reason = np.where(enter, Reason.THERMAL_FOUND, reason)
-        reason = np.where(weak, Reason.THERMAL_WEAK, reason)
-        reason = np.where(self.on & too_high, Reason.ALT_TOO_HIGH, reason)
+        too_high = h >= p.max_height_m
+        enter = (cruise & (self.time_in_cruise_s >= p.min_cruise_s) & (self.w_trigger - s_th >= p.trigger_climb_mps)
+                 & ~too_high & np.isfinite(ctx.east_m) & np.isfinite(ctx.north_m))
+        weak_now = engaged & (self.w_climb - s_th < p.exit_climb_mps)
+        self.weak_s = np.where(weak_now, self.weak_s + dt, 0.0)
+        settled = engaged & (self.time_soaring_s >= p.min_thermal_s)
+        weak = settled & weak_now & (self.weak_s >= p.weak_for_s)
+        lost = settled & ~weak & (h < self.entry_height_m)
+        high = engaged & too_high
+        leave = weak | lost | high
+
+        # centring ends when the filter is confident, or the estimate has moved off, or on time
+        x, P = ctx.estimate, ctx.covariance
+        sigma = np.sqrt(np.maximum(0.5 * (P[:, 2, 2] + P[:, 3, 3]), 0.0))
+        moved = np.hypot(x[:, 2] - self.restart_east_m, x[:, 3] - self.restart_north_m) > p.centring_radius_m
+        centring = self.phase == Phase.CENTRING
+        confident = centring & ~leave & ((sigma < p.confident_sigma_m) | moved | (self.time_in_phase_s >= p.max_centring_s))
+
+        reason = np.select(
+            [high, weak, lost, enter, cruise, centring & ~confident],
+            [Reason.ALT_TOO_HIGH, Reason.THERMAL_WEAK, Reason.ALT_LOST, Reason.THERMAL_FOUND, Reason.CRUISE, Reason.CENTRING],
+            Reason.THERMALLING,
+        ).astype(int)
+
+        # restart point: the aircraft, restart_ahead_m along its ground track
+        re = ctx.east_m + p.restart_ahead_m * np.sin(ctx.course_rad)
+        rn = ctx.north_m + p.restart_ahead_m * np.cos(ctx.course_rad)
+        self.restart_east_m = np.where(enter, re, self.restart_east_m)
+        self.restart_north_m = np.where(enter, rn, self.restart_north_m)
+        self.entry_height_m = np.where(enter, h, self.entry_height_m)
         # on entry the climb copy restarts from the trigger copy: judge this thermal on its own
         self.w_climb = np.where(enter, self.w_trigger, self.w_climb)
-        changed = enter | leave
-        self.on = np.where(enter, True, np.where(leave, False, self.on))
-        self.time_in_mode_s = np.where(changed, 0.0, self.time_in_mode_s)
-        return self.on.copy(), reason
+        self.weak_s = np.where(enter, 0.0, self.weak_s)
+        new = np.where(enter, int(Phase.CENTRING), np.where(leave, int(Phase.CRUISE),
+                       np.where(confident, int(Phase.THERMALLING), self.phase)))
+        self.time_in_phase_s = np.where(new != self.phase, 0.0, self.time_in_phase_s)
+        self.time_in_cruise_s = np.where(leave, 0.0, self.time_in_cruise_s)
+        self.phase = new
+        return new.copy(), reason, enter, confident
 
 
 class SoaringController:
-    """Orbit the estimated thermal centre when the switch says so.
+    """Where and at what radius to orbit, and whether to, for ``M`` aircraft.
 
     Parameters
     ----------
-    switch : a :class:`ManualSwitch`, :class:`ScheduleSwitch` or :class:`EnergyRateSwitch`
-        (anything callable as ``switch(t_s, dt_s, w_hat_mps, height_m) -> (on, reason)``)
+    switch : a :class:`ManualSwitch` or :class:`ScheduleSwitch` (the thesis's way: orbit the
+        estimate whenever it is on), or an :class:`AutoSoaring` (the automatic rule)
     orbit : :class:`OrbitParams` (take them from the filter preset with ``OrbitParams.from_preset``)
     """
 
@@ -223,30 +364,62 @@ class SoaringController:
         self.switch = switch
         self.orbit = orbit
 
+    @property
+    def automatic(self) -> bool:
+        return isinstance(self.switch, AutoSoaring)
+
     def decide(
         self,
-        t_s: float,
-        dt_s: float,
+        t_s: ArrayLike,
+        dt_s: ArrayLike,
         estimate: ArrayLike,
         w_hat_mps: ArrayLike,
         height_m: ArrayLike,
+        *,
+        covariance: ArrayLike | None = None,
+        east_m: ArrayLike | None = None,
+        north_m: ArrayLike | None = None,
+        course_rad: ArrayLike | None = None,
     ) -> SoaringDecision:
         """Decide for every aircraft.
 
         Parameters
         ----------
-        t_s, dt_s : time and time since the last decision [s]
+        t_s, dt_s : time and time since the last decision [s] (scalars or ``[M]``)
         estimate : filter state ``[M, 4]`` = (W [m/s], R [m], east [m], north [m])
         w_hat_mps : energy rate ``[M]`` [m/s] (the sensor's output, before any controller filtering)
-        height_m : height above ground ``[M]`` [m]
+        height_m : height above home ``[M]`` [m]
+        covariance : filter covariance ``[M, 4, 4]`` (the automatic rule's confidence test)
+        east_m, north_m, course_rad : aircraft position [m] and ground course [rad, compass]
+            ``[M]`` (where the automatic rule restarts the filter)
         """
         x = np.atleast_2d(np.asarray(estimate, dtype=float))
-        w = np.atleast_1d(np.asarray(w_hat_mps, dtype=float))
-        h = np.atleast_1d(np.asarray(height_m, dtype=float))
-        on, reason = self.switch(t_s, dt_s, w, h)
+        m = x.shape[0]
+
+        def col(v, fill=np.nan):
+            return np.broadcast_to(np.asarray(fill if v is None else v, dtype=float), (m,)).copy()
+
+        P = (np.full((m, 4, 4), np.nan) if covariance is None
+             else np.asarray(covariance, dtype=float).reshape(m, 4, 4))
+        ctx = _Context(col(t_s), col(dt_s), col(w_hat_mps), col(height_m), col(east_m), col(north_m),
+                       col(course_rad, 0.0), x, P)
         radius_hat, east, north = x[:, 1], x[:, 2], x[:, 3]
         finite = np.isfinite(radius_hat) & np.isfinite(east) & np.isfinite(north)
-        no_est = on & ~finite
+        orbit_r = self.orbit.radius_m(np.where(finite, radius_hat, 0.0))
+        if isinstance(self.switch, AutoSoaring):
+            sw = self.switch
+            phase, reason, restart, _ = sw.step(ctx)
+            centring = phase == Phase.CENTRING
+            soaring = phase != Phase.CRUISE
+            ce = np.where(centring, sw.restart_east_m, east)
+            cn = np.where(centring, sw.restart_north_m, north)
+            radius = np.where(centring, sw.params.centring_radius_m, orbit_r)
+            no_est = soaring & ~centring & ~finite
+            return SoaringDecision(soaring & ~no_est, np.where(no_est, Reason.NO_ESTIMATE, reason).astype(int),
+                                   phase, ce, cn, radius, restart, sw.restart_east_m.copy(), sw.restart_north_m.copy())
+        on, reason = self.switch(ctx)
         soaring = on & finite
-        reason = np.where(no_est, Reason.NO_ESTIMATE, reason).astype(int)
-        return SoaringDecision(soaring, reason, east, north, self.orbit.radius_m(np.where(finite, radius_hat, 0.0)))
+        reason = np.where(on & ~finite, Reason.NO_ESTIMATE, reason).astype(int)
+        phase = np.where(soaring, int(Phase.THERMALLING), int(Phase.CRUISE))
+        none = np.zeros(m, dtype=bool)
+        return SoaringDecision(soaring, reason, phase, east, north, orbit_r, none, np.full(m, np.nan), np.full(m, np.nan))

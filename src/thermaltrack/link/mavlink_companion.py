@@ -47,19 +47,19 @@ import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from ..control.soaring import EnergyRateSwitch, ManualSwitch, OrbitParams, Reason, SoaringController
+from ..control.soaring import AutoSoaringParams
+from ..control.tracker import ThermalTracker, TrackerStep
 from ..errors import ConfigurationError, LinkError
 from ..estimation import ThermalUKF
 from ..flightlog.superlog import SuperlogRow
 from ..geo import HomePoint, enu_to_geodetic
 from ..presets import get_preset
-from ..sensing.energy_rate import ENERGY_RATE_DEFAULT, EnergyRate, EnergyRateConfig
+from ..sensing.energy_rate import ENERGY_RATE_DEFAULT, EnergyRateConfig
 from ..telemetry import TelemetrySample
 from .commander import CommanderConfig, OrbitCommander, OrbitRequest, Outcome, SafetyLimits
 from .messages import TelemetryAssembler, home_from_message
 
 __all__ = [
-    "AutoEngageParams",
     "LiveConfig",
     "LiveStatus",
     "LiveEvent",
@@ -98,19 +98,6 @@ class SuperlogSink(Protocol):
 
 
 @dataclass(frozen=True)
-class AutoEngageParams:
-    """The controller's automatic rule (:class:`~thermaltrack.control.soaring.EnergyRateSwitch`)."""
-
-    on_threshold_mps: float = 1.5
-    off_threshold_mps: float = 1.0
-    trigger_tau_s: float = 3.0
-    climb_tau_s: float = 30.0
-    min_on_s: float = 90.0
-    min_off_s: float = 45.0
-    max_height_m: float = math.inf
-
-
-@dataclass(frozen=True)
 class LiveConfig:
     """Everything the live loop needs to know, as data.
 
@@ -137,7 +124,7 @@ class LiveConfig:
     model: str = "wharington"
     energy_rate: EnergyRateConfig = ENERGY_RATE_DEFAULT
     engage: EngageSource = "auto"
-    auto: AutoEngageParams = AutoEngageParams()
+    auto: AutoSoaringParams = AutoSoaringParams()
     rc_channel: int = 7
     rc_on_pwm: int = 1700
     rc_off_pwm: int = 1300
@@ -245,15 +232,12 @@ class LiveCompanion:
         self._status_fn = status
         self.clock = clock
         self.preset = get_preset(config.preset)
-        self.filter = ThermalUKF(preset=self.preset, model=config.model)
-        self.energy = EnergyRate(config.energy_rate, source=str(getattr(conn, "address", "mavlink")))
-        if config.engage == "auto":
-            a = config.auto
-            self.switch: Any = EnergyRateSwitch(a.on_threshold_mps, a.off_threshold_mps, a.trigger_tau_s,
-                                                a.climb_tau_s, a.min_on_s, a.min_off_s, a.max_height_m)
-        else:
-            self.switch = ManualSwitch()
-        self.controller = SoaringController(self.switch, OrbitParams.from_preset(self.preset))
+        # telemetry -> energy rate -> filter -> controller, the same pipeline as the closed loop
+        self.tracker = ThermalTracker(self.preset, config.model, energy_rate=config.energy_rate,
+                                      switch="auto" if config.engage == "auto" else "manual", auto=config.auto,
+                                      nominal_dt_s=1.0 / config.stream_rate_hz, gap_reset_s=config.gap_reset_s,
+                                      sources=[str(getattr(conn, "address", "mavlink"))])
+        self.last_step: TrackerStep | None = None
         self.events: deque[LiveEvent] = deque(maxlen=2000)
         self.ignored: Counter[str] = Counter()
         self.target_system: int | None = config.target_system
@@ -284,7 +268,7 @@ class LiveCompanion:
         self._shutting_down = False
         self._released_by_other = False
         # compile (or load) the filter's kernels now, not at the first fix with packets queueing
-        ThermalUKF(preset=self.preset, model=config.model).step(0.0, 0.0, 0.0, 0.1)
+        ThermalUKF(preset=self.preset, model=config.model, batch=1).step(0.0, 0.0, 0.0, 0.1)
 
     # -- reporting -----------------------------------------------------------------------
     def _event(self, kind: str, text: str) -> None:
@@ -300,6 +284,16 @@ class LiveCompanion:
     @property
     def engaged(self) -> bool:
         return self.engagement is not None
+
+    @property
+    def filter(self) -> ThermalUKF:
+        """The tracker's thermal filter (a batch of one)."""
+        return self.tracker.filter
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """The filter's reported state ``[4]``: W [m/s], R [m], east [m], north [m]."""
+        return np.asarray(self.filter.state, dtype=float).reshape(4)
 
     # -- connection ----------------------------------------------------------------------
     def _send_own_heartbeat(self, now: float) -> None:
@@ -507,39 +501,30 @@ class LiveCompanion:
         self._release_hold("telemetry stale")
         prev = self.last_sample
         self._vehicle_s = s.time_s
-        dt = math.nan if prev is None else s.time_s - prev.time_s
-        fresh_start = prev is None or not (0.0 < dt <= self.config.gap_reset_s)
-        if fresh_start:
-            if prev is not None:
-                self.n_gap_resets += 1
-                self._event("filter", f"telemetry gap of {dt:.1f} s (> {self.config.gap_reset_s:g} s): "
-                                      "filter reset at the aircraft")
-            self.energy.reset()
-            self.filter.reset(s.east_m, s.north_m)
-            self.n_filter_resets += 1
-            dt = 1.0 / self.config.stream_rate_hz
+        if prev is not None and not (0.0 < s.time_s - prev.time_s <= self.config.gap_reset_s):
+            self.n_gap_resets += 1
+            self._event("filter", f"telemetry gap of {s.time_s - prev.time_s:.1f} s (> {self.config.gap_reset_s:g} s): "
+                                  "filter reset at the aircraft")
         self.last_sample = s
-        try:
-            reading = self.energy.update(s)
-            w_hat = reading.w_hat_mps
-        except ValueError as exc:
-            self.ignored[f"energy rate: {type(exc).__name__}"] += 1
-            w_hat = math.nan
-        self.w_hat_mps = w_hat
-        info = self.filter.step(s.east_m, s.north_m, w_hat, dt)
-        if bool(info.soft_reset):
-            self._event("filter", "soft reset: aircraft beyond the reset distance of the estimate")
         height = self.assembler.relative_alt_m if self.assembler is not None else math.nan
-        if isinstance(self.switch, ManualSwitch):
-            self.switch.set({"cli": bool(self._cli_request), "rc": self._rc_on}.get(self.config.engage, False))
-        dec = self.controller.decide(s.time_s, dt, info.state[None, :], np.array([w_hat]), np.array([height]))
-        want = bool(dec.soaring[0]) and self.config.engage != "off"
-        self.last_reason = Reason(int(dec.reason[0])).name
-        req = OrbitRequest(float(dec.centre_east_m[0]), float(dec.centre_north_m[0]), float(dec.radius_m[0]),
+        if not self.tracker.automatic:
+            self.tracker.set_switch({"cli": bool(self._cli_request), "rc": self._rc_on}.get(self.config.engage, False))
+        step = self.tracker.update(s, height_m=height)
+        self.last_step = step
+        self.n_filter_resets += int(step.fresh_start[0])
+        self.w_hat_mps = float(step.w_hat_mps[0])
+        if bool(step.soft_reset[0]):
+            self._event("filter", "soft reset: aircraft beyond the reset distance of the estimate")
+        if bool(step.restarted[0]):
+            self._event("filter", f"thermal found: filter restarted at ({step.decision.restart_east_m[0]:.0f}, "
+                                  f"{step.decision.restart_north_m[0]:.0f}) m")
+        want = bool(step.soaring[0]) and self.config.engage != "off"
+        self.last_reason = step.reason_name()
+        req = OrbitRequest(float(step.centre_east_m[0]), float(step.centre_north_m[0]), float(step.radius_m[0]),
                            float(self.config.orbit_alt_m if self.config.orbit_alt_m is not None else height))
         self._drive(want, req, s.time_s, now)
-        self._write_superlog(s, info, w_hat)
-        self._maybe_status(s, info, height)
+        self._write_superlog(s, step)
+        self._maybe_status()
 
     def _drive(self, want: bool, req: OrbitRequest, vehicle_s: float, now: float) -> None:
         cmd = self.commander
@@ -586,22 +571,22 @@ class LiveCompanion:
                                   + (f" at mission item {e.prior_mission_seq}" if e.prior_mode == AUTO_MODE else ""))
 
     # -- outputs -------------------------------------------------------------------------
-    def _write_superlog(self, s: TelemetrySample, info: Any, w_hat: float) -> None:
+    def _write_superlog(self, s: TelemetrySample, step: TrackerStep) -> None:
         if self.superlog is None or self.home is None:
             return
         if self._epoch_offset_s is None:
             # column 1 is UNIX time; anchored once, then advanced by the vehicle's clock so
             # the replayed time steps are the vehicle's (also in an accelerated simulation)
             self._epoch_offset_s = time.time() - s.time_s
-        x = np.asarray(info.state, dtype=float)
+        x = np.asarray(step.estimate[0], dtype=float)
         lat, lon, _ = enu_to_geodetic(x[2], x[3], 0.0, self.home)
         self.superlog.write(SuperlogRow.from_filter(
             time_s=self._epoch_offset_s + s.time_s, soaring_latch=1.0 if self.engaged else 0.0,
-            thermal_lat_deg=float(lat), thermal_lon_deg=float(lon), state=x, covariance=info.covariance,
-            w_hat_mps=w_hat, alt_m=s.alt_m, airspeed_mps=s.airspeed_mps, lat_deg=s.lat_deg, lon_deg=s.lon_deg))
+            thermal_lat_deg=float(lat), thermal_lon_deg=float(lon), state=x, covariance=step.covariance[0],
+            w_hat_mps=float(step.w_hat_mps[0]), alt_m=s.alt_m, airspeed_mps=s.airspeed_mps, lat_deg=s.lat_deg, lon_deg=s.lon_deg))
 
     def status(self) -> LiveStatus:
-        x = np.asarray(self.filter.state, dtype=float)
+        x = self.estimate
         s = self.last_sample
         ae, an = (s.east_m, s.north_m) if s is not None else (math.nan, math.nan)
         height = self.assembler.relative_alt_m if self.assembler is not None else math.nan
@@ -610,7 +595,7 @@ class LiveCompanion:
                           float(math.hypot(ae - x[2], an - x[3])), float(height), self.engaged, self.last_reason,
                           str(PLANE_MODES.get(self.mode, self.mode)), link)
 
-    def _maybe_status(self, s: TelemetrySample, info: Any, height: float) -> None:
+    def _maybe_status(self) -> None:
         now = self.clock()
         if self._status_fn is not None and now - self._last_status_s >= self.config.status_interval_s:
             self._last_status_s = now

@@ -37,20 +37,13 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from ..control.soaring import (
-    EnergyRateSwitch,
-    ManualSwitch,
-    OrbitParams,
-    Reason,
-    ScheduleSwitch,
-    SoaringController,
-)
+from ..control.soaring import AutoSoaringParams, ScheduleSwitch
+from ..control.tracker import ThermalTracker
 from ..errors import ConfigurationError
-from ..estimation.thermal_ukf import ThermalUKF
 from ..geo import HomePoint
 from ..models.field import ThermalField
 from ..presets import ThermalFilterPreset, get_preset
-from ..sensing.energy_rate import ENERGY_RATE_DEFAULT, EnergyRate, EnergyRateConfig
+from ..sensing.energy_rate import ENERGY_RATE_DEFAULT, EnergyRateConfig
 from ..sensing.polar import SBXC_POLAR
 from ..telemetry import Telemetry
 from .autopilot import Autopilot, AutopilotParams, Route
@@ -62,7 +55,6 @@ __all__ = [
     "TABLE_4_3_WAYPOINTS_M",
     "ThermalVisit",
     "OperatorSchedule",
-    "AutoSwitchParams",
     "ClosedLoopConfig",
     "ClosedLoopResult",
     "WHARINGTON_RUN",
@@ -109,19 +101,6 @@ class OperatorSchedule:
 
 
 @dataclass(frozen=True)
-class AutoSwitchParams:
-    """Parameters of :class:`~thermaltrack.control.soaring.EnergyRateSwitch` (see there)."""
-
-    on_threshold_mps: float = 1.5
-    off_threshold_mps: float = 1.0
-    trigger_tau_s: float = 3.0
-    climb_tau_s: float = 30.0
-    min_on_s: float = 90.0
-    min_off_s: float = 45.0
-    max_height_m: float = np.inf
-
-
-@dataclass(frozen=True)
 class ClosedLoopConfig:
     """Everything a closed-loop run needs (data; presets below).
 
@@ -158,7 +137,7 @@ class ClosedLoopConfig:
     autopilot: AutopilotParams = AutopilotParams(orbit_airspeed_mps=11.0)
     switch: str = "operator"
     schedule_windows_s: tuple[tuple[float, float], ...] = ()
-    auto: AutoSwitchParams = AutoSwitchParams()
+    auto: AutoSoaringParams = AutoSoaringParams()
     settle_radius_m: float = 10.0
     settle_window_s: float = 30.0
     home: HomePoint = HomePoint(35.7847, -78.6821, 0.0)
@@ -301,7 +280,9 @@ class ClosedLoopResult:
     ``covariance [T, M, 4, 4]``; ``soaring, reason, orbit_radius_m, soft_reset [T, M]``;
     ``operator_thermal [T, M]`` (0-based thermal the operator has engaged, -1 none);
     ``thermal_centres_m [T, N, 2]`` (drifted); the telemetry columns ``tel_* [T, M, ...]``;
-    ``landed_s [M]`` (time the aircraft touched the ground, NaN if never).
+    ``landed_s [M]`` (time the aircraft touched the ground, NaN if never); ``phase [T, M]``
+    (:class:`~thermaltrack.control.soaring.Phase`) and ``restarted [T, M]`` (the automatic
+    rule restarted the filter at the aircraft).
     """
 
     config: ClosedLoopConfig
@@ -328,6 +309,8 @@ class ClosedLoopResult:
     tel_euler_rad: NDArray
     tel_accel_body_mps2: NDArray
     landed_s: NDArray
+    phase: NDArray
+    restarted: NDArray
 
     @property
     def n_runs(self) -> int:
@@ -463,14 +446,12 @@ def _settle_index(t: NDArray, e: NDArray, n: NDArray, radius_m: float, window_s:
 _STATE_FIELDS = ("east_m", "north_m", "height_m", "heading_rad", "airspeed_mps", "bank_rad", "climb_mps")
 
 
-def _make_switch(cfg: ClosedLoopConfig, m: int):
-    if cfg.switch == "operator":
-        return ManualSwitch(m)
-    if cfg.switch == "schedule":
-        return ScheduleSwitch(cfg.schedule_windows_s)
-    a = cfg.auto
-    return EnergyRateSwitch(a.on_threshold_mps, a.off_threshold_mps, a.trigger_tau_s, a.climb_tau_s,
-                            a.min_on_s, a.min_off_s, a.max_height_m, batch=m)
+def _make_tracker(cfg: ClosedLoopConfig, seeds: tuple[int, ...]) -> ThermalTracker:
+    """The pipeline for the run: the operator sets a manual switch, the schedule and the rule decide themselves."""
+    switch = {"operator": "manual", "auto": "auto"}.get(cfg.switch) or ScheduleSwitch(cfg.schedule_windows_s)
+    return ThermalTracker(cfg.preset, cfg.filter_model, energy_rate=cfg.energy_rate_config, switch=switch,
+                          auto=cfg.auto, batch=len(seeds), nominal_dt_s=1.0 / cfg.telemetry_hz,
+                          sources=[f"closedloop seed {s}" for s in seeds])
 
 
 def run_closed_loop(
@@ -496,12 +477,8 @@ def run_closed_loop(
     polar = cfg.polar
     glider = PointMassGlider(polar.sink_mps, cfg.glider)
     ap = Autopilot(route, cfg.autopilot)
-    preset = cfg.preset
-    ukf = ThermalUKF(preset=preset, model=cfg.filter_model, batch=m)
     sensors = Sensors(cfg.noise, [np.random.default_rng(s) for s in seeds])
-    ers = [EnergyRate(cfg.energy_rate_config, source=f"closedloop seed {s}") for s in seeds]
-    switch = _make_switch(cfg, m)
-    controller = SoaringController(switch, OrbitParams.from_preset(preset))
+    tracker = _make_tracker(cfg, seeds)
     operator = _Operator(cfg.operator, m) if cfg.switch == "operator" else None
 
     # integration step: an integer number of steps per telemetry interval
@@ -532,6 +509,8 @@ def run_closed_loop(
     rec_cov = np.full((n_tel, m, 4, 4), np.nan)
     rec_soar = np.zeros((n_tel, m), dtype=bool)
     rec_reason = np.zeros((n_tel, m), dtype=int)
+    rec_phase = np.zeros((n_tel, m), dtype=int)
+    rec_restart = np.zeros((n_tel, m), dtype=bool)
     rec_reset = np.zeros((n_tel, m), dtype=bool)
     rec_op = np.full((n_tel, m), -1, dtype=int)
     rec_c = np.zeros((n_tel, N, 2))
@@ -541,13 +520,12 @@ def run_closed_loop(
     decision = None
     for j in range(n_tel):
         t = j * dt_tel
-        # --- telemetry instant: sensors -> energy rate -> filter -> switch -> controller
+        # --- telemetry instant: sensors -> energy rate -> filter -> controller (one pipeline)
         frame = sensors.measure(t, s, kin)
-        w_hat = np.array([ers[i].update(frame.sample(i)).w_hat_mps for i in range(m)])
-        info = ukf.step(frame.east_m, frame.north_m, w_hat, dt_tel)
         if operator is not None:
-            switch.set(operator.update(t, fld.distances(s.east_m, s.north_m, t)))
-        decision = controller.decide(t, dt_tel, ukf.state, w_hat, frame.up_m)
+            tracker.set_switch(operator.update(t, fld.distances(s.east_m, s.north_m, t)))
+        decision = tracker.update([frame.sample(i) for i in range(m)], height_m=frame.up_m)
+        w_hat = decision.w_hat_mps
         alive = ~np.isfinite(landed)
         soar = decision.soaring & alive
 
@@ -556,8 +534,9 @@ def run_closed_loop(
         rec["tel_e"][j], rec["tel_n"][j], rec["tel_u"][j] = frame.east_m, frame.north_m, frame.up_m
         rec["tel_v"][j] = frame.airspeed_mps
         rec_vel[j], rec_eul[j], rec_acc[j] = frame.vel_ned_mps, frame.euler_rad, frame.accel_body_mps2
-        rec_est[j], rec_cov[j] = np.atleast_2d(info.state), info.covariance.reshape(m, 4, 4)
-        rec_soar[j], rec_reason[j], rec_reset[j] = soar, decision.reason, np.atleast_1d(info.soft_reset)
+        rec_est[j], rec_cov[j] = decision.estimate, decision.covariance
+        rec_soar[j], rec_reason[j], rec_reset[j] = soar, decision.reason, decision.soft_reset
+        rec_phase[j], rec_restart[j] = np.where(alive, decision.phase, 0), decision.restarted
         if operator is not None:
             rec_op[j] = np.where(soar, operator.thermal_on, -1)
         rec_c[j] = fld.centres_at(t)
@@ -592,4 +571,5 @@ def run_closed_loop(
         orbit_radius_m=rec["radius"], soft_reset=rec_reset, operator_thermal=rec_op, thermal_centres_m=rec_c,
         tel_east_m=rec["tel_e"], tel_north_m=rec["tel_n"], tel_up_m=rec["tel_u"], tel_vel_ned_mps=rec_vel,
         tel_airspeed_mps=rec["tel_v"], tel_euler_rad=rec_eul, tel_accel_body_mps2=rec_acc, landed_s=landed,
+        phase=rec_phase, restarted=rec_restart,
     )
