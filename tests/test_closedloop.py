@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from thermaltrack.control.soaring import Phase, Reason
 from thermaltrack.errors import ConfigurationError
 from thermaltrack.sensing.energy_rate import EnergyRate
 from thermaltrack.sensing.polar import SBXC_POLAR
@@ -28,6 +29,12 @@ def wharington():
 def gedeon():
     # Section 4.4.2 up to 1200 s: thermals 2 and 3 and the first 430 s of thermal 1.
     return run_closed_loop(GEDEON_RUN.replace(duration_s=1200.0), seeds=(0,))
+
+
+@pytest.fixture(scope="module")
+def auto_run():
+    # `thermaltrack closedloop --switch auto --seeds 5`: the Table 4.3 run with the automatic rule
+    return run_closed_loop(WHARINGTON_RUN.replace(switch="auto"), seeds=tuple(range(5)))
 
 
 # ---- sensors ---------------------------------------------------------------------------
@@ -144,6 +151,47 @@ def test_gedeon_run_numbers(gedeon):
     # the environmental sink is on: between thermals the air sinks
     off_air = gedeon.w_air_mps[~gedeon.soaring[:, 0], 0]
     assert np.median(off_air) < -0.1
+
+
+def test_auto_switch_engages_every_thermal_it_passes_climbs_and_never_lands(auto_run):
+    r = auto_run
+    a = r.config.auto
+    assert a.max_height_m == 900.0  # TABLE_4_3_AUTO
+    s_th = a.expected_sink_mps(SBXC_POLAR)
+    for i in range(r.n_runs):
+        assert not np.isfinite(r.landed_s[i]), i
+        eps = r.episodes(i)
+        # 1400 s is five laps' worth of thermals: every thermal soared five times (measured: 5, 5, 5 in seeds 0-7)
+        assert np.bincount([k for _, _, k in eps], minlength=3).tolist() == [5, 5, 5], (i, eps)
+        for a_, b, k in eps:
+            # height gained in every thermal (measured >= 14 m; the smallest is cut by the end of the run) ...
+            assert r.height_m[b - 1, i] - r.height_m[a_, i] > 10.0, (i, k, r.time_s[a_])
+            if b < r.time_s.size:
+                # ... up to the ceiling: each episode ends there (telemetry height noise 2.5 m)
+                assert r.reason[b, i] == Reason.ALT_TOO_HIGH, (i, k, Reason(int(r.reason[b, i])))
+                assert r.height_m[b, i] > a.max_height_m - 10.0
+        # never flew through lift without engaging: in cruise below the ceiling, once the minimum cruise
+        # time after a thermal is over, the aircraft never came within 40 m of a centre (updraft > 2 m/s there)
+        d = r.distance_to_thermals_m(i).min(axis=1)
+        ends = np.array([r.time_s[b - 1] for _, b, _ in eps])
+        since = np.array([t - ends[ends <= t].max() if np.any(ends <= t) else np.inf for t in r.time_s])
+        free = ~r.soaring[:, i] & (r.height_m[:, i] < a.max_height_m - 10.0) & (since > a.min_cruise_s + 5.0)
+        assert not np.any(free & (d < 40.0)), (i, r.time_s[free & (d < 40.0)])
+        # the first thermal, 450 m -> ceiling: the climb of a 50-60 m orbit in w* = 3 m/s Allen air
+        # (updraft 2.4-2.7 m/s there, less the 0.49 m/s thermalling sink); measured 1.59-1.61 m/s
+        a0, b0, k0 = eps[0]
+        assert k0 == 0
+        climb = (r.height_m[b0 - 1, i] - r.height_m[a0, i]) / (r.time_s[b0 - 1] - r.time_s[a0])
+        assert 1.2 < climb < 2.7 - s_th
+        # the filter restarted at the trigger point, then converged on the thermal
+        assert r.restarted[a0, i] and r.phase[a0, i] == Phase.CENTRING
+        th = np.flatnonzero(r.phase[a0:b0, i] == Phase.THERMALLING)
+        err = r.estimation_error_m(i)[a0 + th, 0]
+        assert th[0] < 30  # centring ends within half a minute (measured 7-10 s)
+        assert np.median(err) < 5.0  # measured 1.8-2.4 m
+        assert np.max(err[30:]) < 10.0  # measured 4.6-7.3 m
+        # it ends higher than it started (measured 880-891 m from 450 m)
+        assert r.height_m[-1, i] > r.config.start_height_m + 300.0
 
 
 def test_summary_is_json_and_complete(wharington):

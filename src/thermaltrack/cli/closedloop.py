@@ -27,7 +27,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="noise seed of the (first) run (default 0)")
     p.add_argument("--seeds", type=int, default=1, help="Monte-Carlo: this many seeds from --seed, run as one batch (default 1)")
     p.add_argument("--switch", default="operator", choices=["operator", "auto"],
-                   help="soaring switch: the thesis's manual operator (emulated) or the automatic energy-rate rule (default operator)")
+                   help="soaring switch: the thesis's manual operator (emulated) or the automatic rule after ArduPilot's "
+                        "AP_Soaring (docs/closedloop.md) (default operator)")
+    p.add_argument("--ceiling", type=float, default=None,
+                   help="automatic switch: leave a thermal at this height [m] (default 900, TABLE_4_3_AUTO; inf for none)")
     p.add_argument("--wind", type=float, nargs=2, default=(0.0, 0.0), metavar=("EAST", "NORTH"),
                    help="uniform horizontal wind [m/s] carrying thermals and aircraft (default 0 0, as the thesis)")
     p.add_argument("--dpi", type=int, default=90, help="figure resolution (default 90)")
@@ -51,6 +54,10 @@ def _config(args: argparse.Namespace):
     changes = {"telemetry_hz": float(args.telemetry_hz), "switch": args.switch, "wind_mps": tuple(float(v) for v in args.wind)}
     if args.duration is not None:
         changes["duration_s"] = float(args.duration)
+    if getattr(args, "ceiling", None) is not None:
+        if not args.ceiling > 0:
+            raise ConfigurationError(f"--ceiling must be > 0 m, got {args.ceiling}")
+        changes["auto"] = cfg.auto.replace(max_height_m=float(args.ceiling))
     return cfg.replace(**changes)
 
 

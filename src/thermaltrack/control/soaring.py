@@ -150,7 +150,7 @@ class AutoSoaringParams:
     """
 
     trigger_climb_mps: float = 0.7
-    exit_climb_mps: float = 0.0
+    exit_climb_mps: float = 0.2
     trigger_tau_s: float = 3.0
     climb_tau_s: float = 30.0
     weak_for_s: float = 20.0

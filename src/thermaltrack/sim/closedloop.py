@@ -31,6 +31,7 @@ so the error after it is an independent check.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
@@ -55,6 +56,7 @@ __all__ = [
     "TABLE_4_3_WAYPOINTS_M",
     "ThermalVisit",
     "OperatorSchedule",
+    "TABLE_4_3_AUTO",
     "ClosedLoopConfig",
     "ClosedLoopResult",
     "WHARINGTON_RUN",
@@ -100,6 +102,15 @@ class OperatorSchedule:
             raise ConfigurationError("OperatorSchedule: engage_radius_m > 0 and fly_through_s >= 0")
 
 
+#: The automatic rule on Table 4.3's field (``switch="auto"``): the rule's defaults (after
+#: ``AP_Soaring``, :mod:`thermaltrack.control.soaring`) with a 900 m ceiling. Without a
+#: ceiling the first thermal carries the aircraft to about 1600 m (Allen's updraft fades
+#: towards zi / 1.1) and it circles there for some 1300 s before the climb is weak; the
+#: thesis's runs stayed between 450 and about 1000 m (Figures 4.9, 4.17), and a glider on
+#: a route climbs to a working height and flies on, as ``SOAR_ALT_MAX`` does.
+TABLE_4_3_AUTO = AutoSoaringParams(max_height_m=900.0)
+
+
 @dataclass(frozen=True)
 class ClosedLoopConfig:
     """Everything a closed-loop run needs (data; presets below).
@@ -137,7 +148,7 @@ class ClosedLoopConfig:
     autopilot: AutopilotParams = AutopilotParams(orbit_airspeed_mps=11.0)
     switch: str = "operator"
     schedule_windows_s: tuple[tuple[float, float], ...] = ()
-    auto: AutoSoaringParams = AutoSoaringParams()
+    auto: AutoSoaringParams = TABLE_4_3_AUTO
     settle_radius_m: float = 10.0
     settle_window_s: float = 30.0
     home: HomePoint = HomePoint(35.7847, -78.6821, 0.0)
@@ -203,6 +214,7 @@ class ClosedLoopConfig:
             "airspeed_mps": self.autopilot.airspeed_mps,
             "polar": getattr(self.polar, "name", str(self.polar)),
             "switch": self.switch,
+            "auto": dataclasses.asdict(self.auto) if self.switch == "auto" else None,
             "operator_visits": [[v.thermal, v.dwell_s] for v in self.operator.visits],
             "settle_radius_m": self.settle_radius_m,
             "settle_window_s": self.settle_window_s,
