@@ -29,8 +29,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, help="output directory (default: out/track/<file stem>)")
     p.add_argument("--wind", default="auto", choices=["auto", "log", "circling", "none"],
                    help="wind source for the drifting frame and the wind triangle (default auto: logged, else circling)")
-    p.add_argument("--preset", default="RECORDED_FLIGHT", type=str.upper,
-                   help="filter preset (default RECORDED_FLIGHT; any of thermaltrack.presets)")
+    p.add_argument("--preset", default="AUTO", type=str.upper,
+                   help="filter preset (default AUTO: RECORDED_FLIGHT, or RECORDED_FLIGHT_SLOW when the flight "
+                        "circles tighter than 60 m; any of thermaltrack.presets)")
     p.add_argument("--model", default="wharington", choices=["wharington", "gedeon"])
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--allow-no-date", action="store_true",
@@ -67,8 +68,12 @@ def run(args: argparse.Namespace) -> int:
     if args.polar is not None:
         get_polar(args.polar)  # an unknown name fails here, before the file is read
     path = Path(args.file)
-    if args.preset == "RECORDED_FLIGHT":
-        from ..flightlog.tracking import RECORDED_FLIGHT as preset
+    if args.preset == "AUTO":
+        preset = None
+    elif args.preset in ("RECORDED_FLIGHT", "RECORDED_FLIGHT_SLOW"):
+        from ..flightlog import tracking
+
+        preset = getattr(tracking, args.preset)
     else:
         preset = get_preset(args.preset)
     flight = load_flight(path, require_date=not args.allow_no_date)
@@ -95,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  note: {note}")
     pol = f"; polar {analysis.polar.name} ({analysis.polar_reason})" if analysis.polar is not None else ""
     print(f"energy rate: {analysis.energy_path}{pol}; wind: {analysis.wind.origin}")
+    print(f"filter preset: {analysis.result.preset.name} ({analysis.preset_reason})")
     print(f"{len(analysis.result.thermals)} thermals; {sum(m.matched for m in analysis.matches)} of "
           f"{len(analysis.matches)} circling climbs > 0.5 m/s matched")
     if analysis.result.thermals:

@@ -11,7 +11,8 @@
    :class:`~thermaltrack.sensing.energy_rate.EnergyRate` (eq. 2.14); otherwise the
    no-airspeed netto path of :mod:`.igc_energy`; samples with the engine/throttle on are
    left out;
-4. the thermal filter over the flight (:func:`.tracking.track_flight`).
+4. the thermal filter over the flight (:func:`.tracking.track_flight`), with the preset
+   for the flight's circle radius unless one is given.
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ from ..sensing.polar import SinkPolar
 from .circling import CirclingSegment, detect_circling
 from .flight import Flight
 from .igc_energy import NettoResult, get_polar, guess_polar, netto_from_flight
-from .tracking import RECORDED_FLIGHT, ClimbMatch, TrackResult, match_climbs, track_flight
+from .tracking import ClimbMatch, TrackResult, match_climbs, recorded_flight_preset, track_flight
 from .wind import WindSeries, circling_wind, wind_from_log
 
 __all__ = ["Analysis", "analyse_flight", "MIN_CLIMB_FOR_MATCH_MPS"]
@@ -47,6 +48,7 @@ class Analysis:
     netto: NettoResult | None
     result: TrackResult
     matches: list[ClimbMatch]
+    preset_reason: str = ""
 
     @property
     def match_rate(self) -> float:
@@ -54,9 +56,13 @@ class Analysis:
 
 
 def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind: str = "auto",
-                   preset: ThermalFilterPreset | str = RECORDED_FLIGHT, model: str = "wharington",
+                   preset: ThermalFilterPreset | str | None = None, model: str = "wharington",
                    progress: Callable[[int], None] | None = None) -> Analysis:
-    """Run the whole chain on a flight (module docstring)."""
+    """Run the whole chain on a flight (module docstring).
+
+    ``preset=None`` picks RECORDED_FLIGHT, or RECORDED_FLIGHT_SLOW for a flight that
+    circles tighter than 60 m (paragliders, hang gliders; :func:`.tracking.recorded_flight_preset`).
+    """
     tel = flight.telemetry
     circ = detect_circling(tel.time_s, tel.east_m, tel.north_m, flight.climb_alt_m)
     if wind not in ("auto", "log", "circling", "none"):
@@ -70,6 +76,10 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
     else:
         ws, _ = circling_wind(tel.time_s, tel.east_m, tel.north_m, circ)
 
+    if preset is None:
+        preset, preset_reason = recorded_flight_preset(flight, circ, None if ws.is_calm_assumption else ws)
+    else:
+        preset_reason = "chosen by the caller"
     netto = None
     chosen: SinkPolar | None = None
     reason = ""
@@ -99,4 +109,5 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
     result = track_flight(flight, w, wind=None if ws.is_calm_assumption else ws, preset=preset, model=model,
                           progress=progress)
     climbs = [c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS]
-    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result, match_climbs(climbs, result))
+    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result, match_climbs(climbs, result),
+                    preset_reason)

@@ -41,7 +41,8 @@ from .flight import Flight
 from .superlog import SuperlogRow
 from .wind import WindSeries
 
-__all__ = ["RECORDED_FLIGHT", "ThermalRecord", "TrackResult", "track_flight", "match_climbs", "ClimbMatch"]
+__all__ = ["RECORDED_FLIGHT", "RECORDED_FLIGHT_SLOW", "SLOW_CIRCLE_RADIUS_M", "circle_radius_m",
+           "recorded_flight_preset", "ThermalRecord", "TrackResult", "track_flight", "match_climbs", "ClimbMatch"]
 
 #: The flight-code preset (Appendix A.1/A.2: process noise sqrt(dt)-scaled, W clamp
 #: 0.75..8 m/s, clamps on the output only, soft reset) adapted to full-size gliders and
@@ -68,6 +69,59 @@ RECORDED_FLIGHT = FLIGHT_CODE.replace(
     initial_covariance=(1.0, 400.0, 22500.0, 22500.0),
     reset_min_distance_m=450.0,
 )
+
+
+#: RECORDED_FLIGHT's geometry scaled to aircraft that circle tightly (paragliders at
+#: 20-40 m, hang gliders at 30-50 m): its R0, P0 and reset distance were set from a
+#: sailplane's 100-150 m circle. For a 30 m circle that start is several circle radii
+#: wide, and the estimate settled 30-150 m off a synthetic paraglider's thermal centre
+#: (tests/test_igc_synthetic.py). Here the thesis's own flight-code geometry, made for a
+#: UAV circling at about 40 m: R0 100 m, reset at max(3 R, 300 m); P0 position 2500 m^2
+#: (sigma 50 m, one to two circle radii); Rn stays 0.25 (logger netto).
+RECORDED_FLIGHT_SLOW = RECORDED_FLIGHT.replace(
+    name="RECORDED_FLIGHT_SLOW",
+    source="RECORDED_FLIGHT with FLIGHT_CODE's geometry for tight circles: R0 100 m, P0 position 2500 m^2, "
+           "reset at max(3 R, 300 m) (docs/flights.md)",
+    initial_radius_m=100.0,
+    initial_covariance=(1.0, 400.0, 2500.0, 2500.0),
+    reset_min_distance_m=300.0,
+)
+#: circling radius [m] below which :func:`recorded_flight_preset` picks RECORDED_FLIGHT_SLOW
+SLOW_CIRCLE_RADIUS_M = 60.0
+
+
+def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
+                    segments: list[CirclingSegment], wind: WindSeries | None = None) -> float:
+    """Median circling radius of a flight [m].
+
+    Per circling segment, the positions in the frame drifting with the air (``wind``; the
+    ground frame without one) lie on the flown circle: the radius is the median distance
+    from their centroid. Positions, not heading rates: a paraglider's 19 s circle logged
+    every 8 s turns 150-250 deg between fixes, which aliases any rate taken from chord
+    headings. Without a wind the drift widens the spread, so the radius reads large
+    (the sailplane preset, the safe side). NaN without circling.
+    """
+    t = np.asarray(time_s, float)
+    de, dn = (wind if wind is not None else WindSeries.zero()).displacement(t)
+    ea, na = np.asarray(east_m, float) - de, np.asarray(north_m, float) - dn
+    radii = []
+    for seg in segments:
+        sl = slice(seg.start, seg.end + 1)
+        if seg.end - seg.start < 3:
+            continue
+        radii.append(float(np.median(np.hypot(ea[sl] - np.mean(ea[sl]), na[sl] - np.mean(na[sl])))))
+    return float(np.median(radii)) if radii else float("nan")
+
+
+def recorded_flight_preset(flight: Flight, segments: list[CirclingSegment],
+                           wind: WindSeries | None = None) -> tuple[ThermalFilterPreset, str]:
+    """RECORDED_FLIGHT, or RECORDED_FLIGHT_SLOW when the flight circles tighter than 60 m."""
+    tel = flight.telemetry
+    r = circle_radius_m(tel.time_s, tel.east_m, tel.north_m, segments, wind)
+    if np.isfinite(r) and r < SLOW_CIRCLE_RADIUS_M:
+        return RECORDED_FLIGHT_SLOW, f"median circle radius {r:.0f} m < {SLOW_CIRCLE_RADIUS_M:.0f} m"
+    why = f"median circle radius {r:.0f} m" if np.isfinite(r) else "no circling to measure"
+    return RECORDED_FLIGHT, why
 
 
 @dataclass(frozen=True)
