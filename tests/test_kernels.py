@@ -193,20 +193,54 @@ def test_whole_trajectory_equals_reference_on_the_circling_path(preset):
     np.testing.assert_array_equal(out[1].skipped, out[0].skipped)
 
 
+def test_exp_within_one_ulp_of_numpy_and_special_values():
+    """The kernels' own (vectorisable) exp: within 1 ulp of numpy's over the filter's range."""
+    import numba
+
+    @numba.njit(error_model="numpy")
+    def exp(a, out):
+        for i in range(a.size):
+            out[i] = kernels._exp(a[i])
+
+    rng = np.random.default_rng(7)
+    x = np.concatenate([rng.uniform(-745.0, 0.0, 20000), rng.uniform(-5.0, 5.0, 20000), -np.logspace(-300, 2.8, 2000)])
+    out = np.empty_like(x)
+    exp(x, out)
+    want = np.exp(x)
+    normal = want > np.finfo(float).tiny
+    assert np.all(np.abs(out - want)[normal] <= np.spacing(want[normal]))
+    assert np.all(np.abs(out - want)[~normal] <= 2 * np.spacing(0.0))  # subnormal results
+    special = np.array([np.nan, -np.inf, np.inf, 0.0, -0.0, 709.78, 709.79, -745.13, -745.14, -1e-320])
+    got = np.empty_like(special)
+    exp(special, got)
+    with np.errstate(over="ignore"):
+        np.testing.assert_array_equal(got, np.exp(special))
+
+
 def test_large_batch_runs_in_parallel_and_equals_serial():
-    """Above PARALLEL_MIN_FILTERS the streaming batch goes parallel; results must not change."""
+    """Above PARALLEL_MIN_FILTERS the streaming batch goes parallel; results must not change.
+
+    And every filter's row equals, bit for bit, the same filter run alone through the
+    single-filter streaming call: the SIMD-lane path and the one-filter path do the same
+    arithmetic.
+    """
     M = kernels.PARALLEL_MIN_FILTERS + 3
     rng = np.random.default_rng(4)
     p = kernels.pack_params(presets.FLIGHT_CODE, ThermalUKF().model, ThermalUKF(presets.FLIGHT_CODE).points)
     S_par = kernels.new_state(M, p)
     S_ser = S_par.copy()
+    S_one = S_par.copy()
     for _ in range(20):
         e, n = rng.uniform(0, 1000, M), rng.uniform(0, 1000, M)
         z = wharington(e - 500.0, n - 500.0, 3.0, 150.0) + rng.normal(0, 0.1, M)
         dt = np.full(M, 0.05)
         kernels.batch_update(p, S_par, e, n, z, dt)
         kernels._batch_update_serial(p, S_ser, e, n, z, dt)
+        for i in range(0, M, 97):  # one filter alone, every 97th
+            kernels.stream_update(p, S_one[i], e[i], n[i], z[i], dt[i])
     np.testing.assert_array_equal(S_par, S_ser)
+    np.testing.assert_array_equal(S_par[::97], S_one[::97])
+    assert np.all(S_par[:, kernels.N_RESETS] >= 0) and S_par[:, kernels.N_UPDATES].min() == 20
 
 
 def test_first_update_places_a_fresh_filter_and_nan_first_sample():

@@ -6,10 +6,19 @@ clamps in ``"state"`` or ``"output"`` mode, NaN samples skipped, process noise
 ``"per_step"``, ``"sqrt_dt"`` or ``"per_second"``, Wharington or Gedeon):
 
 - :func:`stream_update` one filter, one sample, callable from Python with one numba
-  dispatch (about a third of a microsecond of call overhead on the benchmark machine);
-- :func:`run_filters` a whole flight ``[T]`` or many independent filters ``[T, M]``
-  (parallel over filters), writing the per-step history into caller-given arrays;
+  dispatch (about half a microsecond of call overhead on the benchmark machine);
+- :func:`run_filters` a whole flight ``[T]`` or many independent filters ``[T, M]``,
+  returning the per-step history;
 - :func:`batch_update` one sample for each of ``M`` filters (the streaming batch).
+
+Speed. The batched driver lays filters across SIMD lanes: a chunk of ``LANES`` filters
+is held as a structure of arrays for the whole run, and the plain update (no first
+placement, no NaN, clearly no soft reset, P- positive definite) is straight-line code in
+a loop over lanes that LLVM vectorises; the exp is the module's own (:func:`_exp`,
+within 1 ulp of numpy's) because a libm call per value blocks vectorisation. Filters
+whose step is anything else go through the full one-filter step :func:`_step` right
+after, so the rules are written once. Chunks run in parallel threads. Both paths share
+:func:`_core`, so one filter gets the same bits whichever way it is run (tested).
 
 Formulation. The same closed form in sigma-point differences as the generic UKF
 (:mod:`thermaltrack.estimation.ukf`): with D_j = h(X_j) - h(X_0) (j = 1..2N) and equal
@@ -19,8 +28,9 @@ non-central weights w,
     Pz    = w sum_j D_j^2 - 2 delta^2 + c delta^2 + Rn          (c = sum of Wc)
     Pxz   = w sum_j E_j D_j - 2 eps delta + c eps delta        (E_j = X_j - X_0, eps = w sum_j E_j)
 
-written in the same order of operations as the reference so the two agree to rounding.
-The 4x4 Cholesky factor is written out by hand; when a predicted covariance is not
+the same formulation as the reference, so the two agree to rounding (the kernels sum
+the differences unweighted and scale by w once, and multiply by 1/Pz: ulp-level changes).
+The 4x4 Cholesky factor is written out in closed form; when a predicted covariance is not
 numerically positive definite the factor falls back, for that filter, to the clipped
 eigendecomposition of :func:`~thermaltrack.estimation.sigma_points.matrix_sqrt`, which
 falls back per matrix too.
@@ -68,6 +78,7 @@ __all__ = [
     "pack_params",
     "new_state",
     "stream_update",
+    "stream_update_packed",
     "batch_update",
     "run_filters",
     "STATUS_UPDATED",
@@ -174,17 +185,83 @@ def new_state(m: int, params: NDArray) -> NDArray:
     return s
 
 
+# -- exp ----------------------------------------------------------------------------------
+# A vectorisable exp: numba calls libm's exp one value at a time, which keeps LLVM from
+# laying filters across SIMD lanes. Cody-Waite reduction x = k ln2 + r, |r| <= ln2 / 2,
+# then Taylor to degree 13 (truncation below 6e-18 relative) and the 2^k scale put
+# together from its bits. Within 1 ulp of libm / numpy (tests/test_kernels.py), and the
+# same arithmetic in every lane, so a filter gets the same bits on every path.
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01  # 0x3fe62e42fee00000: k * _LN2_HI is exact
+_LN2_LO = 1.90821492927058770002e-10
+_SHIFTER = 6755399441055744.0  # 1.5 * 2^52: (v + S) - S rounds v to an integer
+_C = tuple(1.0 / math.factorial(k) for k in range(14))
+_C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = _C[2:]
+
+if _numba is not None:
+    from llvmlite import ir as _ir
+    from numba.core import types as _nbtypes
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def _bits_as_f64(typingctx, bits):
+        """The float64 whose IEEE bits are the int64 ``bits`` (an LLVM bitcast: free)."""
+        if not isinstance(bits, _nbtypes.Integer):
+            return None
+
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(builder.sext(args[0], _ir.IntType(64)) if bits.bitwidth < 64 else args[0],
+                                   _ir.DoubleType())
+
+        return _nbtypes.float64(bits), codegen
+
+else:  # pragma: no cover
+    import struct
+
+    def _bits_as_f64(bits):
+        return struct.unpack("<d", struct.pack("<q", int(bits)))[0]
+
+
+@_jit(inline="always")
+def _exp(x):
+    """exp(x) for float64 ``x``, branch-free; NaN in, NaN out; 0 below -745.2, inf above 709.8."""
+    if x < -746.0:  # exp(-746) rounds to 0 already; keeps 2^k in range below
+        x = -746.0
+    if x > 710.0:  # overflows to inf already
+        x = 710.0
+    kf = (x * _LOG2E + _SHIFTER) - _SHIFTER
+    r = (x - kf * _LN2_HI) - kf * _LN2_LO
+    q = _C13 * r + _C12
+    q = q * r + _C11
+    q = q * r + _C10
+    q = q * r + _C9
+    q = q * r + _C8
+    q = q * r + _C7
+    q = q * r + _C6
+    q = q * r + _C5
+    q = q * r + _C4
+    q = q * r + _C3
+    q = q * r + _C2
+    q = q * r + 1.0
+    q = q * r + 1.0
+    if not kf == kf:  # NaN: any finite k (q is NaN already)
+        kf = 0.0
+    ki = np.int64(kf)
+    k1 = ki >> 1
+    k2 = ki - k1  # two normal powers of two, so a subnormal result is rounded once
+    return q * _bits_as_f64((k1 + 1023) << 52) * _bits_as_f64((k2 + 1023) << 52)
+
+
 # -- the step -----------------------------------------------------------------------------
 @_jit(inline="always")
-def _h(model, W, R, x, y, e, n):
+def _h(gedeon, W, R, x, y, e, n):
     """Measurement at the aircraft (e, n) for one sigma point, as the reference evaluates it."""
     dx = e - x
     dy = n - y
     d2 = dx * dx + dy * dy
-    if model == 0.0:  # eq. 3.34
-        return W * math.exp(-d2 / (R * R))
-    u = d2 / (R * R)  # eq. 3.35
-    return W * math.exp(-u) * (1.0 - u)
+    u = d2 / (R * R)  # eq. 3.34-3.35; -d2 / R^2 == -(d2 / R^2) exactly
+    hw = W * _exp(-u)
+    return hw * (1.0 - u) if gedeon else hw
 
 
 @_jit(inline="always")
@@ -224,24 +301,178 @@ def _eigen_factor(s):
 
 
 @_jit(inline="always")
-def _cholesky(s):
-    """Lower Cholesky factor of the 4x4 scratch covariance; False if not positive definite."""
-    for k in range(16):
-        s[_L + k] = 0.0
-    for j in range(4):
-        d = s[_PP + 5 * j]
-        for k in range(j):
-            d -= s[_L + 4 * j + k] * s[_L + 4 * j + k]
-        if not d > 0.0:  # also catches NaN, as LAPACK's potrf does
-            return False
-        ljj = math.sqrt(d)
-        s[_L + 5 * j] = ljj
-        for i in range(j + 1, 4):
-            a = s[_PP + 4 * i + j]
-            for k in range(j):
-                a -= s[_L + 4 * i + k] * s[_L + 4 * j + k]
-            s[_L + 4 * i + j] = a / ljj
-    return True
+def _noise_scale(mode, dt):
+    """1, sqrt(dt) or dt (presets.NOISE_SCALINGS order)."""
+    return dt if mode == 2.0 else (math.sqrt(dt) if mode == 1.0 else 1.0)
+
+
+@_jit(inline="always")
+def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z, gedeon, g, w, c, rn):
+    """Sigma points, unscented transform in differences and the update, for a predicted
+    (x-, P-) whose lower triangle is given; the 4x4 Cholesky factor written out.
+
+    Returns (ok, W, R, x, y, the 10 lower entries of P+, z_hat, nu, Pz). ``ok`` is False
+    when P- is not numerically positive definite (a pivot <= 0 or NaN, as LAPACK's
+    potrf decides); the other values are then meaningless. Straight-line code, no calls:
+    the batched driver runs it across SIMD lanes.
+    """
+    # Cholesky, one reciprocal per column
+    l00 = math.sqrt(p00)
+    i0 = 1.0 / l00
+    l10 = p10 * i0
+    l20 = p20 * i0
+    l30 = p30 * i0
+    d1 = p11 - l10 * l10
+    l11 = math.sqrt(d1)
+    i1 = 1.0 / l11
+    l21 = (p21 - l20 * l10) * i1
+    l31 = (p31 - l30 * l10) * i1
+    d2 = p22 - l20 * l20 - l21 * l21
+    l22 = math.sqrt(d2)
+    i2 = 1.0 / l22
+    l32 = (p32 - l30 * l20 - l31 * l21) * i2
+    d3 = p33 - l30 * l30 - l31 * l31 - l32 * l32
+    l33 = math.sqrt(d3)
+    ok = (p00 > 0.0) & (d1 > 0.0) & (d2 > 0.0) & (d3 > 0.0)
+
+    # sigma points x +- gamma L[:, j] (eq. 3.20-3.22), E = X_j - X_0, D = h(X_j) - h(X_0)
+    h0 = _h(gedeon, W, R, x, y, e, n)
+    # column 0
+    o0, o1, o2, o3 = g * l00, g * l10, g * l20, g * l30
+    a0, a1, a2, a3 = W + o0, R + o1, x + o2, y + o3
+    b0, b1, b2, b3 = W - o0, R - o1, x - o2, y - o3
+    Da = _h(gedeon, a0, a1, a2, a3, e, n) - h0
+    Db = _h(gedeon, b0, b1, b2, b3, e, n) - h0
+    Ea0, Ea1, Ea2, Ea3 = a0 - W, a1 - R, a2 - x, a3 - y
+    Eb0, Eb1, Eb2, Eb3 = b0 - W, b1 - R, b2 - x, b3 - y
+    SD = Da + Db
+    SDD = Da * Da + Db * Db
+    SE0 = Ea0 + Eb0
+    SE1 = Ea1 + Eb1
+    SE2 = Ea2 + Eb2
+    SE3 = Ea3 + Eb3
+    SED0 = Ea0 * Da + Eb0 * Db
+    SED1 = Ea1 * Da + Eb1 * Db
+    SED2 = Ea2 * Da + Eb2 * Db
+    SED3 = Ea3 * Da + Eb3 * Db
+    # column 1 (its W entry is zero: those points keep W, E_W = 0)
+    o1, o2, o3 = g * l11, g * l21, g * l31
+    a1, a2, a3 = R + o1, x + o2, y + o3
+    b1, b2, b3 = R - o1, x - o2, y - o3
+    Da = _h(gedeon, W, a1, a2, a3, e, n) - h0
+    Db = _h(gedeon, W, b1, b2, b3, e, n) - h0
+    Ea1, Ea2, Ea3 = a1 - R, a2 - x, a3 - y
+    Eb1, Eb2, Eb3 = b1 - R, b2 - x, b3 - y
+    SD += Da + Db
+    SDD += Da * Da + Db * Db
+    SE1 += Ea1 + Eb1
+    SE2 += Ea2 + Eb2
+    SE3 += Ea3 + Eb3
+    SED1 += Ea1 * Da + Eb1 * Db
+    SED2 += Ea2 * Da + Eb2 * Db
+    SED3 += Ea3 * Da + Eb3 * Db
+    # column 2
+    o2, o3 = g * l22, g * l32
+    a2, a3 = x + o2, y + o3
+    b2, b3 = x - o2, y - o3
+    Da = _h(gedeon, W, R, a2, a3, e, n) - h0
+    Db = _h(gedeon, W, R, b2, b3, e, n) - h0
+    Ea2, Ea3 = a2 - x, a3 - y
+    Eb2, Eb3 = b2 - x, b3 - y
+    SD += Da + Db
+    SDD += Da * Da + Db * Db
+    SE2 += Ea2 + Eb2
+    SE3 += Ea3 + Eb3
+    SED2 += Ea2 * Da + Eb2 * Db
+    SED3 += Ea3 * Da + Eb3 * Db
+    # column 3
+    o3 = g * l33
+    a3 = y + o3
+    b3 = y - o3
+    Da = _h(gedeon, W, R, x, a3, e, n) - h0
+    Db = _h(gedeon, W, R, x, b3, e, n) - h0
+    Ea3 = a3 - y
+    Eb3 = b3 - y
+    SD += Da + Db
+    SDD += Da * Da + Db * Db
+    SE3 += Ea3 + Eb3
+    SED3 += Ea3 * Da + Eb3 * Db
+
+    # unscented transform in differences (eq. 3.23-3.25), equal non-central weights w
+    delta = w * SD
+    Pz = w * SDD - delta * delta - delta * delta + c * delta * delta + rn
+    e0, e1, e2, e3 = w * SE0, w * SE1, w * SE2, w * SE3
+    iPz = 1.0 / Pz
+    K0 = (w * SED0 - e0 * delta - e0 * delta + c * e0 * delta) * iPz  # eq. 3.26
+    K1 = (w * SED1 - e1 * delta - e1 * delta + c * e1 * delta) * iPz
+    K2 = (w * SED2 - e2 * delta - e2 * delta + c * e2 * delta) * iPz
+    K3 = (w * SED3 - e3 * delta - e3 * delta + c * e3 * delta) * iPz
+    z_hat = h0 + delta
+    nu = z - z_hat
+    # P+ = P- - (K Pz) K^T, symmetrised (eq. 3.28); the products in the reference's order
+    S0, S1, S2, S3 = K0 * Pz, K1 * Pz, K2 * Pz, K3 * Pz
+    q00 = 0.5 * ((p00 - S0 * K0) + (p00 - S0 * K0))
+    q10 = 0.5 * ((p10 - S1 * K0) + (p10 - S0 * K1))
+    q11 = 0.5 * ((p11 - S1 * K1) + (p11 - S1 * K1))
+    q20 = 0.5 * ((p20 - S2 * K0) + (p20 - S0 * K2))
+    q21 = 0.5 * ((p21 - S2 * K1) + (p21 - S1 * K2))
+    q22 = 0.5 * ((p22 - S2 * K2) + (p22 - S2 * K2))
+    q30 = 0.5 * ((p30 - S3 * K0) + (p30 - S0 * K3))
+    q31 = 0.5 * ((p31 - S3 * K1) + (p31 - S1 * K3))
+    q32 = 0.5 * ((p32 - S3 * K2) + (p32 - S2 * K3))
+    q33 = 0.5 * ((p33 - S3 * K3) + (p33 - S3 * K3))
+    return (ok, W + K0 * nu, R + K1 * nu, x + K2 * nu, y + K3 * nu,
+            q00, q10, q11, q20, q21, q22, q30, q31, q32, q33, z_hat, nu, Pz)  # fmt: skip
+
+
+@_jit
+def _update_general(p, s, e, n, z):
+    """The measurement update from the scratch factor ``s[_L]`` (any 4x4 factor, e.g. the
+    eigen fallback's); the same formulation as :func:`_core`. Writes mean and P into ``s``;
+    returns (z_hat, nu, Pz)."""
+    gedeon = p[_MODEL] != 0.0
+    g = p[_GAMMA]
+    w = p[_WI]
+    c = p[_CSUM]
+    W = s[X0]
+    R = s[X0 + 1]
+    x = s[X0 + 2]
+    y = s[X0 + 3]
+    h0 = _h(gedeon, W, R, x, y, e, n)
+    SD = 0.0
+    SDD = 0.0
+    SE = np.zeros(4)
+    SED = np.zeros(4)
+    for col in range(4):
+        for sign in (1.0, -1.0):
+            a0 = W + sign * (g * s[_L + col])
+            a1 = R + sign * (g * s[_L + 4 + col])
+            a2 = x + sign * (g * s[_L + 8 + col])
+            a3 = y + sign * (g * s[_L + 12 + col])
+            D = _h(gedeon, a0, a1, a2, a3, e, n) - h0
+            E = (a0 - W, a1 - R, a2 - x, a3 - y)
+            SD += D
+            SDD += D * D
+            for k in range(4):
+                SE[k] += E[k]
+                SED[k] += E[k] * D
+    delta = w * SD
+    Pz = w * SDD - delta * delta - delta * delta + c * delta * delta + p[_RN]
+    iPz = 1.0 / Pz
+    K = np.empty(4)
+    for k in range(4):
+        ek = w * SE[k]
+        K[k] = (w * SED[k] - ek * delta - ek * delta + c * ek * delta) * iPz
+    z_hat = h0 + delta
+    nu = z - z_hat
+    for k in range(4):
+        s[X0 + k] += K[k] * nu
+    for i in range(4):
+        for j in range(i, 4):
+            v = 0.5 * ((s[_PP + 4 * i + j] - (K[i] * Pz) * K[j]) + (s[_PP + 4 * j + i] - (K[j] * Pz) * K[i]))
+            s[P0 + 4 * i + j] = v
+            s[P0 + 4 * j + i] = v
+    return z_hat, nu, Pz
 
 
 @_jit(inline="always")
@@ -252,11 +483,13 @@ def _report(p, s):
     s[REP + 3] = s[X0 + 3]
 
 
-@_jit
+@_jit(error_model="numpy")
 def _step(p, s, e, n, z, dt):
     """One step of :func:`thermal_step_reference` on one filter row ``s``; returns a status.
 
-    ``dt`` must already be valid (finite, > 0).
+    Every rule (first placement, NaN skip, soft reset, eigen fallback); the batched
+    driver hands this function the filters whose step is not the plain update. ``dt``
+    must already be valid (finite, > 0).
     """
     pos_ok = math.isfinite(e) and math.isfinite(n)
     if s[INIT] == 0.0 and pos_ok:  # ThermalUKF: a fresh filter starts at the aircraft
@@ -284,100 +517,31 @@ def _step(p, s, e, n, z, dt):
             status = 1
 
     # predict: zero dynamics, P- = P + Rv (eq. 3.30-3.32), symmetrised
-    sq = 1.0 if p[_SCALING] == 0.0 else (math.sqrt(dt) if p[_SCALING] == 1.0 else dt)
-    for i in range(4):
-        for j in range(4):
-            if i == j:
-                s[_PP + 5 * i] = s[P0 + 5 * i] + p[_Q + i] * sq
-            else:
-                s[_PP + 4 * i + j] = 0.5 * (s[P0 + 4 * i + j] + s[P0 + 4 * j + i])
-
-    if not _cholesky(s):
+    sq = _noise_scale(p[_SCALING], dt)
+    P = s[P0 : P0 + 16]
+    p00 = P[0] + p[_Q] * sq
+    p11 = P[5] + p[_Q + 1] * sq
+    p22 = P[10] + p[_Q + 2] * sq
+    p33 = P[15] + p[_Q + 3] * sq
+    p10 = 0.5 * (P[4] + P[1])
+    p20 = 0.5 * (P[8] + P[2])
+    p21 = 0.5 * (P[9] + P[6])
+    p30 = 0.5 * (P[12] + P[3])
+    p31 = 0.5 * (P[13] + P[7])
+    p32 = 0.5 * (P[14] + P[11])
+    r = _core(s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3], p00, p10, p11, p20, p21, p22, p30, p31, p32, p33,
+              e, n, z, p[_MODEL] != 0.0, p[_GAMMA], p[_WI], p[_CSUM], p[_RN])  # fmt: skip
+    if r[0]:
+        s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3] = r[1], r[2], r[3], r[4]
+        _store_lower(s, r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12], r[13], r[14])
+        z_hat, nu, Pz = r[15], r[16], r[17]
+    else:  # not numerically positive definite: the clipped eigen factor (matrix_sqrt)
+        _store_lower_to(s, _PP, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33)
         _eigen_factor(s)
-
-    # sigma points about (x-, P-) and their measurements (eq. 3.20-3.22)
-    model = p[_MODEL]
-    g = p[_GAMMA]
-    w = p[_WI]
-    c = p[_CSUM]
-    W = s[X0]
-    R = s[X0 + 1]
-    x = s[X0 + 2]
-    y = s[X0 + 3]
-    h0 = _h(model, W, R, x, y, e, n)
-    sD = 0.0
-    sDD = 0.0
-    sE0 = 0.0
-    sE1 = 0.0
-    sE2 = 0.0
-    sE3 = 0.0
-    sED0 = 0.0
-    sED1 = 0.0
-    sED2 = 0.0
-    sED3 = 0.0
-    for col in range(4):
-        o0 = g * s[_L + col]
-        o1 = g * s[_L + 4 + col]
-        o2 = g * s[_L + 8 + col]
-        o3 = g * s[_L + 12 + col]
-        for sign in range(2):
-            if sign == 0:
-                a0 = W + o0
-                a1 = R + o1
-                a2 = x + o2
-                a3 = y + o3
-            else:
-                a0 = W - o0
-                a1 = R - o1
-                a2 = x - o2
-                a3 = y - o3
-            D = _h(model, a0, a1, a2, a3, e, n) - h0
-            E0 = a0 - W
-            E1 = a1 - R
-            E2 = a2 - x
-            E3 = a3 - y
-            sD += w * D
-            sDD += w * D * D
-            sE0 += w * E0
-            sE1 += w * E1
-            sE2 += w * E2
-            sE3 += w * E3
-            sED0 += w * E0 * D
-            sED1 += w * E1 * D
-            sED2 += w * E2 * D
-            sED3 += w * E3 * D
-
-    # unscented transform in differences (eq. 3.23-3.25), then gain and update (3.26-3.28)
-    delta = sD
-    Pz = sDD - delta * delta - delta * delta + c * delta * delta + p[_RN]
-    K0 = (sED0 - sE0 * delta - sE0 * delta + c * sE0 * delta) / Pz
-    K1 = (sED1 - sE1 * delta - sE1 * delta + c * sE1 * delta) / Pz
-    K2 = (sED2 - sE2 * delta - sE2 * delta + c * sE2 * delta) / Pz
-    K3 = (sED3 - sE3 * delta - sE3 * delta + c * sE3 * delta) / Pz
-    z_hat = h0 + delta
-    nu = z - z_hat
-    s[X0] = W + K0 * nu
-    s[X0 + 1] = R + K1 * nu
-    s[X0 + 2] = x + K2 * nu
-    s[X0 + 3] = y + K3 * nu
+        z_hat, nu, Pz = _update_general(p, s, e, n, z)
     if p[_CLAMP_STATE] != 0.0:
         s[X0] = _clip(s[X0], p[_WLO], p[_WHI])
         s[X0 + 1] = _clip(s[X0 + 1], p[_RLO], p[_RHI])
-    # P+ = P- - K Pz K^T, symmetrised; the products in the reference's order (K Pz) K^T
-    KS0 = K0 * Pz
-    KS1 = K1 * Pz
-    KS2 = K2 * Pz
-    KS3 = K3 * Pz
-    for i in range(4):
-        KSi = KS0 if i == 0 else (KS1 if i == 1 else (KS2 if i == 2 else KS3))
-        Ki = K0 if i == 0 else (K1 if i == 1 else (K2 if i == 2 else K3))
-        for j in range(i, 4):
-            KSj = KS0 if j == 0 else (KS1 if j == 1 else (KS2 if j == 2 else KS3))
-            Kj = K0 if j == 0 else (K1 if j == 1 else (K2 if j == 2 else K3))
-            v = 0.5 * ((s[_PP + 4 * i + j] - KSi * Kj) + (s[_PP + 4 * j + i] - KSj * Ki))
-            s[P0 + 4 * i + j] = v
-            s[P0 + 4 * j + i] = v
-
     s[PRED] = z_hat
     s[INNOV] = nu
     s[INNOV_VAR] = Pz
@@ -389,8 +553,226 @@ def _step(p, s, e, n, z, dt):
     return status
 
 
+@_jit(inline="always")
+def _store_lower_to(s, at, q00, q10, q11, q20, q21, q22, q30, q31, q32, q33):
+    """A symmetric 4x4 from its lower triangle into ``s[at:at+16]`` (row-major)."""
+    s[at + 0] = q00
+    s[at + 1] = q10
+    s[at + 2] = q20
+    s[at + 3] = q30
+    s[at + 4] = q10
+    s[at + 5] = q11
+    s[at + 6] = q21
+    s[at + 7] = q31
+    s[at + 8] = q20
+    s[at + 9] = q21
+    s[at + 10] = q22
+    s[at + 11] = q32
+    s[at + 12] = q30
+    s[at + 13] = q31
+    s[at + 14] = q32
+    s[at + 15] = q33
+
+
+@_jit(inline="always")
+def _store_lower(s, q00, q10, q11, q20, q21, q22, q30, q31, q32, q33):
+    _store_lower_to(s, P0, q00, q10, q11, q20, q21, q22, q30, q31, q32, q33)
+
+
+# -- the batched driver -------------------------------------------------------------------
+# Filters are laid out across SIMD lanes: a chunk of LANES filters lives in one buffer as
+# a structure of arrays, B[field * LANES + lane], for the whole run; the plain update of
+# every filter in the chunk is one loop over lanes that LLVM vectorises (straight-line
+# code, one base pointer, no calls). A filter whose step is anything else (first
+# placement, NaN sample, a possible soft reset, an indefinite P-) keeps its old values
+# there and goes through :func:`_step` afterwards, one by one.
+LANES = 128
+_FW = 0  # 0..3 mean
+_FP = 4  # 4..13 covariance, lower triangle row by row: 00 10 11 20 21 22 30 31 32 33
+_FINIT, _FNUP, _FNSK, _FNRS = 14, 15, 16, 17
+_FPRED, _FINNOV, _FIVAR, _FSOFT, _FSKIP = 18, 19, 20, 21, 22
+_FSLOW = 23  # 1.0: this step went through _step
+_FE, _FN, _FZ, _FDT = 24, 25, 26, 27  # this step's inputs
+_NF = 28
+_LOW = ((0, 0), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2), (3, 0), (3, 1), (3, 2), (3, 3))
+
+
+@_jit(error_model="numpy")
+def _lanes(p, B, nl):
+    """The plain update for lanes 0..nl-1 of the chunk buffer ``B`` (vectorised)."""
+    q0, q1, q2, q3 = p[_Q], p[_Q + 1], p[_Q + 2], p[_Q + 3]
+    mode = p[_SCALING]
+    rn = p[_RN]
+    gedeon = p[_MODEL] != 0.0
+    g, w, c = p[_GAMMA], p[_WI], p[_CSUM]
+    wlo, whi, rlo, rhi = p[_WLO], p[_WHI], p[_RLO], p[_RHI]
+    clamp = p[_CLAMP_STATE] != 0.0
+    no_reset = p[_HAS_RESET] == 0.0
+    rfac, rmin = p[_RESET_FACTOR], p[_RESET_MIN]
+    # a soft reset is decided exactly (math.hypot) in _step; here only filters clearly
+    # inside the limit (by far more than sqrt's and hypot's rounding) take the plain update
+    margin = 1.0 - 1e-12
+    L = LANES
+    for i in range(nl):
+        W = B[_FW * L + i]
+        R = B[(_FW + 1) * L + i]
+        x = B[(_FW + 2) * L + i]
+        y = B[(_FW + 3) * L + i]
+        e = B[_FE * L + i]
+        n = B[_FN * L + i]
+        z = B[_FZ * L + i]
+        dt = B[_FDT * L + i]
+        dx = e - x
+        dy = n - y
+        lim = rfac * _clip(R, rlo, rhi)
+        lim = rmin if lim < rmin else lim
+        inside = math.sqrt(dx * dx + dy * dy) < lim * margin
+        plain = (B[_FINIT * L + i] != 0.0) & (e - e == 0.0) & (n - n == 0.0) & (z - z == 0.0) & (no_reset | inside)
+        sq = _noise_scale(mode, dt)
+        P00 = B[_FP * L + i]
+        P10 = B[(_FP + 1) * L + i]
+        P11 = B[(_FP + 2) * L + i]
+        P20 = B[(_FP + 3) * L + i]
+        P21 = B[(_FP + 4) * L + i]
+        P22 = B[(_FP + 5) * L + i]
+        P30 = B[(_FP + 6) * L + i]
+        P31 = B[(_FP + 7) * L + i]
+        P32 = B[(_FP + 8) * L + i]
+        P33 = B[(_FP + 9) * L + i]
+        r = _core(W, R, x, y, P00 + q0 * sq, P10, P11 + q1 * sq, P20, P21, P22 + q2 * sq, P30, P31, P32,
+                  P33 + q3 * sq, e, n, z, gedeon, g, w, c, rn)  # fmt: skip
+        plain = plain & r[0]
+        Wn = r[1]
+        Rn = r[2]
+        if clamp:
+            Wn = _clip(Wn, wlo, whi)
+            Rn = _clip(Rn, rlo, rhi)
+        B[_FW * L + i] = Wn if plain else W
+        B[(_FW + 1) * L + i] = Rn if plain else R
+        B[(_FW + 2) * L + i] = r[3] if plain else x
+        B[(_FW + 3) * L + i] = r[4] if plain else y
+        B[_FP * L + i] = r[5] if plain else P00
+        B[(_FP + 1) * L + i] = r[6] if plain else P10
+        B[(_FP + 2) * L + i] = r[7] if plain else P11
+        B[(_FP + 3) * L + i] = r[8] if plain else P20
+        B[(_FP + 4) * L + i] = r[9] if plain else P21
+        B[(_FP + 5) * L + i] = r[10] if plain else P22
+        B[(_FP + 6) * L + i] = r[11] if plain else P30
+        B[(_FP + 7) * L + i] = r[12] if plain else P31
+        B[(_FP + 8) * L + i] = r[13] if plain else P32
+        B[(_FP + 9) * L + i] = r[14] if plain else P33
+        B[_FPRED * L + i] = r[15]
+        B[_FINNOV * L + i] = r[16]
+        B[_FIVAR * L + i] = r[17]
+        B[_FSOFT * L + i] = 0.0
+        B[_FSKIP * L + i] = 0.0
+        B[_FNUP * L + i] += 1.0 if plain else 0.0
+        B[_FSLOW * L + i] = 0.0 if plain else 1.0
+
+
+@_jit(inline="always")
+def _row_to_lane(S, r, B, i):
+    L = LANES
+    for k in range(4):
+        B[(_FW + k) * L + i] = S[r, X0 + k]
+    for m in range(10):
+        a, b = _LOW[m]
+        B[(_FP + m) * L + i] = 0.5 * (S[r, P0 + 4 * a + b] + S[r, P0 + 4 * b + a])  # symmetric: exact
+    B[_FINIT * L + i] = S[r, INIT]
+    B[_FNUP * L + i] = S[r, N_UPDATES]
+    B[_FNSK * L + i] = S[r, N_SKIPPED]
+    B[_FNRS * L + i] = S[r, N_RESETS]
+    B[_FPRED * L + i] = S[r, PRED]
+    B[_FINNOV * L + i] = S[r, INNOV]
+    B[_FIVAR * L + i] = S[r, INNOV_VAR]
+    B[_FSOFT * L + i] = S[r, SOFT_RESET]
+    B[_FSKIP * L + i] = S[r, SKIPPED]
+
+
+@_jit(inline="always")
+def _lane_to_row(p, B, i, S, r):
+    L = LANES
+    for k in range(4):
+        S[r, X0 + k] = B[(_FW + k) * L + i]
+    for m in range(10):
+        a, b = _LOW[m]
+        v = B[(_FP + m) * L + i]
+        S[r, P0 + 4 * a + b] = v
+        S[r, P0 + 4 * b + a] = v
+    S[r, INIT] = B[_FINIT * L + i]
+    S[r, N_UPDATES] = B[_FNUP * L + i]
+    S[r, N_SKIPPED] = B[_FNSK * L + i]
+    S[r, N_RESETS] = B[_FNRS * L + i]
+    S[r, PRED] = B[_FPRED * L + i]
+    S[r, INNOV] = B[_FINNOV * L + i]
+    S[r, INNOV_VAR] = B[_FIVAR * L + i]
+    S[r, SOFT_RESET] = B[_FSOFT * L + i]
+    S[r, SKIPPED] = B[_FSKIP * L + i]
+    S[r, REP] = _clip(S[r, X0], p[_WLO], p[_WHI])
+    S[r, REP + 1] = _clip(S[r, X0 + 1], p[_RLO], p[_RHI])
+    S[r, REP + 2] = S[r, X0 + 2]
+    S[r, REP + 3] = S[r, X0 + 3]
+
+
+@_jit(error_model="numpy")
+def _chunk(p, S, lo, nl, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip):
+    """Run filters ``S[lo:lo+nl]`` over all T samples through one chunk buffer."""
+    L = LANES
+    B = np.empty(_NF * L)
+    row = np.zeros((1, WIDTH))
+    for i in range(nl):
+        _row_to_lane(S, lo + i, B, i)
+    wlo, whi, rlo, rhi = p[_WLO], p[_WHI], p[_RLO], p[_RHI]
+    for k in range(e.shape[0]):
+        for i in range(nl):
+            B[_FE * L + i] = e[k, lo + i]
+            B[_FN * L + i] = n[k, lo + i]
+            B[_FZ * L + i] = z[k, lo + i]
+            B[_FDT * L + i] = dt[k, lo + i]
+        _lanes(p, B, nl)
+        for i in range(nl):
+            if B[_FSLOW * L + i] != 0.0:  # everything but the plain update, exactly
+                _lane_to_row(p, B, i, row, 0)
+                _step(p, row[0], B[_FE * L + i], B[_FN * L + i], B[_FZ * L + i], B[_FDT * L + i])
+                _row_to_lane(row, 0, B, i)
+        if keep >= 1:
+            for i in range(nl):
+                out_state[k, lo + i, 0] = _clip(B[_FW * L + i], wlo, whi)
+                out_state[k, lo + i, 1] = _clip(B[(_FW + 1) * L + i], rlo, rhi)
+                out_state[k, lo + i, 2] = B[(_FW + 2) * L + i]
+                out_state[k, lo + i, 3] = B[(_FW + 3) * L + i]
+                out_innov[k, lo + i] = B[_FINNOV * L + i]
+                out_reset[k, lo + i] = B[_FSOFT * L + i] != 0.0
+                out_skip[k, lo + i] = B[_FSKIP * L + i] != 0.0
+        if keep >= 2:
+            for i in range(nl):
+                for m in range(10):
+                    a, b = _LOW[m]
+                    v = B[(_FP + m) * L + i]
+                    out_cov[k, lo + i, a, b] = v
+                    out_cov[k, lo + i, b, a] = v
+    for i in range(nl):
+        _lane_to_row(p, B, i, S, lo + i)
+
+
+@_jit(error_model="numpy")
+def _run_serial(p, S, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip):
+    M = S.shape[0]
+    for c in range((M + LANES - 1) // LANES):
+        lo = c * LANES
+        _chunk(p, S, lo, min(LANES, M - lo), e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip)
+
+
+@_jit(parallel=True, error_model="numpy")
+def _run_parallel(p, S, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip):
+    M = S.shape[0]
+    for c in _prange((M + LANES - 1) // LANES):
+        lo = c * LANES
+        _chunk(p, S, lo, min(LANES, M - lo), e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip)
+
+
 # -- entry points -------------------------------------------------------------------------
-@_jit
+@_jit(error_model="numpy")
 def stream_update(p, s, east_m, north_m, w_hat_mps, dt_s):
     """One sample for one filter row ``s`` (``new_state(1, p)[0]``); returns a ``STATUS_*``.
 
@@ -403,45 +785,36 @@ def stream_update(p, s, east_m, north_m, w_hat_mps, dt_s):
     return _step(p, s, east_m, north_m, w_hat_mps, dt_s)
 
 
-@_jit
-def _batch_update_serial(p, S, e, n, z, dt):
-    for i in range(S.shape[0]):
-        _step(p, S[i], e[i], n[i], z[i], dt[i])
+@_jit(error_model="numpy")
+def stream_update_packed(buf, east_m, north_m, w_hat_mps, dt_s):
+    """:func:`stream_update` with the parameters and the row in one array,
+    ``buf = [params (N_PARAMS), row (WIDTH)]``: one array fewer to unbox per call
+    (about 0.1 us of numba's dispatch), what :meth:`ThermalUKF.update` calls."""
+    return stream_update(buf[:N_PARAMS], buf[N_PARAMS:], east_m, north_m, w_hat_mps, dt_s)
 
 
-@_jit(parallel=True)
-def _batch_update_parallel(p, S, e, n, z, dt):
-    for i in _prange(S.shape[0]):
-        _step(p, S[i], e[i], n[i], z[i], dt[i])
+_EMPTY_STATE = np.empty((0, 0, 4))
+_EMPTY_COV = np.empty((0, 0, 4, 4))
+_EMPTY_1 = np.empty((0, 0))
+_EMPTY_B = np.empty((0, 0), dtype=np.bool_)
 
 
 def batch_update(p: NDArray, S: NDArray, east_m: NDArray, north_m: NDArray, w_hat_mps: NDArray, dt_s: NDArray) -> None:
     """One sample for each of ``M`` filter rows ``S [M, WIDTH]``; inputs are ``[M]`` float64.
 
     ``dt_s`` must be valid (see :func:`thermaltrack.estimation.thermal_ukf.validate_dt`).
-    Results land in the rows. Large batches run in parallel threads.
+    Results land in the rows. Large batches run in parallel threads. The same driver as
+    :func:`run_filters`, so a step gives the same bits either way.
     """
-    fn = _batch_update_parallel if S.shape[0] >= PARALLEL_MIN_FILTERS else _batch_update_serial
-    fn(p, S, east_m, north_m, w_hat_mps, dt_s)
+    fn = _run_parallel if S.shape[0] >= PARALLEL_MIN_FILTERS else _run_serial
+    fn(p, S, east_m[None], north_m[None], w_hat_mps[None], dt_s[None], 0,
+       _EMPTY_STATE, _EMPTY_COV, _EMPTY_1, _EMPTY_B, _EMPTY_B)  # fmt: skip
 
 
-@_jit(parallel=True)
-def _run(p, S, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip):
-    T = e.shape[0]
-    for i in _prange(S.shape[0]):
-        s = S[i]
-        for k in range(T):
-            st = _step(p, s, e[k, i], n[k, i], z[k, i], dt[k, i])
-            if keep >= 1:
-                for j in range(4):
-                    out_state[k, i, j] = s[REP + j]
-                out_innov[k, i] = s[INNOV]
-                out_reset[k, i] = st == 1
-                out_skip[k, i] = st == 2
-            if keep >= 2:
-                for a in range(4):
-                    for b in range(4):
-                        out_cov[k, i, a, b] = s[P0 + 4 * a + b]
+def _batch_update_serial(p, S, east_m, north_m, w_hat_mps, dt_s) -> None:
+    """:func:`batch_update` on one thread (for tests)."""
+    _run_serial(p, S, east_m[None], north_m[None], w_hat_mps[None], dt_s[None], 0,
+                _EMPTY_STATE, _EMPTY_COV, _EMPTY_1, _EMPTY_B, _EMPTY_B)  # fmt: skip
 
 
 def run_filters(
@@ -458,7 +831,8 @@ def run_filters(
     ``keep``: ``"all"`` returns the per-step reported state ``[T, M, 4]``, covariance
     ``[T, M, 4, 4]``, innovation, soft-reset and skip flags ``[T, M]``; ``"state"`` all but
     the covariance history; ``"none"`` nothing (the final state is in ``S``). Filters are
-    independent and run in parallel threads. ``dt_s`` must be valid.
+    independent: they run ``LANES`` at a time across SIMD lanes, and the chunks in
+    parallel threads when there is more than one. ``dt_s`` must be valid.
     """
     level = {"none": 0, "state": 1, "all": 2}[keep]
     T, M = east_m.shape
@@ -470,7 +844,8 @@ def run_filters(
         "soft_reset": np.empty(shape, dtype=np.bool_),
         "skipped": np.empty(shape, dtype=np.bool_),
     }
-    _run(
+    fn = _run_parallel if M > LANES else _run_serial
+    fn(
         p, S, east_m, north_m, w_hat_mps, dt_s, level,
         out["state"], out["covariance"], out["innovation_mps"], out["soft_reset"], out["skipped"],
     )  # fmt: skip

@@ -204,10 +204,15 @@ class ThermalUKF:
         # (mean, covariance, flags, counters, last update); both backends use it
         self._params = kernels.pack_params(self.preset, self.model, self.points) if self.backend == "numba" else None
         self._S = kernels.new_state(m, self._params if self._params is not None else _params_for_layout(self.preset))
-        self._row = self._S[0]
-        self._rep = self._row[kernels.REP : kernels.REP + 4]
-        # the single-filter streaming fast path: one numba call, scalars in, status out
-        self._stream = kernels.stream_update if (self.backend == "numba" and self.batch is None) else None
+        # the single-filter streaming fast path: one numba call, scalars in, status out,
+        # parameters and row in one buffer (self._params and self._S are views of it)
+        self._stream = None
+        if self.backend == "numba" and self.batch is None:
+            self._buf = np.concatenate([self._params, self._S[0]])
+            self._params = self._buf[: kernels.N_PARAMS]
+            self._S = self._buf[kernels.N_PARAMS :].reshape(1, kernels.WIDTH)
+            self._stream = kernels.stream_update_packed
+        self._rep = self._S[0, kernels.REP : kernels.REP + 4]
 
     # -- shape helpers ------------------------------------------------------------------
     @property
@@ -369,7 +374,7 @@ class ThermalUKF:
             and type(w_hat_mps) in _FAST_SCALARS
             and type(dt_s) in _FAST_SCALARS
         ):
-            if self._stream(self._params, self._row, east_m, north_m, w_hat_mps, dt_s) < 0:
+            if self._stream(self._buf, east_m, north_m, w_hat_mps, dt_s) < 0:
                 validate_dt(dt_s)  # raises, naming the value
             return self._rep.copy()
         self._advance(east_m, north_m, w_hat_mps, dt_s)
