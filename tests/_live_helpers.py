@@ -21,11 +21,9 @@ from thermaltrack.geo import geodetic_to_enu
 
 LOOPBACK = "127.0.0.1"
 
-#: The e2e flight: the thesis's route with one strong, wide Allen thermal at W1 (T2).
-#: Chosen so the Wharington orbit at R_hat (Table 4.4) lies inside the lift: at the
-#: start height the Allen outer radius is about 0.102 (z/zi)^(1/3) (1 - z/4zi) zi * gain
-#: = 240 m, so an orbit of at most the 200 m clamp keeps r/r2 below 0.85.
-THERMAL_ARGS = ["--wstar", "3.5", "--zi", "3000", "--radius-gain", "1.5"]
+#: The e2e flight: the thesis's route with the project's default Allen thermal at W1 (T2):
+#: w* = 3 m/s, zi = 2000 m, radius gain 1 (the closed loop's, docs/closedloop.md).
+THERMAL_ARGS = ["--wstar", "3", "--zi", "2000", "--radius-gain", "1"]
 THERMAL_M = (357.4084, 315.9495)
 TIME_SCALE = 20.0
 
@@ -86,11 +84,9 @@ def vehicle_argv(listen: str, summary: Path, duration_s: float, *extra: str, tim
 
 
 def live_argv(connect: str, superlog: Path, duration_s: float, *extra: str) -> list[str]:
-    # the automatic rule's dwell times are in vehicle seconds; at 20x a 60 s minimum soaring
-    # time is 3 s of wall time. auto-off 0.5 m/s: about the SBXC's sink in a 30 deg turn.
+    # the automatic rule with its defaults (AutoSoaringParams); its times are vehicle seconds
     return [sys.executable, "-m", "thermaltrack.cli.live", "--connect", connect, "--superlog", str(superlog),
-            "--duration", str(duration_s), "--min-on", "60", "--min-off", "20", "--auto-off", "0.5", "--quiet",
-            "--connect-timeout", "20", *extra]
+            "--duration", str(duration_s), "--quiet", "--connect-timeout", "20", *extra]
 
 
 def analyse(summary_path: Path, superlog_path: Path) -> dict:

@@ -14,7 +14,8 @@ def quad_sink(V, phi):
     return (0.0026 * V**2 - 0.06 * V + 1.0) / np.cos(phi) ** 1.5
 
 
-def simulate(T, dt=0.05, wind=(0.0, 0.0), orbit=None, start_east=WAYPOINTS[3][0], start_north=WAYPOINTS[3][1], heading=0.5):
+def simulate(T, dt=0.05, wind=(0.0, 0.0), orbit=None, start_east=WAYPOINTS[3][0], start_north=WAYPOINTS[3][1], heading=0.5,
+             ccw=False):
     route = Route(WAYPOINTS)
     ap = Autopilot(route)
     g = PointMassGlider(quad_sink)
@@ -27,7 +28,7 @@ def simulate(T, dt=0.05, wind=(0.0, 0.0), orbit=None, start_east=WAYPOINTS[3][0]
         kw = {}
         if orbit is not None:
             kw = dict(orbit=np.array([True]), orbit_east_m=np.array([orbit[0]]), orbit_north_m=np.array([orbit[1]]),
-                      orbit_radius_m=np.array([orbit[2]]))
+                      orbit_radius_m=np.array([orbit[2]]), orbit_ccw=np.array([ccw]))
         c = ap.command(s.east_m, s.north_m, (vn, ve), target, **kw)
         target = c.target
         s, kin = g.step(s, c.bank_rad, c.airspeed_mps, 0.0, wind, dt)
@@ -75,6 +76,21 @@ def test_orbit_turns_right_at_radius():
     assert np.all(tr[late, 4] > 0)  # right bank all the way round
     bearing = np.unwrap(np.arctan2(tr[late, 1] - centre[0], tr[late, 2] - centre[1]))
     assert np.all(np.diff(bearing) > 0)  # clockwise seen from above
+
+
+def test_orbit_counter_clockwise_is_the_mirror_image():
+    # mirror east -> -east: a counter-clockwise orbit of the mirrored start is the clockwise one, mirrored
+    centre = (100.0, 200.0, 60.0)
+    cw = simulate(240.0, orbit=centre, start_east=0.0, start_north=0.0, heading=0.5)
+    ccw = simulate(240.0, orbit=(-100.0, 200.0, 60.0), start_east=0.0, start_north=0.0, heading=-0.5, ccw=True)
+    np.testing.assert_allclose(ccw[:, 1], -cw[:, 1], atol=1e-6)
+    np.testing.assert_allclose(ccw[:, 2], cw[:, 2], atol=1e-6)
+    np.testing.assert_allclose(ccw[:, 4], -cw[:, 4], atol=1e-9)  # left bank
+    late = ccw[:, 0] > 120
+    bearing = np.unwrap(np.arctan2(ccw[late, 1] + 100.0, ccw[late, 2] - 200.0))
+    assert np.all(np.diff(bearing) < 0)  # counter-clockwise seen from above
+    r = np.hypot(ccw[late, 1] + 100.0, ccw[late, 2] - 200.0)
+    assert np.abs(r - 60.0).max() < 1.0
 
 
 def test_orbit_in_wind_holds_radius():

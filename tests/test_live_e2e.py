@@ -1,11 +1,14 @@
 """End to end over UDP on loopback: ``sim-vehicle`` and ``live`` as separate processes (and,
 for link loss and safety, the companion in this process), time accelerated 20x.
 
-Physics behind the thresholds: the SBXC polar sinks about 0.6-0.8 m/s in a 20-30 degree
-turn, so an orbit in still air loses more than 100 m over the soaring time of these runs;
-a net height gain is only possible inside the thermal. The thesis tracks the centre
-"within about 20 m" once converged (section 4.4); the GPS noise of the simulated sensors
-(1.5 m) is far below that.
+Physics behind the thresholds, for the project's default Allen thermal (w* = 3 m/s,
+zi = 2000 m, radius gain 1) at 500-900 m: the updraft is 3.0-3.1 m/s at the core and
+2.0-2.5 m/s 50-60 m out, where the automatic rule orbits (centring radius 50 m, orbit
+capped at 60 m); the SBXC polar sinks 0.49 m/s at the 11 m/s thermalling speed in that
+turn (``AutoSoaringParams.expected_sink_mps``). So the climb while soaring lies between
+about 1.2 m/s (centring off-centre for the first circle) and 3.1 - 0.49 = 2.6 m/s; still
+air would lose 0.49 m/s. The thesis tracks the centre "within about 20 m" once converged
+(section 4.4); the GPS noise of the simulated sensors (1.5 m) is far below that.
 """
 from __future__ import annotations
 
@@ -28,7 +31,8 @@ from pymavlink import mavutil  # noqa: E402
 
 from thermaltrack.geo import geodetic_to_enu  # noqa: E402
 from thermaltrack.link.commander import CommanderConfig, SafetyLimits  # noqa: E402
-from thermaltrack.link.mavlink_companion import AutoEngageParams, LiveCompanion, LiveConfig  # noqa: E402
+from thermaltrack.control.soaring import AutoSoaringParams  # noqa: E402
+from thermaltrack.link.mavlink_companion import LiveCompanion, LiveConfig  # noqa: E402
 
 
 @pytest.fixture
@@ -42,7 +46,7 @@ def test_auto_engage_climb_converge_and_restore(procs, tmp_path):
     port = free_udp_port()
     summary, superlog = tmp_path / "vehicle.json", tmp_path / "superlog.csv"
     procs.start("vehicle", vehicle_argv(f"udpin:{LOOPBACK}:{port}", summary, 240.0))
-    procs.start("live", live_argv(f"udpout:{LOOPBACK}:{port}", superlog, 10.0))
+    procs.start("live", live_argv(f"udpout:{LOOPBACK}:{port}", superlog, 12.0))
     assert procs.wait("live", 40.0) == 0, procs.text("live")
     assert procs.wait("vehicle", 40.0) == 0, procs.text("vehicle")
     a = analyse(summary, superlog)
@@ -56,18 +60,21 @@ def test_auto_engage_climb_converge_and_restore(procs, tmp_path):
     assert a["guided"].any() and a["latch"].any()
     orbits = orbit_commands(s)
     assert orbits and all(c["via"] == "COMMAND_INT" and c["result"] == "ACCEPTED" for c in orbits)
-    assert all(c["direction"] == 0.0 and c["flags"] == 1.0 and c["radius_m"] >= 50.0 for c in orbits)
+    assert all(c["direction"] == 0.0 and c["flags"] == 1.0 and 50.0 - 1e-3 <= c["radius_m"] <= 60.0 + 1e-3
+               for c in orbits)
     # the glider was commanded into the thermal: orbit centres near the true centre
     last = orbits[-1]
-    assert math.hypot(last["east_m"] - THERMAL_M[0], last["north_m"] - THERMAL_M[1]) < 40.0
+    assert math.hypot(last["east_m"] - THERMAL_M[0], last["north_m"] - THERMAL_M[1]) < 20.0
     # at most about one update per vehicle second (rate limit), and only when it moved
     t_cmd = np.array([c["t_s"] for c in orbits])
     assert np.all(np.diff(t_cmd) >= 0.6)  # 1 s limit at the sender; arrival jitter at 20x
-    # it climbed while soaring (still air would have cost > 0.6 m/s * soaring time)
-    assert a["guided_s"] > 100.0
-    assert a["height_gain_m"] > 0.15 * a["guided_s"], a["height_gain_m"]
-    # the estimate converged on the thermal
-    assert a["median_error_m"] < 25.0, a["median_error_m"]
+    # it climbed while soaring, at the rate the thermal allows at the orbit (module docstring);
+    # measured 1.73 m/s over 166 s (less soaring time when the machine is loaded and the
+    # vehicle falls behind its 20x: at least the rule's 60 s minimum)
+    assert a["guided_s"] > 60.0
+    assert 1.2 < a["height_gain_m"] / a["guided_s"] < 2.6, a["height_gain_m"]
+    # the estimate converged on the thermal (measured median 4.2 m over the second half)
+    assert a["median_error_m"] < 10.0, a["median_error_m"]
     # Ctrl-C-like stop (end of --duration): back in AUTO at the mission item it had
     assert s["modes"][-1][1] == "AUTO"
     restores = [c for c in s["commands"] if "mission_current" in c]
@@ -83,7 +90,7 @@ def test_auto_engage_climb_converge_and_restore(procs, tmp_path):
 
 def _companion(connect: str, **overrides) -> LiveCompanion:
     conn = mavutil.mavlink_connection(connect, source_system=1, source_component=191)
-    cfg = dict(auto=AutoEngageParams(off_threshold_mps=0.5, min_on_s=60.0, min_off_s=20.0), connect_timeout_s=20.0)
+    cfg = dict(auto=AutoSoaringParams(), connect_timeout_s=20.0)
     cfg.update(overrides)
     return LiveCompanion(conn, LiveConfig(**cfg))
 
@@ -103,13 +110,19 @@ def test_link_loss_stops_commanding_and_recovers(procs, tmp_path):
     port = free_udp_port()
     summary = tmp_path / "vehicle.json"
     # radio dead for 40 vehicle seconds (2 s of wall time at 20x), while soaring
-    procs.start("vehicle", vehicle_argv(f"udpin:{LOOPBACK}:{port}", summary, 170.0, "--silence", "70,40"))
+    procs.start("vehicle", vehicle_argv(f"udpin:{LOOPBACK}:{port}", summary, 400.0, "--silence", "70,40"))
     comp = _companion(f"udpout:{LOOPBACK}:{port}", heartbeat_timeout_s=0.6)
+
+    def recovered_a_while_ago():
+        # stop 2 s of wall time after the recovery (however fast the loaded machine lets the vehicle fly)
+        back = [e for e in comp.events_of("link") if "recovered" in e.text]
+        return bool(back) and comp.clock() - back[0].wall_s > 2.0
+
     try:
         comp.connect()
         rec = _Recorder(comp.commander.transport, comp.clock)
         comp.commander.transport = rec
-        comp.run(duration_s=9.0)
+        comp.run(duration_s=30.0, should_stop=recovered_a_while_ago)
     finally:
         comp.shutdown(wait_s=1.0)
         comp.conn.close()

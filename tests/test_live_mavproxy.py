@@ -2,7 +2,7 @@
 companion: sim-vehicle listens on TCP as SITL does, MAVProxy (headless, ``--daemon
 --non-interactive``) takes it as ``--master`` and forwards to the companion with ``--out``.
 The companion runs unchanged (same command line, only the address differs).
-Thresholds as in test_live_e2e.py.
+Thresholds as in test_live_e2e.py (the project's default thermal; physics in its docstring).
 """
 from __future__ import annotations
 
@@ -66,11 +66,11 @@ def test_companion_through_mavproxy(procs, tmp_path):
     orbits = orbit_commands(s)
     assert orbits and all(c["result"] == "ACCEPTED" for c in orbits)
     last = orbits[-1]
-    assert math.hypot(last["east_m"] - THERMAL_M[0], last["north_m"] - THERMAL_M[1]) < 40.0
+    assert math.hypot(last["east_m"] - THERMAL_M[0], last["north_m"] - THERMAL_M[1]) < 20.0
     # sent at most once per vehicle second; arrival jitter through the router (a few tens of ms
     # of wall time) is up to a few tenths of a vehicle second at 10-20x
     assert np.all(np.diff([c["t_s"] for c in orbits]) >= 0.6)
-    assert a["guided_s"] > 100.0
-    assert a["height_gain_m"] > 0.15 * a["guided_s"]
-    assert a["median_error_m"] < 25.0
+    assert a["guided_s"] > 60.0  # measured 150-170 s; less when the vehicle falls behind its 10x
+    assert 1.2 < a["height_gain_m"] / a["guided_s"] < 2.6, a["height_gain_m"]
+    assert a["median_error_m"] < 10.0
     assert s["modes"][-1][1] == "AUTO"

@@ -89,6 +89,11 @@ class Reason(IntEnum):
     ALT_LOST = 11  #: automatic: below the height at which the thermal was entered
 
 
+_LEAVE_REASONS = [int(r) for r in (Reason.ALT_TOO_HIGH, Reason.THERMAL_WEAK, Reason.ALT_LOST, Reason.THERMAL_FOUND,
+                                    Reason.CRUISE, Reason.CENTRING)]
+_THERMALLING = int(Reason.THERMALLING)
+
+
 class Phase(IntEnum):
     """What the aircraft is doing (:class:`AutoSoaring`; the switches use CRUISE and THERMALLING)."""
 
@@ -327,11 +332,7 @@ class AutoSoaring:
         centring = self.phase == Phase.CENTRING
         confident = centring & ~leave & ((sigma < p.confident_sigma_m) | moved | (self.time_in_phase_s >= p.max_centring_s))
 
-        reason = np.select(
-            [high, weak, lost, enter, cruise, centring & ~confident],
-            [Reason.ALT_TOO_HIGH, Reason.THERMAL_WEAK, Reason.ALT_LOST, Reason.THERMAL_FOUND, Reason.CRUISE, Reason.CENTRING],
-            Reason.THERMALLING,
-        ).astype(int)
+        reason = np.select([high, weak, lost, enter, cruise, centring & ~confident], _LEAVE_REASONS, _THERMALLING)
 
         # restart point: the aircraft, restart_ahead_m along its ground track
         re = ctx.east_m + p.restart_ahead_m * np.sin(ctx.course_rad)
@@ -397,7 +398,8 @@ class SoaringController:
         m = x.shape[0]
 
         def col(v, fill=np.nan):
-            return np.broadcast_to(np.asarray(fill if v is None else v, dtype=float), (m,)).copy()
+            a = np.asarray(fill if v is None else v, dtype=float)
+            return np.full(m, float(a)) if a.ndim == 0 else a.reshape(m).copy()
 
         P = (np.full((m, 4, 4), np.nan) if covariance is None
              else np.asarray(covariance, dtype=float).reshape(m, 4, 4))

@@ -16,7 +16,8 @@ faster, and talks like ArduPlane as far as the companion needs:
   ``MAV_CMD_DO_SET_MODE``, the ``SET_MODE`` message and ``MAV_CMD_DO_SET_MISSION_CURRENT``,
   and acknowledges every command with COMMAND_ACK;
 - modes: AUTO flies the closed mission route; GUIDED orbits the repositioned point;
-  LOITER and CIRCLE orbit where they were entered, RTL orbits home; MANUAL, STABILIZE,
+  LOITER and CIRCLE orbit where they were entered, RTL orbits home (orbits at
+  ``orbit_airspeed_mps``, in the commanded direction); MANUAL, STABILIZE,
   FBWA, FBWB, CRUISE fly wings level.
 
 The glider cannot hold an altitude: the altitude of a reposition is recorded, not flown.
@@ -83,6 +84,9 @@ class SimVehicleConfig:
     duration_s : stop after this much simulated time [s]
     sensor_noise : ``"piccolo"`` or ``"none"``; seed : the noise's random seed
     loiter_radius_m : orbit radius when a command gives none [m]
+    orbit_airspeed_mps : airspeed in the orbit modes [m/s]; 11 m/s, the closed loop's
+        thermalling speed (1.15 x the SBXC's best glide; the route is flown at 30 kt). ArduPlane
+        flies its cruise airspeed in GUIDED unless told otherwise; a soaring set-up sets it low
     fence_radius_m : the vehicle's own fence: repositions beyond it are DENIED [m]
     silences : ((start_s, duration_s), ...) of vehicle time with the radio dead
     inject_noise : mix garbage bytes and a foreign system's packets into the stream
@@ -111,6 +115,7 @@ class SimVehicleConfig:
     sensor_noise: str = "piccolo"
     seed: int = 7
     loiter_radius_m: float = 60.0
+    orbit_airspeed_mps: float = 11.0
     fence_radius_m: float | None = None
     silences: tuple[tuple[float, float], ...] = ()
     inject_noise: bool = False
@@ -126,6 +131,8 @@ class SimVehicleConfig:
             raise ConfigurationError(f"physics_dt_s must be in (0, 0.2] s, got {self.physics_dt_s}")
         if not self.duration_s > 0:
             raise ConfigurationError(f"duration_s must be > 0, got {self.duration_s}")
+        if not (self.orbit_airspeed_mps > 0 and math.isfinite(self.orbit_airspeed_mps)):
+            raise ConfigurationError(f"orbit_airspeed_mps must be > 0, got {self.orbit_airspeed_mps}")
         if self.start_on not in ("request", "now"):
             raise ConfigurationError(f"start_on must be 'request' or 'now', got {self.start_on!r}")
         if self.sensor_noise not in ("piccolo", "none"):
@@ -180,7 +187,7 @@ class SimVehicle:
                                   wind_mps=c.wind_mps)
         self.glider = PointMassGlider(SBXC_POLAR.sink_mps, GliderParams())
         self.route = Route(tuple(c.route_m))
-        self.autopilot = Autopilot(self.route, AutopilotParams())
+        self.autopilot = Autopilot(self.route, AutopilotParams(orbit_airspeed_mps=c.orbit_airspeed_mps))
         self.sensors = Sensors(PICCOLO_LIKE if c.sensor_noise == "piccolo" else NOISELESS, np.random.default_rng(c.seed))
         e0, n0, h0 = c.start_m
         s = GliderState.initial(e0, n0, h0, math.radians(c.start_heading_deg), self.glider.params.airspeed_mps)
@@ -421,11 +428,10 @@ class SimVehicle:
             bank, airspeed = cmd.bank_rad, cmd.airspeed_mps
         elif self.mode in _ORBIT_MODES and self.orbit is not None:
             o = self.orbit
-            sgn = -1.0 if o.ccw else 1.0  # a counter-clockwise orbit is the clockwise law in a mirror (east -> -east)
-            cmd = self.autopilot.command(sgn * e, n, (vn, sgn * ve), self.target, orbit=np.array([True]),
-                                         orbit_east_m=np.array([sgn * o.east_m]), orbit_north_m=np.array([o.north_m]),
-                                         orbit_radius_m=np.array([o.radius_m]))
-            bank, airspeed = sgn * cmd.bank_rad, cmd.airspeed_mps  # the mission item does not advance
+            cmd = self.autopilot.command(e, n, (vn, ve), self.target, orbit=np.array([True]),
+                                         orbit_east_m=np.array([o.east_m]), orbit_north_m=np.array([o.north_m]),
+                                         orbit_radius_m=np.array([o.radius_m]), orbit_ccw=np.array([o.ccw]))
+            bank, airspeed = cmd.bank_rad, cmd.airspeed_mps  # the mission item does not advance
         else:
             bank, airspeed = np.zeros(1), np.full(1, self.autopilot.params.airspeed_mps)
         w = self.field.vertical_wind(e, n, s.height_m, self.t_s)

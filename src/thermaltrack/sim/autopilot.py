@@ -1,4 +1,4 @@
-"""Autopilot: follow a closed waypoint route, or orbit a point turning right.
+"""Autopilot: follow a closed waypoint route, or orbit a point (turning right, or left).
 
 Guidance law: the vector-field path following of Nelson et al. (2007), as written in
 Beard & McLain, *Small Unmanned Aircraft* (2012), chapter 10. Angles are compass
@@ -6,11 +6,12 @@ courses (0 north, pi/2 east, clockwise positive); positions local ENU [m].
 
 - Straight leg from waypoint a to b with course chi_q and cross-track error e_py
   (positive right of the leg):  chi_d = chi_q - chi_inf (2/pi) atan(k_path e_py).
-- Orbit of radius rho about c, clockwise seen from above (turning right, as the thesis's
-  soaring controller always did), with bearing of the aircraft from the centre phi and
-  distance d:  chi_d = phi + pi/2 + atan(k_orbit (d - rho) / rho).
+- Orbit of radius rho about c, with bearing of the aircraft from the centre phi and
+  distance d, clockwise seen from above (turning right, as the thesis's soaring controller
+  always did): chi_d = phi + pi/2 + atan(k_orbit (d - rho) / rho); counter-clockwise
+  (``orbit_ccw``): chi_d = phi - pi/2 - atan(k_orbit (d - rho) / rho), the mirror image.
 - Course loop: turn-rate command psi_dot = k_chi wrap(chi_d - chi) + feed-forward
-  (V_g / rho on the orbit), bank command phi_c = atan(V psi_dot / g); the glider then
+  (+-V_g / rho on the orbit, the sign of the turn), bank command phi_c = atan(V psi_dot / g); the glider then
   applies its own bank and roll-rate limits. chi is the ground course, so the law also
   holds in wind.
 - Waypoint switching: the half-plane through waypoint b whose normal bisects the
@@ -163,6 +164,7 @@ class Autopilot:
         orbit_east_m: NDArray | None = None,
         orbit_north_m: NDArray | None = None,
         orbit_radius_m: NDArray | None = None,
+        orbit_ccw: NDArray | None = None,
     ) -> AutopilotCommand:
         """Bank and airspeed commands for every aircraft.
 
@@ -173,6 +175,7 @@ class Autopilot:
         target : index ``[M]`` of the waypoint each aircraft is flying to
         orbit : ``[M]`` bool, orbit instead of following the route
         orbit_east_m, orbit_north_m, orbit_radius_m : orbit centre and radius ``[M]`` [m]
+        orbit_ccw : ``[M]`` bool, orbit counter-clockwise (turning left); default clockwise
         """
         p = self.params
         e = np.asarray(east_m, dtype=float)
@@ -197,10 +200,11 @@ class Autopilot:
             dn = nn - np.asarray(orbit_north_m, dtype=float)
             d = np.hypot(de, dn)
             phi = np.arctan2(de, dn)  # bearing of the aircraft from the centre
-            chi_o = phi + np.pi / 2.0 + np.arctan(p.orbit_gain * (d - rho) / rho)
+            sgn = np.where(np.asarray(False if orbit_ccw is None else orbit_ccw, dtype=bool), -1.0, 1.0)
+            chi_o = phi + sgn * (np.pi / 2.0 + np.arctan(p.orbit_gain * (d - rho) / rho))
             # Feed-forward turn rate of the circle, faded in near it so a far approach flies straight.
             near = np.clip(2.0 - d / rho, 0.0, 1.0)
-            ff_o = near * vg / rho
+            ff_o = sgn * near * vg / rho
             chi_d = np.where(orbit, chi_o, chi_d)
             ff = np.where(orbit, ff_o, ff)
 
