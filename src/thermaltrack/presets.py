@@ -197,46 +197,52 @@ EQ_3_32 = ThermalFilterPreset(
     initial_radius_m=100.0,
 )
 
+def _table_4_4(column: str, source: str, **changes) -> ThermalFilterPreset:
+    """Table 4.4 over Table 4.1: what both columns share, then the column's own values.
+
+    Shared: the clamps on W [0.75, 8] m/s, a reset distance of at least 300 m, an orbit
+    radius of at least 50 m, and Table 4.1's noise added per second (our decision,
+    docs/presets.md): the thesis's closed loop ran at 1 Hz telemetry (Table 4.3), where
+    per second and per step are the same, and per second keeps that filter when the
+    loop runs faster.
+    """
+    return TABLE_4_1.replace(
+        name=f"TABLE_4_4_{column.upper()}",
+        source=f"Hazard 2010, Table 4.4 ({column} column) over Table 4.1, noise per second (1 Hz loop, Table 4.3){source}",
+        process_noise_scaling="per_second",
+        strength_clamp_mps=(0.75, 8.0),
+        reset_min_distance_m=300.0,
+        min_orbit_radius_m=50.0,
+        **changes,
+    )
+
+
 #: Closed loop with the Wharington filter, Table 4.4 on top of Table 4.1 (the thesis:
 #: "for the most part the same as Table 4.1"). Reset at max(3 R_hat, 300 m) as the code
 #: and section 4.3 say; the table's max(R_hat, 300 m) is TABLE_4_4_WHARINGTON_AS_PRINTED.
-#: Table 4.1's noise is added per second (our decision, docs/presets.md): the thesis's
-#: closed loop ran at 1 Hz telemetry (Table 4.3), where per second and per step are the
-#: same, and per second keeps that filter when the loop runs faster.
-TABLE_4_4_WHARINGTON = TABLE_4_1.replace(
-    name="TABLE_4_4_WHARINGTON",
-    source=(
-        "Hazard 2010, Table 4.4 (Wharington column) over Table 4.1, noise per second (1 Hz loop, Table 4.3); "
-        "reset distance from section 4.3 and Appendix A.1"
-    ),
-    process_noise_scaling="per_second",
+TABLE_4_4_WHARINGTON = _table_4_4(
+    "Wharington",
+    "; reset distance from section 4.3 and Appendix A.1",
     initial_radius_m=100.0,
-    strength_clamp_mps=(0.75, 8.0),
     radius_clamp_m=(50.0, 200.0),
     reset_radius_factor=3.0,
-    reset_min_distance_m=300.0,
     orbit_radius_factor=1.0,
-    min_orbit_radius_m=50.0,
 )
 
 TABLE_4_4_WHARINGTON_AS_PRINTED = TABLE_4_4_WHARINGTON.replace(
     name="TABLE_4_4_WHARINGTON_AS_PRINTED",
-    source="Hazard 2010, Table 4.4 as printed: reset distance max(R_hat, 300 m)",
+    source="Hazard 2010, Table 4.4 as printed: reset distance max(R_hat, 300 m); noise per second",
     reset_radius_factor=1.0,
 )
 
 #: Closed loop with the Gedeon filter, Table 4.4 (Gedeon column) over Table 4.1.
-TABLE_4_4_GEDEON = TABLE_4_1.replace(
-    name="TABLE_4_4_GEDEON",
-    source="Hazard 2010, Table 4.4 (Gedeon column) over Table 4.1, noise per second (1 Hz loop, Table 4.3)",
-    process_noise_scaling="per_second",
+TABLE_4_4_GEDEON = _table_4_4(
+    "Gedeon",
+    "",
     initial_radius_m=200.0,
-    strength_clamp_mps=(0.75, 8.0),
     radius_clamp_m=(50.0, 300.0),
     reset_radius_factor=0.5,
-    reset_min_distance_m=300.0,
     orbit_radius_factor=0.5,
-    min_orbit_radius_m=50.0,
 )
 
 PRESETS: dict[str, ThermalFilterPreset] = {

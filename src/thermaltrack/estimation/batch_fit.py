@@ -26,7 +26,7 @@ from scipy.optimize import least_squares
 from ..errors import ConfigurationError
 from ..models.filter_models import FilterModel, get_filter_model
 from ..presets import TABLE_4_1, ThermalFilterPreset, get_preset
-from .thermal_ukf import validate_dt
+from .thermal_ukf import per_filter, sequence_inputs, validate_dt
 
 __all__ = ["BatchFitConfig", "BatchThermalFit", "SECTION_4_2"]
 
@@ -121,14 +121,7 @@ class BatchThermalFit:
 
     # -- shape helpers ------------------------------------------------------------------
     def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
-        m = len(self._fits)
-        arr = np.asarray(value, dtype=float)
-        if arr.ndim == 0:
-            return np.full(m, float(arr))
-        arr = arr.reshape(-1) if self.batch is None and arr.size == 1 else arr
-        if arr.shape != (m,):
-            raise ValueError(f"{name} must be a scalar or an array of shape ({m},), got shape {arr.shape}")
-        return arr
+        return per_filter(value, name, len(self._fits), self.batch is None)
 
     def _out(self, arr: NDArray) -> NDArray:
         return arr[0] if self.batch is None else arr
@@ -227,12 +220,7 @@ class BatchThermalFit:
 
     def run(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
         """Feed a whole sequence ``[T]`` or ``[T, M]``; returns the fit after each sample ``[T, ..., 4]``."""
-        e = np.asarray(east_m, dtype=float)
-        n = np.asarray(north_m, dtype=float)
-        z = np.asarray(w_hat_mps, dtype=float)
-        dt = validate_dt(dt_s)
-        if dt.ndim == 0:
-            dt = np.full(e.shape[0], float(dt))
+        e, n, z, dt = sequence_inputs(east_m, north_m, w_hat_mps, dt_s)
         return np.array([self.update(e[k], n[k], z[k], dt[k]) for k in range(e.shape[0])])
 
     def __repr__(self) -> str:

@@ -22,7 +22,16 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ConfigurationError
 from ..models.filter_models import FilterModel, get_filter_model
 from ..presets import TABLE_4_1, ThermalFilterPreset, get_preset
-from .thermal_ukf import FilterHistory, UpdateInfo, _reported, validate_dt
+from .thermal_ukf import (
+    FilterHistory,
+    UpdateInfo,
+    _reported,
+    finish_step,
+    per_filter,
+    prepare_step,
+    sequence_inputs,
+    validate_dt,
+)
 
 __all__ = ["ThermalEKF", "ekf_step"]
 
@@ -42,19 +51,7 @@ def ekf_step(
     The rules around the estimator are those of :func:`thermal_step_reference`: the soft
     reset is tested on the reported state before the update, NaN samples are skipped.
     """
-    ok = np.isfinite(east_m) & np.isfinite(north_m) & np.isfinite(w_hat_mps)
-    e = np.where(ok, east_m, 0.0)
-    n = np.where(ok, north_m, 0.0)
-    z = np.where(ok, w_hat_mps, 0.0)
-    reset = np.zeros(x.shape[0], dtype=bool)
-    rep = _reported(x, preset)
-    limit = preset.reset_distance_m(rep[:, 1])
-    if limit is not None:
-        reset = ok & (np.hypot(e - rep[:, 2], n - rep[:, 3]) > limit)
-        if np.any(reset):
-            x = np.where(reset[:, None], preset.initial_state(e, n), x)
-            P = np.where(reset[:, None, None], preset.initial_covariance_matrix, P)
-
+    ok, e, n, z, x, P, reset = prepare_step(x, P, east_m, north_m, w_hat_mps, preset)
     Pp = P + preset.process_noise_matrix(dt_s)  # eq. 3.31
     H = model.jacobian(x, e, n)  # [B, 4]
     z_hat = model.measure(x, e, n)
@@ -63,21 +60,10 @@ def ekf_step(
     K = PHt / S[:, None]
     nu = z - z_hat
     x_new = x + K * nu[:, None]
-    if preset.clamp_mode == "state":
-        x_new = _reported(x_new, preset)
     A = np.eye(4) - K[:, :, None] * H[:, None, :]
     P_new = A @ Pp @ np.swapaxes(A, -1, -2) + preset.measurement_noise * K[:, :, None] * K[:, None, :]
     P_new = 0.5 * (P_new + np.swapaxes(P_new, -1, -2))
-    x_out = np.where(ok[:, None], x_new, x)
-    P_out = np.where(ok[:, None, None], P_new, P)
-    info = {
-        "predicted_mps": np.where(ok, z_hat, np.nan),
-        "innovation_mps": np.where(ok, nu, np.nan),
-        "innovation_var": np.where(ok, S, np.nan),
-        "soft_reset": reset,
-        "skipped": ~ok,
-    }
-    return x_out, P_out, info
+    return finish_step(ok, reset, x, P, x_new, P_new, z_hat, nu, S, preset)
 
 
 class ThermalEKF:
@@ -117,13 +103,7 @@ class ThermalEKF:
         return self._x.shape[0]
 
     def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
-        arr = np.asarray(value, dtype=float)
-        if arr.ndim == 0:
-            return np.full(self._m, float(arr))
-        arr = arr.reshape(-1) if self.batch is None and arr.size == 1 else arr
-        if arr.shape != (self._m,):
-            raise ValueError(f"{name} must be a scalar or an array of shape ({self._m},), got shape {arr.shape}")
-        return arr
+        return per_filter(value, name, self._m, self.batch is None)
 
     def _out(self, arr: NDArray) -> NDArray:
         return arr[0] if self.batch is None else arr
@@ -177,12 +157,7 @@ class ThermalEKF:
 
     def run(self, east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> FilterHistory:
         """Run over inputs ``[T]`` or ``[T, M]`` (``dt_s`` may be scalar); the history after each step."""
-        e = np.asarray(east_m, dtype=float)
-        n = np.asarray(north_m, dtype=float)
-        z = np.asarray(w_hat_mps, dtype=float)
-        dt = validate_dt(dt_s)
-        if dt.ndim == 0:
-            dt = np.full(e.shape[0], float(dt))
+        e, n, z, dt = sequence_inputs(east_m, north_m, w_hat_mps, dt_s)
         infos = [self.step(e[k], n[k], z[k], dt[k]) for k in range(e.shape[0])]
         return FilterHistory(
             np.array([i.state for i in infos]),

@@ -89,24 +89,7 @@ def thermal_step_reference(
     with it. Per-filter inputs are ``[B]`` arrays. Samples with a NaN are skipped:
     the filter's state and covariance are returned unchanged for them.
     """
-    ok = np.isfinite(east_m) & np.isfinite(north_m) & np.isfinite(w_hat_mps)
-    e = np.where(ok, east_m, 0.0)
-    n = np.where(ok, north_m, 0.0)
-    z = np.where(ok, w_hat_mps, 0.0)
-
-    # Soft reset (section 4.3, Appendix A.1): test against the reported estimate, then
-    # reset and go on with this sample's predict and update, as the thesis's code does.
-    reset = np.zeros(x.shape[0], dtype=bool)
-    dist_limit = None
-    rep = _reported(x, preset)
-    dist_limit = preset.reset_distance_m(rep[:, 1])
-    if dist_limit is not None:
-        dist = np.hypot(e - rep[:, 2], n - rep[:, 3])
-        reset = ok & (dist > dist_limit)
-        if np.any(reset):
-            x = np.where(reset[:, None], preset.initial_state(e, n), x)
-            P = np.where(reset[:, None, None], preset.initial_covariance_matrix, P)
-
+    ok, e, n, z, x, P, reset = prepare_step(x, P, east_m, north_m, w_hat_mps, preset)
     Q = preset.process_noise_matrix(dt_s)
     xp, Pp = ukf_predict(x, P, Q, points, None)  # eq. 3.30-3.31
 
@@ -114,19 +97,85 @@ def thermal_step_reference(
         return model.measure(X, ee[:, None], nn[:, None])[..., None]
 
     upd = ukf_update(xp, Pp, z[:, None], np.array([[preset.measurement_noise]]), points, hx, e, n)
-    x_new = upd.x
+    return finish_step(ok, reset, x, P, upd.x, upd.P, upd.z_pred[:, 0], upd.innovation[:, 0], upd.S[:, 0, 0], preset)
+
+
+def prepare_step(
+    x: NDArray, P: NDArray, east_m: NDArray, north_m: NDArray, w_hat_mps: NDArray, preset: ThermalFilterPreset
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """The rules before a thermal filter's update, for a batch ``x [B, 4]``, ``P [B, 4, 4]``.
+
+    Returns ``(ok, e, n, z, x, P, reset)``: which samples are usable (no NaN), the inputs
+    with the unusable ones zeroed, and the state after the soft reset (section 4.3,
+    Appendix A.1), tested against the reported estimate; a reset filter goes on with
+    this sample's predict and update, as the thesis's code does. Shared by the UKF
+    reference and the EKF.
+    """
+    ok = np.isfinite(east_m) & np.isfinite(north_m) & np.isfinite(w_hat_mps)
+    e = np.where(ok, east_m, 0.0)
+    n = np.where(ok, north_m, 0.0)
+    z = np.where(ok, w_hat_mps, 0.0)
+    reset = np.zeros(x.shape[0], dtype=bool)
+    rep = _reported(x, preset)
+    dist_limit = preset.reset_distance_m(rep[:, 1])
+    if dist_limit is not None:
+        reset = ok & (np.hypot(e - rep[:, 2], n - rep[:, 3]) > dist_limit)
+        if np.any(reset):
+            x = np.where(reset[:, None], preset.initial_state(e, n), x)
+            P = np.where(reset[:, None, None], preset.initial_covariance_matrix, P)
+    return ok, e, n, z, x, P, reset
+
+
+def finish_step(
+    ok: NDArray,
+    reset: NDArray,
+    x: NDArray,
+    P: NDArray,
+    x_new: NDArray,
+    P_new: NDArray,
+    z_hat: NDArray,
+    nu: NDArray,
+    S: NDArray,
+    preset: ThermalFilterPreset,
+) -> tuple[NDArray, NDArray, dict[str, NDArray]]:
+    """The rules after an update: the clamps (``clamp_mode="state"``), skipped samples
+    keep ``x``, ``P``; returns ``(x, P, info)`` as :func:`thermal_step_reference` does."""
     if preset.clamp_mode == "state":
         x_new = _reported(x_new, preset)
-    x_out = np.where(ok[:, None], x_new, x)
-    P_out = np.where(ok[:, None, None], upd.P, P)
     info = {
-        "predicted_mps": np.where(ok, upd.z_pred[:, 0], np.nan),
-        "innovation_mps": np.where(ok, upd.innovation[:, 0], np.nan),
-        "innovation_var": np.where(ok, upd.S[:, 0, 0], np.nan),
+        "predicted_mps": np.where(ok, z_hat, np.nan),
+        "innovation_mps": np.where(ok, nu, np.nan),
+        "innovation_var": np.where(ok, S, np.nan),
         "soft_reset": reset,
         "skipped": ~ok,
     }
-    return x_out, P_out, info
+    return np.where(ok[:, None], x_new, x), np.where(ok[:, None, None], P_new, P), info
+
+
+def sequence_inputs(
+    east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """The arguments of a ``run`` over ``T`` samples as float arrays; a scalar ``dt_s`` is
+    repeated ``T`` times, a bad one refused (:func:`validate_dt`)."""
+    e = np.asarray(east_m, dtype=float)
+    n = np.asarray(north_m, dtype=float)
+    z = np.asarray(w_hat_mps, dtype=float)
+    dt = validate_dt(dt_s)
+    if dt.ndim == 0:
+        dt = np.full(e.shape[0], float(dt))
+    return e, n, z, dt
+
+
+def per_filter(value: ArrayLike, name: str, m: int, single: bool) -> NDArray:
+    """A per-step argument as a contiguous ``[m]`` float array: a scalar is repeated; a
+    single filter (``single``) also takes a size-1 array; any other shape is refused."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return np.full(m, float(arr))
+    arr = arr.reshape(-1) if single and arr.size == 1 else arr
+    if arr.shape != (m,):
+        raise ValueError(f"{name} must be a scalar or an array of shape ({m},), got shape {arr.shape}")
+    return np.ascontiguousarray(arr)
 
 
 #: scalar types the single-filter fast path takes without conversion
@@ -232,13 +281,7 @@ class ThermalUKF:
         return self._S[:, k.P0 : k.P0 + 16].reshape(self._m, 4, 4)
 
     def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
-        arr = np.asarray(value, dtype=float)
-        if arr.ndim == 0:
-            return np.full(self._m, float(arr))
-        arr = arr.reshape(-1) if self.batch is None and arr.size == 1 else arr
-        if arr.shape != (self._m,):
-            raise ValueError(f"{name} must be a scalar or an array of shape ({self._m},), got shape {arr.shape}")
-        return np.ascontiguousarray(arr)
+        return per_filter(value, name, self._m, self.batch is None)
 
     def _out(self, arr: NDArray) -> NDArray:
         return arr[0] if self.batch is None else arr
@@ -387,13 +430,8 @@ class ThermalUKF:
         (the compiled backend runs the whole sequence in one kernel call, filters in
         parallel threads).
         """
-        e = np.asarray(east_m, dtype=float)
-        n = np.asarray(north_m, dtype=float)
-        z = np.asarray(w_hat_mps, dtype=float)
+        e, n, z, dt = sequence_inputs(east_m, north_m, w_hat_mps, dt_s)
         T = e.shape[0]
-        dt = validate_dt(dt_s)
-        if dt.ndim == 0:
-            dt = np.full(T, float(dt))
         if self.backend == "numba":
             return self._run_compiled(e, n, z, dt)
         states, covs, innov, resets, skips = [], [], [], [], []
