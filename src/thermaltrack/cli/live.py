@@ -10,24 +10,15 @@ the vehicle back in the mode it had before engagement. See docs/live.md.
 from __future__ import annotations
 
 import argparse
-import math
 import queue
 import signal
 import sys
 import threading
 from typing import Any
 
+from ._link_common import floats, standalone_main
+
 __all__ = ["register", "run", "main", "build_config"]
-
-
-def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated numbers, got {text!r}") from None
-    if len(vals) != n or not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated finite numbers, got {text!r}")
-    return vals
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -70,7 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stale-timeout", type=float, default=2.0, help="telemetry stale after this long without a fix [s]")
     p.add_argument("--gap-reset", type=float, default=3.0, help="reset the filter after a telemetry gap this long [s]")
     p.add_argument("--connect-timeout", type=float, default=30.0, help="wait this long for the first heartbeat [s]")
-    p.add_argument("--home", type=lambda t: _floats(t, 3, "--home"), default=None, metavar="LAT,LON,ALT",
+    p.add_argument("--home", type=lambda t: floats(t, 3, "--home"), default=None, metavar="LAT,LON,ALT",
                    help="home (ENU origin, fence centre); default: the vehicle's HOME_POSITION")
     p.add_argument("--source-system", type=int, default=1, help="our MAVLink system id (the vehicle's, by convention)")
     p.add_argument("--source-component", type=int, default=191, help="our component id (191: onboard computer)")
@@ -121,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..errors import LinkError
     from ..flightlog.superlog import SuperlogWriter
-    from ..link.mavlink_companion import PLANE_MODES, LiveCompanion
+    from ..link.mavlink_companion import LiveCompanion, mode_name
 
     config = build_config(args)
     try:
@@ -187,7 +178,7 @@ def run(args: argparse.Namespace) -> int:
     if tty and not args.quiet:
         sys.stdout.write("\n")
     cmd = companion.commander
-    mode = PLANE_MODES.get(companion.mode, companion.mode)
+    mode = mode_name(companion.mode)
     print(f"live: {'interrupted' if interrupted else 'stopped'}; {companion.n_fixes} fixes, "
           f"{0 if cmd is None else cmd.n_sent} orbit commands sent, {0 if cmd is None else cmd.n_refused} refused, "
           f"{sum(companion.ignored.values())} packets ignored; vehicle mode {mode}", file=sys.stderr)
@@ -196,17 +187,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Standalone entry point (``python -m thermaltrack.cli.live``)."""
-    from ..errors import ThermaltrackError
-
-    p = argparse.ArgumentParser(prog="thermaltrack live", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    args = p.parse_args(argv)
-    try:
-        return run(args)
-    except ThermaltrackError as exc:
-        print(f"thermaltrack live: error: {exc}", file=sys.stderr)
-        return 2
+    return standalone_main("thermaltrack live", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,48 +10,39 @@ Accepts DO_REPOSITION and mode changes and acknowledges them. See docs/live.md.
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import sys
 import threading
 from typing import Any
 
+from ._link_common import floats, standalone_main
+
 __all__ = ["register", "run", "main", "build_config"]
-
-
-def _floats(text: str, n: int, what: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated numbers, got {text!r}") from None
-    if len(vals) != n or not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"{what} must be {n} comma-separated finite numbers, got {text!r}")
-    return vals
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--listen", required=True, metavar="ADDRESS", help="pymavlink connection string (see above)")
     p.add_argument("--time-scale", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--duration", type=float, default=3600.0, help="simulated seconds to fly")
-    p.add_argument("--thermal", type=lambda t: _floats(t, 2, "--thermal"), action="append", metavar="EAST,NORTH",
+    p.add_argument("--thermal", type=lambda t: floats(t, 2, "--thermal"), action="append", metavar="EAST,NORTH",
                    help="a thermal centre [m] (repeatable; default: thesis T2 at W1)")
     p.add_argument("--wstar", type=float, default=3.0, help="convective velocity w* [m/s] (thermal strength)")
     p.add_argument("--zi", type=float, default=2000.0, help="mixing-layer thickness zi [m]")
     p.add_argument("--radius-gain", type=float, default=1.0, help="Allen radius gain")
-    p.add_argument("--wind", type=lambda t: _floats(t, 2, "--wind"), default=(0.0, 0.0), metavar="EAST,NORTH",
+    p.add_argument("--wind", type=lambda t: floats(t, 2, "--wind"), default=(0.0, 0.0), metavar="EAST,NORTH",
                    help="uniform wind [m/s] (the thermals drift with it)")
-    p.add_argument("--start", type=lambda t: _floats(t, 3, "--start"), default=None, metavar="EAST,NORTH,HEIGHT",
+    p.add_argument("--start", type=lambda t: floats(t, 3, "--start"), default=None, metavar="EAST,NORTH,HEIGHT",
                    help="start position [m] (default: waypoint W0 at 500 m)")
     p.add_argument("--heading", type=float, default=120.0, help="start heading [deg]")
-    p.add_argument("--home", type=lambda t: _floats(t, 3, "--home"), default=None, metavar="LAT,LON,ALT",
+    p.add_argument("--home", type=lambda t: floats(t, 3, "--home"), default=None, metavar="LAT,LON,ALT",
                    help="home point [deg, deg, m]")
     p.add_argument("--noise", choices=("piccolo", "none"), default="piccolo", help="sensor noise")
     p.add_argument("--seed", type=int, default=7, help="random seed of the sensor noise")
     p.add_argument("--fence-radius", type=float, default=None, help="the vehicle's own fence [m]: DENIED beyond")
-    p.add_argument("--silence", type=lambda t: _floats(t, 2, "--silence"), action="append", metavar="START,DURATION",
+    p.add_argument("--silence", type=lambda t: floats(t, 2, "--silence"), action="append", metavar="START,DURATION",
                    help="radio dead for DURATION simulated seconds from START (repeatable)")
     p.add_argument("--inject-noise", action="store_true", help="mix garbage bytes and another system's packets in")
-    p.add_argument("--rc", type=lambda t: _floats(t, 3, "--rc"), action="append", metavar="TIME,CHANNEL,PWM",
+    p.add_argument("--rc", type=lambda t: floats(t, 3, "--rc"), action="append", metavar="TIME,CHANNEL,PWM",
                    help="set an RC channel at a simulated time (repeatable)")
     p.add_argument("--sysid", type=int, default=1, help="the vehicle's MAVLink system id")
     p.add_argument("--start-now", action="store_true",
@@ -127,17 +118,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Standalone entry point (``python -m thermaltrack.cli.sim_vehicle``)."""
-    from ..errors import ThermaltrackError
-
-    p = argparse.ArgumentParser(prog="thermaltrack sim-vehicle", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_arguments(p)
-    args = p.parse_args(argv)
-    try:
-        return run(args)
-    except ThermaltrackError as exc:
-        print(f"thermaltrack sim-vehicle: error: {exc}", file=sys.stderr)
-        return 2
+    return standalone_main("thermaltrack sim-vehicle", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -40,7 +40,7 @@ import math
 import time
 from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -68,12 +68,18 @@ __all__ = [
     "PLANE_MODES",
     "GUIDED_MODE",
     "AUTO_MODE",
+    "mode_name",
 ]
 
 #: ArduPlane's mode numbers (HEARTBEAT.custom_mode), from pymavlink.
 PLANE_MODES: dict[int, str] = dict(mavutil.mode_mapping_apm)
 GUIDED_MODE = 15
 AUTO_MODE = 10
+
+
+def mode_name(mode: int | None) -> str:
+    """ArduPlane's name of a mode number (the number itself when unknown)."""
+    return str(PLANE_MODES.get(mode, mode))
 
 #: Streams the loop asks for, and their share of the telemetry rate (1 = full rate).
 _STREAMS: tuple[tuple[str, float], ...] = (
@@ -335,7 +341,7 @@ class LiveCompanion:
                                         self.target_system, self.target_component, cfg.limits, cfg.commander,
                                         log=lambda s: self._event("command", s))
         self._event("link", f"vehicle {self.target_system}/{self.target_component} found, mode "
-                            f"{PLANE_MODES.get(self.mode, self.mode)}")
+                            f"{mode_name(self.mode)}")
         self._request_streams()
         if self.home is None:
             self.commander.request_message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, now_s=self.clock())
@@ -443,7 +449,7 @@ class LiveCompanion:
             self._request_streams()
         new_mode = int(msg.custom_mode)
         if new_mode != self.mode:
-            self._event("mode", f"vehicle mode {PLANE_MODES.get(self.mode, self.mode)} -> {PLANE_MODES.get(new_mode, new_mode)}")
+            self._event("mode", f"vehicle mode {mode_name(self.mode)} -> {mode_name(new_mode)}")
         self.mode = new_mode
         e = self.engagement
         if e is not None:
@@ -451,7 +457,7 @@ class LiveCompanion:
                 e.guided_seen = True
             elif e.guided_seen:
                 # someone else (pilot, failsafe) changed the mode: hands off, do not restore
-                self._event("engage", f"mode changed to {PLANE_MODES.get(new_mode, new_mode)} by someone else: "
+                self._event("engage", f"mode changed to {mode_name(new_mode)} by someone else: "
                                       "soaring released, mode left as it is")
                 self._end_engagement(restore=False)
                 self._released_by_other = True
@@ -539,7 +545,7 @@ class LiveCompanion:
             if outcome is Outcome.SENT:
                 self.engagement = _Engagement(self.mode, self.mission_seq, vehicle_s)
                 self._event("engage", f"soaring engaged ({self.last_reason}): orbit ({req.east_m:.0f}, {req.north_m:.0f}) m "
-                                      f"radius {req.radius_m:.0f} m; was {PLANE_MODES.get(self.mode, self.mode)}, "
+                                      f"radius {req.radius_m:.0f} m; was {mode_name(self.mode)}, "
                                       f"mission item {self.mission_seq}")
         elif want and self.engaged:
             outcome = cmd.request_orbit(req, now_s=now, vehicle_time_s=vehicle_s)
@@ -567,7 +573,7 @@ class LiveCompanion:
             cmd.set_mission_current(e.prior_mission_seq, now_s=now)
         if e.prior_mode is not None and e.prior_mode != GUIDED_MODE:
             cmd.set_mode(e.prior_mode, now_s=now)
-            self._event("engage", f"restoring mode {PLANE_MODES.get(e.prior_mode, e.prior_mode)}"
+            self._event("engage", f"restoring mode {mode_name(e.prior_mode)}"
                                   + (f" at mission item {e.prior_mission_seq}" if e.prior_mode == AUTO_MODE else ""))
 
     # -- outputs -------------------------------------------------------------------------
@@ -593,7 +599,7 @@ class LiveCompanion:
         link = "OK" if self.link_ok and not self.holds else ("LOST" if not self.link_ok else "HOLD:" + ",".join(sorted(self.holds)))
         return LiveStatus(self._vehicle_s, self.w_hat_mps, float(x[0]), float(x[1]), float(x[2]), float(x[3]),
                           float(math.hypot(ae - x[2], an - x[3])), float(height), self.engaged, self.last_reason,
-                          str(PLANE_MODES.get(self.mode, self.mode)), link)
+                          mode_name(self.mode), link)
 
     def _maybe_status(self) -> None:
         now = self.clock()
