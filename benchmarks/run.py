@@ -88,6 +88,17 @@ def time_loop(fn, args_list) -> float:
     return (clock() - t0) / len(args_list)
 
 
+def best_of(fn, runs: int = 5) -> float:
+    """The shortest of ``runs`` timed calls of ``fn()`` [s]: the machine is shared, the best
+    run is the one least disturbed by other work."""
+    out = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out)
+
+
 def bench(quick: bool) -> list[dict]:
     rows = []
     Ts = 600 if quick else 3000
@@ -161,14 +172,14 @@ def bench(quick: bool) -> list[dict]:
     g = ThermalUKF(PRESET)
     g.reset(E[0], N[0])
     g.run(E[:10], N[:10], Z[:10], DT)  # compile / load
-    g.reset(E[0], N[0])
-    t0 = time.perf_counter()
-    g.run(E, N, Z, DT)
-    row(f"ThermalUKF.run, one filter, T={T} (numba)", "whole-array", (time.perf_counter() - t0) / T, "history of state, covariance, flags kept")
-    S = kernels.new_state(1, p)
-    t0 = time.perf_counter()
-    kernels.run_filters(p, S, E[:, None], N[:, None], Z[:, None], np.full((T, 1), DT), keep="none")
-    row(f"kernels.run_filters, one filter, T={T}, no history", "whole-array", (time.perf_counter() - t0) / T, "final state only")
+    def run_one():
+        g.reset(E[0], N[0])
+        g.run(E, N, Z, DT)
+
+    row(f"ThermalUKF.run, one filter, T={T} (numba)", "whole-array", best_of(run_one) / T, "history of state, covariance, flags kept; best of 5")
+    E1, N1, Z1, dt1 = E[:, None].copy(), N[:, None].copy(), Z[:, None].copy(), np.full((T, 1), DT)
+    t = best_of(lambda: kernels.run_filters(p, kernels.new_state(1, p), E1, N1, Z1, dt1, keep="none"))
+    row(f"kernels.run_filters, one filter, T={T}, no history", "whole-array", t / T, "final state only; one filter is a serial chain; best of 5")
 
     # batched: many independent filters
     M = 10_000 if not quick else 2_000
@@ -179,22 +190,26 @@ def bench(quick: bool) -> list[dict]:
     Nb = np.ascontiguousarray(N[:Tb, None] + off[:, ::-1])
     Zb = np.ascontiguousarray(Z[:Tb, None] + rng.normal(0, 0.1, (Tb, M)))
     dtb = np.full((Tb, M), DT)
-    S = kernels.new_state(M, p)
-    kernels.run_filters(p, S[:2].copy(), Eb[:2, :2].copy(), Nb[:2, :2].copy(), Zb[:2, :2].copy(), dtb[:2, :2].copy(), keep="none")
-    t0 = time.perf_counter()
-    kernels.run_filters(p, S, Eb, Nb, Zb, dtb, keep="none")
-    row(f"kernels.run_filters, M={M} filters x T={Tb}, no history", "batched", (time.perf_counter() - t0) / (M * Tb), f"parallel over filters ({os.cpu_count()} cores)")
-    S = kernels.new_state(M, p)
-    t0 = time.perf_counter()
-    kernels.run_filters(p, S, Eb, Nb, Zb, dtb, keep="state")
-    row(f"kernels.run_filters, M={M} x T={Tb}, state history", "batched", (time.perf_counter() - t0) / (M * Tb), "per-step reported state kept")
+    kernels.run_filters(p, kernels.new_state(M, p), Eb[:2], Nb[:2], Zb[:2], dtb[:2], keep="none")  # compile / load
+    t = best_of(lambda: kernels.run_filters(p, kernels.new_state(M, p), Eb, Nb, Zb, dtb, keep="none"))
+    row(f"kernels.run_filters, M={M} filters x T={Tb}, no history", "batched", t / (M * Tb), f"SIMD lanes, parallel over chunks ({os.cpu_count()} cores); best of 5")
+    t = best_of(lambda: kernels.run_filters(p, kernels.new_state(M, p), Eb, Nb, Zb, dtb, keep="state"))
+    row(f"kernels.run_filters, M={M} x T={Tb}, state history", "batched", t / (M * Tb), "per-step reported state kept; best of 5")
+    # the closed-loop preset: clamps, soft resets (the reset test runs in every lane)
+    g44 = ThermalUKF(presets.TABLE_4_4_WHARINGTON)
+    p44 = kernels.pack_params(g44.preset, g44.model, g44.points)
+    kernels.run_filters(p44, kernels.new_state(M, p44), Eb[:2], Nb[:2], Zb[:2], dtb[:2], keep="none")
+    t = best_of(lambda: kernels.run_filters(p44, kernels.new_state(M, p44), Eb, Nb, Zb, dtb, keep="none"))
+    row(f"kernels.run_filters, TABLE_4_4_WHARINGTON, M={M} x T={Tb}", "batched", t / (M * Tb), "clamps and soft-reset test; best of 5")
     fb = ThermalUKF(PRESET, batch=M)
     fb.reset(Eb[0], Nb[0])
     fb.update(Eb[0], Nb[0], Zb[0], DT)
-    t0 = time.perf_counter()
-    for k in range(Tb):
-        fb.update(Eb[k], Nb[k], Zb[k], DT)
-    row(f"ThermalUKF(batch={M}).update, streaming batch", "batched", (time.perf_counter() - t0) / (M * Tb), "one call per time step for all filters")
+
+    def stream_batch():
+        for k in range(Tb):
+            fb.update(Eb[k], Nb[k], Zb[k], DT)
+
+    row(f"ThermalUKF(batch={M}).update, streaming batch", "batched", best_of(stream_batch) / (M * Tb), "one call per time step for all filters; best of 5")
     fr = ThermalUKF(PRESET, batch=1000, backend="numpy")
     fr.reset(Eb[0, :1000], Nb[0, :1000])
     t0 = time.perf_counter()
@@ -229,7 +244,8 @@ def markdown(rows: list[dict], meta: dict) -> str:
     fp = next((r for r in rows if r["name"].startswith("filterpy")), None)
     lines = [
         f"Measured by `make bench` on {meta['cpu']} ({meta['cpu_count']} cores), Python {meta['versions']['python']}, "
-        f"numpy {meta['versions']['numpy']}, numba {meta['versions']['numba']}, filterpy {meta['versions']['filterpy']}, {meta['date']}.",
+        f"numpy {meta['versions']['numpy']}, numba {meta['versions']['numba']}, filterpy {meta['versions']['filterpy']}, {meta['date']}; "
+        f"load average {meta['load_average_at_start'][0]:.2f} at the start, {meta['load_average_at_end'][0]:.2f} at the end.",
         "",
         "| implementation | kind | us per update | updates/s | speed-up vs filterpy |",
         "|---|---|---:|---:|---:|",
@@ -251,9 +267,11 @@ def main(argv=None) -> int:
         "cpu": cpu_model(), "cpu_count": os.cpu_count(), "platform": platform.platform(),
         "versions": versions(), "date": time.strftime("%Y-%m-%d"), "quick": args.quick,
         "numba_threads": __import__("numba").get_num_threads() if kernels.NUMBA_AVAILABLE else None,
+        "load_average_at_start": list(os.getloadavg()),
     }  # fmt: skip
     print(f"thermaltrack benchmarks on {meta['cpu']} ({meta['cpu_count']} cores)")
     rows = bench(args.quick)
+    meta["load_average_at_end"] = list(os.getloadavg())
     table = markdown(rows, meta)
     print()
     print(table)
