@@ -152,7 +152,8 @@ def test_geofence_refusals_and_foreign_or_malformed_packets(procs, tmp_path):
     comp = _companion(f"udpout:{LOOPBACK}:{port}", limits=limits)
     try:
         comp.connect()
-        comp.run(duration_s=5.0)
+        # 600 fixes is 60 vehicle seconds (3 s of wall time at 20x); a loaded machine may take longer
+        comp.run(duration_s=20.0, should_stop=lambda: comp.n_fixes >= 600)
     finally:
         comp.shutdown(wait_s=1.0)
         comp.conn.close()
