@@ -793,6 +793,25 @@ def stream_update_packed(buf, east_m, north_m, w_hat_mps, dt_s):
     return stream_update(buf[:N_PARAMS], buf[N_PARAMS:], east_m, north_m, w_hat_mps, dt_s)
 
 
+def stream_entry():
+    """The compiled :func:`stream_update_packed` as a directly callable entry point.
+
+    Calling a numba dispatcher resolves the argument types on every call (about 0.2 us);
+    the compiled overload's entry point unboxes the arguments as its signature says and
+    skips that. It raises ``TypeError`` for an argument that is not a float. Falls back to
+    the dispatcher where numba does not expose the entry point (or is not installed).
+    """
+    fn = stream_update_packed
+    if _numba is None:  # pragma: no cover
+        return fn
+    sig = (_numba.types.float64[::1],) + (_numba.types.float64,) * 4
+    try:
+        fn.compile(sig)
+        return fn.overloads[sig].entry_point
+    except Exception:  # pragma: no cover - internal API of numba moved: keep the dispatcher
+        return fn
+
+
 _EMPTY_STATE = np.empty((0, 0, 4))
 _EMPTY_COV = np.empty((0, 0, 4, 4))
 _EMPTY_1 = np.empty((0, 0))

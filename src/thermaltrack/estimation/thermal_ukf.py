@@ -58,7 +58,7 @@ def validate_dt(dt_s: ArrayLike) -> NDArray:
     bad = ~(np.isfinite(dt) & (dt > 0))
     if np.any(bad):
         first = dt[bad].flat[0]
-        raise ValueError(f"time step dt_s must be finite and > 0 s, got {first!r}")
+        raise ValueError(f"time step dt_s must be finite and > 0 s, got {float(first)!r}")
     return dt
 
 
@@ -260,7 +260,7 @@ class ThermalUKF:
             self._buf = np.concatenate([self._params, self._S[0]])
             self._params = self._buf[: kernels.N_PARAMS]
             self._S = self._buf[kernels.N_PARAMS :].reshape(1, kernels.WIDTH)
-            self._stream = kernels.stream_update_packed
+            self._stream = kernels.stream_entry()
         self._rep = self._S[0, kernels.REP : kernels.REP + 4]
 
     # -- shape helpers ------------------------------------------------------------------
@@ -410,16 +410,16 @@ class ThermalUKF:
         kernel (the streaming fast path); anything else goes through :meth:`step`'s
         argument handling.
         """
-        if (
-            self._stream is not None
-            and type(east_m) in _FAST_SCALARS
-            and type(north_m) in _FAST_SCALARS
-            and type(w_hat_mps) in _FAST_SCALARS
-            and type(dt_s) in _FAST_SCALARS
-        ):
-            if self._stream(self._buf, east_m, north_m, w_hat_mps, dt_s) < 0:
-                validate_dt(dt_s)  # raises, naming the value
-            return self._rep.copy()
+        stream = self._stream
+        if stream is not None and type(dt_s) in _FAST_SCALARS:
+            try:
+                status = stream(self._buf, east_m, north_m, w_hat_mps, dt_s)
+            except TypeError:  # not plain numbers: the general path sorts them out
+                pass
+            else:
+                if status < 0:
+                    validate_dt(dt_s)  # raises, naming the value
+                return self._rep.copy()
         self._advance(east_m, north_m, w_hat_mps, dt_s)
         return self.state
 
