@@ -75,7 +75,7 @@ def run_experiment(args: argparse.Namespace, out_dir: Path, *, progress: bool = 
     cfg = _config(args)
     seeds = tuple(range(args.seed, args.seed + args.seeds))
     total = int(cfg.duration_s * cfg.telemetry_hz) + 1
-    with tqdm(total=total, unit="sample", desc=f"closed loop ({cfg.filter_model})", disable=not progress, leave=False) as bar:
+    with tqdm(total=total, unit="sample", desc=f"closed loop ({cfg.filter_model})", disable=None if progress else True, leave=False) as bar:
         result = run_closed_loop(cfg, seeds=seeds, progress=bar.update)
     return write_closedloop_report(result, out_dir, dpi=args.dpi)
 

@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet and n > 2000:
         from tqdm import tqdm
 
-        bar = tqdm(total=n, desc=f"tracking {path.name}", unit="fix", file=sys.stderr, leave=False)
+        bar = tqdm(total=n, desc=f"tracking {path.name}", unit="fix", file=sys.stderr, leave=False, disable=None)
     try:
         analysis = analyse_flight(flight, polar=args.polar, wind=args.wind, preset=preset, model=args.model,
                                   progress=None if bar is None else bar.update)
