@@ -121,12 +121,18 @@ def demo_blocks(section_dir: Path, args: argparse.Namespace) -> list:
         "thermals; the thermal UKF sees only the energy rate of the noisy 1 Hz telemetry; when the (emulated) "
         "operator switches soaring on, the autopilot orbits the estimated centre, turning right (docs/closedloop.md)."
     )]
-    for model in ("wharington", "gedeon"):
+    runs = (
+        ("wharington", "operator", "wharington", "Wharington filter, emulated operator (Figures 4.7-4.12)"),
+        ("gedeon", "operator", "gedeon", "Gedeon filter with environmental sink, emulated operator (Figures 4.13-4.17)"),
+        ("wharington", "auto", "wharington_auto", "Wharington filter, automatic switch (AutoSoaring, after ArduPilot's AP_Soaring; "
+                                                  "not in the thesis)"),
+    )
+    for model, switch, sub, title in runs:
         ns = argparse.Namespace(filter_model=model, duration=getattr(args, "duration", None), telemetry_hz=1.0, seed=0, seeds=1,
-                                switch="operator", wind=(0.0, 0.0), dpi=getattr(args, "dpi", 90))
-        rep = run_experiment(ns, section_dir / model, progress=False)
+                                switch=switch, ceiling=None, wind=(0.0, 0.0), dpi=getattr(args, "dpi", 90))
+        rep = run_experiment(ns, section_dir / sub, progress=False)
         header, rows = format_rows(rep.summary)
-        blocks.append(Table(header, rows, caption=f"{model} filter: per-thermal results ({rep.summary['definition_converged']})"))
+        blocks.append(Table(header, rows, caption=f"{title}: per-thermal results ({rep.summary['definition_converged']})"))
         for key, file in rep.figures.items():
-            blocks.append(Figure(f"{model}/{file}", f"{model} filter: {key.replace('_', ' ')}"))
+            blocks.append(Figure(f"{sub}/{file}", f"{title}: {key.replace('_', ' ')}"))
     return blocks
