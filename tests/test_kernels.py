@@ -172,6 +172,24 @@ def test_whole_array_run_equals_streaming_kernel_bit_for_bit(preset):
         assert hist.soft_reset[k] == info.soft_reset and hist.skipped[k] == info.skipped
     assert hist.state.shape == (e.size, 4) and hist.covariance.shape == (e.size, 4, 4)
     np.testing.assert_array_equal(f._S, g._S)
+    # the one-filter loop keeps the state in registers and writes the row once at the
+    # end: every history level leaves the same row (counters, last-step fields), and the
+    # same filter as one lane of a batch (the SIMD-lane driver) ends there too
+    cols = [a[:, None] for a in (e, n, z, dt)]
+    final = g._S.copy()
+    g.reset(e[0], n[0])
+    start = g._S.copy()
+    start[:, kernels.N_UPDATES : kernels.N_RESETS + 1] = 0.0  # reset() keeps the counters
+    for keep in ("none", "state"):
+        S = start.copy()
+        out = kernels.run_filters(f._params, S, *cols, keep=keep)
+        np.testing.assert_array_equal(S, final)
+        if keep == "state":
+            np.testing.assert_array_equal(out["state"][:, 0], hist.state)
+            np.testing.assert_array_equal(out["innovation_mps"][:, 0], hist.innovation_mps)
+    S3 = np.repeat(start, 3, axis=0)
+    kernels.run_filters(f._params, S3, *(np.repeat(a, 3, axis=1) for a in cols), keep="none")
+    np.testing.assert_array_equal(S3[1], final[0])
 
 
 @pytest.mark.parametrize("preset", [presets.TABLE_4_1, presets.FLIGHT_CODE], ids=lambda p: p.name)
