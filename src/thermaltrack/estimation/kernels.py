@@ -30,7 +30,9 @@ non-central weights w,
 
 the same formulation as the reference, so the two agree to rounding (the kernels sum
 the differences unweighted and scale by w once, and multiply by 1/Pz: ulp-level changes).
-The 4x4 Cholesky factor is written out in closed form; when a predicted covariance is not
+The 4x4 Cholesky factor is written out in closed form, from the LDL^T factorisation
+(three chained reciprocals, the four square roots alongside: a shorter chain for one
+filter, whose steps cannot overlap); when a predicted covariance is not
 numerically positive definite the factor falls back, for that filter, to the clipped
 eigendecomposition of :func:`~thermaltrack.estimation.sigma_points.matrix_sqrt`, which
 falls back per matrix too.
@@ -189,7 +191,8 @@ def new_state(m: int, params: NDArray) -> NDArray:
 # A vectorisable exp: numba calls libm's exp one value at a time, which keeps LLVM from
 # laying filters across SIMD lanes. Cody-Waite reduction x = k ln2 + r, |r| <= ln2 / 2,
 # then Taylor to degree 13 (truncation below 6e-18 relative) and the 2^k scale put
-# together from its bits. Within 1 ulp of libm / numpy (tests/test_kernels.py), and the
+# together from its bits. Fused multiply-adds (each rounded once) and Estrin's scheme
+# keep its latency short: one filter's step waits for it. Within 1 ulp of libm / numpy (tests/test_kernels.py), and the
 # same arithmetic in every lane, so a filter gets the same bits on every path.
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01  # 0x3fe62e42fee00000: k * _LN2_HI is exact
@@ -215,8 +218,22 @@ if _numba is not None:
 
         return _nbtypes.float64(bits), codegen
 
+    @_intrinsic
+    def _fma(typingctx, a, b, c):
+        """a * b + c rounded once (llvm.fma: one instruction where the CPU has FMA)."""
+        if not all(isinstance(t, _nbtypes.Float) for t in (a, b, c)):
+            return None
+
+        def codegen(context, builder, signature, args):
+            return builder.fma(*args)
+
+        return _nbtypes.float64(_nbtypes.float64, _nbtypes.float64, _nbtypes.float64), codegen
+
 else:  # pragma: no cover
     import struct
+
+    def _fma(a, b, c):  # rounded twice: the plain-Python fallback is correct, not bit-equal
+        return a * b + c
 
     def _bits_as_f64(bits):
         return struct.unpack("<d", struct.pack("<q", int(bits)))[0]
@@ -229,21 +246,25 @@ def _exp(x):
         x = -746.0
     if x > 710.0:  # overflows to inf already
         x = 710.0
-    kf = (x * _LOG2E + _SHIFTER) - _SHIFTER
-    r = (x - kf * _LN2_HI) - kf * _LN2_LO
-    q = _C13 * r + _C12
-    q = q * r + _C11
-    q = q * r + _C10
-    q = q * r + _C9
-    q = q * r + _C8
-    q = q * r + _C7
-    q = q * r + _C6
-    q = q * r + _C5
-    q = q * r + _C4
-    q = q * r + _C3
-    q = q * r + _C2
-    q = q * r + 1.0
-    q = q * r + 1.0
+    kf = _fma(x, _LOG2E, _SHIFTER) - _SHIFTER
+    r = _fma(-kf, _LN2_LO, _fma(-kf, _LN2_HI, x))
+    # Estrin's scheme for C2..C13 (depth 4 instead of 12), then two Horner steps: the
+    # rounding of the high part is scaled by r^2 <= 0.12
+    r2 = r * r
+    r4 = r2 * r2
+    r8 = r4 * r4
+    a0 = _fma(_C3, r, _C2)
+    a1 = _fma(_C5, r, _C4)
+    a2 = _fma(_C7, r, _C6)
+    a3 = _fma(_C9, r, _C8)
+    a4 = _fma(_C11, r, _C10)
+    a5 = _fma(_C13, r, _C12)
+    b0 = _fma(a1, r2, a0)
+    b1 = _fma(a3, r2, a2)
+    b2 = _fma(a5, r2, a4)
+    q = _fma(b2, r8, _fma(b1, r4, b0))
+    q = _fma(q, r, 1.0)
+    q = _fma(q, r, 1.0)
     if not kf == kf:  # NaN: any finite k (q is NaN already)
         kf = 0.0
     ki = np.int64(kf)
@@ -316,22 +337,34 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     potrf decides); the other values are then meaningless. Straight-line code, no calls:
     the batched driver runs it across SIMD lanes.
     """
-    # Cholesky, one reciprocal per column
+    # The Cholesky factor from the LDL^T factorisation: the pivots d_j (the squared
+    # diagonal of the factor) come from a chain of three reciprocals, and the four square
+    # roots, which the Cholesky recurrence would chain, run alongside it; column j of the
+    # factor is the unit-triangular column scaled by sqrt(d_j) (equal up to rounding).
+    i0 = 1.0 / p00
+    u10 = p10 * i0
+    u20 = p20 * i0
+    u30 = p30 * i0
+    d1 = p11 - u10 * p10
+    t21 = p21 - u20 * p10
+    t31 = p31 - u30 * p10
+    i1 = 1.0 / d1
+    u21 = t21 * i1
+    u31 = t31 * i1
+    d2 = (p22 - u20 * p20) - u21 * t21
+    t32 = (p32 - u30 * p20) - u31 * t21
+    i2 = 1.0 / d2
+    u32 = t32 * i2
+    d3 = ((p33 - u30 * p30) - u31 * t31) - u32 * t32
     l00 = math.sqrt(p00)
-    i0 = 1.0 / l00
-    l10 = p10 * i0
-    l20 = p20 * i0
-    l30 = p30 * i0
-    d1 = p11 - l10 * l10
+    l10 = u10 * l00
+    l20 = u20 * l00
+    l30 = u30 * l00
     l11 = math.sqrt(d1)
-    i1 = 1.0 / l11
-    l21 = (p21 - l20 * l10) * i1
-    l31 = (p31 - l30 * l10) * i1
-    d2 = p22 - l20 * l20 - l21 * l21
+    l21 = u21 * l11
+    l31 = u31 * l11
     l22 = math.sqrt(d2)
-    i2 = 1.0 / l22
-    l32 = (p32 - l30 * l20 - l31 * l21) * i2
-    d3 = p33 - l30 * l30 - l31 * l31 - l32 * l32
+    l32 = u32 * l22
     l33 = math.sqrt(d3)
     ok = (p00 > 0.0) & (d1 > 0.0) & (d2 > 0.0) & (d3 > 0.0)
 
