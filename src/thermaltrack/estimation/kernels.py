@@ -19,6 +19,11 @@ within 1 ulp of numpy's) because a libm call per value blocks vectorisation. Fil
 whose step is anything else go through the full one-filter step :func:`_step` right
 after, so the rules are written once. Chunks run in parallel threads. Both paths share
 :func:`_core`, so one filter gets the same bits whichever way it is run (tested).
+One filter over a whole flight (:func:`run_filters` with ``M == 1``) is a serial chain
+instead, each step waiting for the previous covariance: :func:`_run_one` keeps the
+state in registers, and :func:`_core8` evaluates the eight sigma points in a loop that
+LLVM vectorises across them; the same operations in the same order as :func:`_core`,
+so the same bits again (tested).
 
 Formulation. The same closed form in sigma-point differences as the generic UKF
 (:mod:`thermaltrack.estimation.ukf`): with D_j = h(X_j) - h(X_0) (j = 1..2N) and equal
@@ -328,15 +333,11 @@ def _noise_scale(mode, dt):
 
 
 @_jit(inline="always")
-def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z, gedeon, g, w, c, rn):
-    """Sigma points, unscented transform in differences and the update, for a predicted
-    (x-, P-) whose lower triangle is given; the 4x4 Cholesky factor written out.
-
-    Returns (ok, W, R, x, y, the 10 lower entries of P+, z_hat, nu, Pz). ``ok`` is False
-    when P- is not numerically positive definite (a pivot <= 0 or NaN, as LAPACK's
-    potrf decides); the other values are then meaningless. Straight-line code, no calls:
-    the batched driver runs it across SIMD lanes.
-    """
+def _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33):
+    """The lower Cholesky factor of a 4x4 (lower triangle given), written out; returns
+    (ok, l00, l10, l20, l30, l11, l21, l31, l22, l32, l33). ``ok`` is False when the
+    matrix is not numerically positive definite (a pivot <= 0 or NaN, as LAPACK's potrf
+    decides)."""
     # The Cholesky factor from the LDL^T factorisation: the pivots d_j (the squared
     # diagonal of the factor) come from a chain of three reciprocals, and the four square
     # roots, which the Cholesky recurrence would chain, run alongside it; column j of the
@@ -367,6 +368,51 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     l32 = u32 * l22
     l33 = math.sqrt(d3)
     ok = (p00 > 0.0) & (d1 > 0.0) & (d2 > 0.0) & (d3 > 0.0)
+    return ok, l00, l10, l20, l30, l11, l21, l31, l22, l32, l33
+
+
+@_jit(inline="always")
+def _finish(ok, W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, z, w, c, rn, h0,
+            SD, SDD, SE0, SE1, SE2, SE3, SED0, SED1, SED2, SED3):  # fmt: skip
+    """The update from the sums over the sigma points (see :func:`_core`)."""
+    # unscented transform in differences (eq. 3.23-3.25), equal non-central weights w
+    delta = w * SD
+    Pz = w * SDD - delta * delta - delta * delta + c * delta * delta + rn
+    e0, e1, e2, e3 = w * SE0, w * SE1, w * SE2, w * SE3
+    iPz = 1.0 / Pz
+    K0 = (w * SED0 - e0 * delta - e0 * delta + c * e0 * delta) * iPz  # eq. 3.26
+    K1 = (w * SED1 - e1 * delta - e1 * delta + c * e1 * delta) * iPz
+    K2 = (w * SED2 - e2 * delta - e2 * delta + c * e2 * delta) * iPz
+    K3 = (w * SED3 - e3 * delta - e3 * delta + c * e3 * delta) * iPz
+    z_hat = h0 + delta
+    nu = z - z_hat
+    # P+ = P- - (K Pz) K^T, symmetrised (eq. 3.28); the products in the reference's order
+    S0, S1, S2, S3 = K0 * Pz, K1 * Pz, K2 * Pz, K3 * Pz
+    q00 = 0.5 * ((p00 - S0 * K0) + (p00 - S0 * K0))
+    q10 = 0.5 * ((p10 - S1 * K0) + (p10 - S0 * K1))
+    q11 = 0.5 * ((p11 - S1 * K1) + (p11 - S1 * K1))
+    q20 = 0.5 * ((p20 - S2 * K0) + (p20 - S0 * K2))
+    q21 = 0.5 * ((p21 - S2 * K1) + (p21 - S1 * K2))
+    q22 = 0.5 * ((p22 - S2 * K2) + (p22 - S2 * K2))
+    q30 = 0.5 * ((p30 - S3 * K0) + (p30 - S0 * K3))
+    q31 = 0.5 * ((p31 - S3 * K1) + (p31 - S1 * K3))
+    q32 = 0.5 * ((p32 - S3 * K2) + (p32 - S2 * K3))
+    q33 = 0.5 * ((p33 - S3 * K3) + (p33 - S3 * K3))
+    return (ok, W + K0 * nu, R + K1 * nu, x + K2 * nu, y + K3 * nu,
+            q00, q10, q11, q20, q21, q22, q30, q31, q32, q33, z_hat, nu, Pz)  # fmt: skip
+
+
+@_jit(inline="always")
+def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z, gedeon, g, w, c, rn):
+    """Sigma points, unscented transform in differences and the update, for a predicted
+    (x-, P-) whose lower triangle is given; the 4x4 Cholesky factor written out.
+
+    Returns (ok, W, R, x, y, the 10 lower entries of P+, z_hat, nu, Pz). ``ok`` is False
+    when P- is not numerically positive definite (a pivot <= 0 or NaN, as LAPACK's
+    potrf decides); the other values are then meaningless. Straight-line code, no calls:
+    the batched driver runs it across SIMD lanes.
+    """
+    ok, l00, l10, l20, l30, l11, l21, l31, l22, l32, l33 = _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33)
 
     # sigma points x +- gamma L[:, j] (eq. 3.20-3.22), E = X_j - X_0, D = h(X_j) - h(X_0)
     h0 = _h(gedeon, W, R, x, y, e, n)
@@ -431,31 +477,66 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     SE3 += Ea3 + Eb3
     SED3 += Ea3 * Da + Eb3 * Db
 
-    # unscented transform in differences (eq. 3.23-3.25), equal non-central weights w
-    delta = w * SD
-    Pz = w * SDD - delta * delta - delta * delta + c * delta * delta + rn
-    e0, e1, e2, e3 = w * SE0, w * SE1, w * SE2, w * SE3
-    iPz = 1.0 / Pz
-    K0 = (w * SED0 - e0 * delta - e0 * delta + c * e0 * delta) * iPz  # eq. 3.26
-    K1 = (w * SED1 - e1 * delta - e1 * delta + c * e1 * delta) * iPz
-    K2 = (w * SED2 - e2 * delta - e2 * delta + c * e2 * delta) * iPz
-    K3 = (w * SED3 - e3 * delta - e3 * delta + c * e3 * delta) * iPz
-    z_hat = h0 + delta
-    nu = z - z_hat
-    # P+ = P- - (K Pz) K^T, symmetrised (eq. 3.28); the products in the reference's order
-    S0, S1, S2, S3 = K0 * Pz, K1 * Pz, K2 * Pz, K3 * Pz
-    q00 = 0.5 * ((p00 - S0 * K0) + (p00 - S0 * K0))
-    q10 = 0.5 * ((p10 - S1 * K0) + (p10 - S0 * K1))
-    q11 = 0.5 * ((p11 - S1 * K1) + (p11 - S1 * K1))
-    q20 = 0.5 * ((p20 - S2 * K0) + (p20 - S0 * K2))
-    q21 = 0.5 * ((p21 - S2 * K1) + (p21 - S1 * K2))
-    q22 = 0.5 * ((p22 - S2 * K2) + (p22 - S2 * K2))
-    q30 = 0.5 * ((p30 - S3 * K0) + (p30 - S0 * K3))
-    q31 = 0.5 * ((p31 - S3 * K1) + (p31 - S1 * K3))
-    q32 = 0.5 * ((p32 - S3 * K2) + (p32 - S2 * K3))
-    q33 = 0.5 * ((p33 - S3 * K3) + (p33 - S3 * K3))
-    return (ok, W + K0 * nu, R + K1 * nu, x + K2 * nu, y + K3 * nu,
-            q00, q10, q11, q20, q21, q22, q30, q31, q32, q33, z_hat, nu, Pz)  # fmt: skip
+    return _finish(ok, W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, z, w, c, rn, h0,
+                   SD, SDD, SE0, SE1, SE2, SE3, SED0, SED1, SED2, SED3)  # fmt: skip
+
+
+@_jit(inline="always")
+def _core8(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z, gedeon, g, w, c, rn, B):
+    """:func:`_core` with the eight sigma points in a loop that LLVM vectorises across
+    them, for one filter (the lanes need _core's straight-line code); ``B`` is scratch of
+    80 floats. The same operations in the same order: the same bits as _core (tested)."""
+    ok, l00, l10, l20, l30, l11, l21, l31, l22, l32, l33 = _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33)
+
+    # the eight sigma points as one loop (vectorised across them: one filter's step is
+    # otherwise bound by the scalar work of eight measurements); the same arithmetic as
+    # _core's straight-line code (W + (-o) is W - o exactly, a zero offset leaves the
+    # coordinate as it is), and the sums below in _core's order
+    h0 = _h(gedeon, W, R, x, y, e, n)
+    gW0, gR0, gx0, gy0 = g * l00, g * l10, g * l20, g * l30
+    gR1, gx1, gy1 = g * l11, g * l21, g * l31
+    gx2, gy2 = g * l22, g * l32
+    gy3 = g * l33
+    for j in range(8):
+        col = j >> 1
+        sg = 1.0 if (j & 1) == 0 else -1.0
+        oW = gW0 if col == 0 else 0.0
+        oR = gR0 if col == 0 else (gR1 if col == 1 else 0.0)
+        ox = gx0 if col == 0 else (gx1 if col == 1 else (gx2 if col == 2 else 0.0))
+        oy = gy0 if col == 0 else (gy1 if col == 1 else (gy2 if col == 2 else gy3))
+        aW = W + sg * oW
+        aR = R + sg * oR
+        ax = x + sg * ox
+        ay = y + sg * oy
+        D = _h(gedeon, aW, aR, ax, ay, e, n) - h0
+        EW = aW - W
+        ER = aR - R
+        Ex = ax - x
+        Ey = ay - y
+        B[j] = D
+        B[8 + j] = D * D
+        B[16 + j] = EW
+        B[24 + j] = ER
+        B[32 + j] = Ex
+        B[40 + j] = Ey
+        B[48 + j] = EW * D
+        B[56 + j] = ER * D
+        B[64 + j] = Ex * D
+        B[72 + j] = Ey * D
+    SD = (((B[0] + B[1]) + (B[2] + B[3])) + (B[4] + B[5])) + (B[6] + B[7])
+    SDD = (((B[8] + B[9]) + (B[10] + B[11])) + (B[12] + B[13])) + (B[14] + B[15])
+    SE0 = B[16] + B[17]
+    SE1 = (B[24] + B[25]) + (B[26] + B[27])
+    SE2 = ((B[32] + B[33]) + (B[34] + B[35])) + (B[36] + B[37])
+    SE3 = (((B[40] + B[41]) + (B[42] + B[43])) + (B[44] + B[45])) + (B[46] + B[47])
+    SED0 = B[48] + B[49]
+    SED1 = (B[56] + B[57]) + (B[58] + B[59])
+    SED2 = ((B[64] + B[65]) + (B[66] + B[67])) + (B[68] + B[69])
+    SED3 = (((B[72] + B[73]) + (B[74] + B[75])) + (B[76] + B[77])) + (B[78] + B[79])
+
+    return _finish(ok, W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, z, w, c, rn, h0,
+                   SD, SDD, SE0, SE1, SE2, SE3, SED0, SED1, SED2, SED3)  # fmt: skip
+
 
 
 @_jit
@@ -833,6 +914,7 @@ def _run_one(p, s, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, 
     # inside the limit takes the plain update: squared, with a relative margin far above
     # the rounding of d2 and limit^2 (a few ulp), and limit^2 well inside the normal range
     lo_margin = 1.0 - 1e-12
+    B = np.empty(80)  # _core8's scratch
     W, R, x, y = s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3]
     P00, P11, P22, P33 = s[P0], s[P0 + 5], s[P0 + 10], s[P0 + 15]
     P10, P20, P21 = _sym(s, 1, 0), _sym(s, 2, 0), _sym(s, 2, 1)
@@ -857,8 +939,8 @@ def _run_one(p, s, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, 
             plain = (dx * dx + dy * dy < L2 * lo_margin) & (L2 > 1e-280) & (L2 < 1e280)
         if plain:
             sq = _noise_scale(mode, dtk)
-            r = _core(W, R, x, y, P00 + q0 * sq, P10, P11 + q1 * sq, P20, P21, P22 + q2 * sq, P30, P31, P32,
-                      P33 + q3 * sq, ek, nk, zk, gedeon, g, w, c, rn)  # fmt: skip
+            r = _core8(W, R, x, y, P00 + q0 * sq, P10, P11 + q1 * sq, P20, P21, P22 + q2 * sq, P30, P31, P32,
+                       P33 + q3 * sq, ek, nk, zk, gedeon, g, w, c, rn, B)  # fmt: skip
             plain = r[0]
         if plain:
             W, R, x, y = r[1], r[2], r[3], r[4]
