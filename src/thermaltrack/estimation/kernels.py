@@ -339,24 +339,29 @@ def _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33):
     matrix is not numerically positive definite (a pivot <= 0 or NaN, as LAPACK's potrf
     decides)."""
     # The Cholesky factor from the LDL^T factorisation: the pivots d_j (the squared
-    # diagonal of the factor) come from a chain of three reciprocals, and the four square
-    # roots, which the Cholesky recurrence would chain, run alongside it; column j of the
-    # factor is the unit-triangular column scaled by sqrt(d_j) (equal up to rounding).
+    # diagonal of the factor) and the unit-triangular columns, with column j of the factor
+    # the unit column scaled by sqrt(d_j) (equal up to rounding); the four square roots run
+    # alongside. One filter's step waits for the last pivot, so the chain is cut short:
+    # 1/d1 = p00 / det2 (det2 = p00 p11 - p10^2, as accurate as d1 itself) starts with
+    # 1/p00 instead of after it, and d3 = det(S) / d2 from the trailing 2x2 Schur
+    # complement S (as accurate as S11 - t32^2 / d2): two reciprocals on the chain, not three.
     i0 = 1.0 / p00
+    det2 = p00 * p11 - p10 * p10
     u10 = p10 * i0
     u20 = p20 * i0
     u30 = p30 * i0
     d1 = p11 - u10 * p10
     t21 = p21 - u20 * p10
     t31 = p31 - u30 * p10
-    i1 = 1.0 / d1
+    i1 = p00 * (1.0 / det2)
     u21 = t21 * i1
     u31 = t31 * i1
     d2 = (p22 - u20 * p20) - u21 * t21
     t32 = (p32 - u30 * p20) - u31 * t21
+    s33 = (p33 - u30 * p30) - u31 * t31
     i2 = 1.0 / d2
     u32 = t32 * i2
-    d3 = ((p33 - u30 * p30) - u31 * t31) - u32 * t32
+    d3 = (d2 * s33 - t32 * t32) * i2
     l00 = math.sqrt(p00)
     l10 = u10 * l00
     l20 = u20 * l00
@@ -375,29 +380,32 @@ def _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33):
 def _finish(ok, W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, z, w, c, rn, h0,
             SD, SDD, SE0, SE1, SE2, SE3, SED0, SED1, SED2, SED3):  # fmt: skip
     """The update from the sums over the sigma points (see :func:`_core`)."""
-    # unscented transform in differences (eq. 3.23-3.25), equal non-central weights w
+    # unscented transform in differences (eq. 3.23-3.25), equal non-central weights w;
+    # -2 delta^2 + c delta^2 as one (c - 2) delta^2 (a fused multiply-add: the step waits for Pz)
     delta = w * SD
-    Pz = w * SDD - delta * delta - delta * delta + c * delta * delta + rn
-    e0, e1, e2, e3 = w * SE0, w * SE1, w * SE2, w * SE3
+    c2 = c - 2.0
+    cd = c2 * delta
+    Pz = _fma(cd, delta, w * SDD + rn)
     iPz = 1.0 / Pz
-    K0 = (w * SED0 - e0 * delta - e0 * delta + c * e0 * delta) * iPz  # eq. 3.26
-    K1 = (w * SED1 - e1 * delta - e1 * delta + c * e1 * delta) * iPz
-    K2 = (w * SED2 - e2 * delta - e2 * delta + c * e2 * delta) * iPz
-    K3 = (w * SED3 - e3 * delta - e3 * delta + c * e3 * delta) * iPz
+    X0_ = _fma(cd, w * SE0, w * SED0)  # Pxz (eq. 3.25)
+    X1_ = _fma(cd, w * SE1, w * SED1)
+    X2_ = _fma(cd, w * SE2, w * SED2)
+    X3_ = _fma(cd, w * SE3, w * SED3)
+    K0, K1, K2, K3 = X0_ * iPz, X1_ * iPz, X2_ * iPz, X3_ * iPz  # eq. 3.26
     z_hat = h0 + delta
     nu = z - z_hat
-    # P+ = P- - (K Pz) K^T, symmetrised (eq. 3.28); the products in the reference's order
-    S0, S1, S2, S3 = K0 * Pz, K1 * Pz, K2 * Pz, K3 * Pz
-    q00 = 0.5 * ((p00 - S0 * K0) + (p00 - S0 * K0))
-    q10 = 0.5 * ((p10 - S1 * K0) + (p10 - S0 * K1))
-    q11 = 0.5 * ((p11 - S1 * K1) + (p11 - S1 * K1))
-    q20 = 0.5 * ((p20 - S2 * K0) + (p20 - S0 * K2))
-    q21 = 0.5 * ((p21 - S2 * K1) + (p21 - S1 * K2))
-    q22 = 0.5 * ((p22 - S2 * K2) + (p22 - S2 * K2))
-    q30 = 0.5 * ((p30 - S3 * K0) + (p30 - S0 * K3))
-    q31 = 0.5 * ((p31 - S3 * K1) + (p31 - S1 * K3))
-    q32 = 0.5 * ((p32 - S3 * K2) + (p32 - S2 * K3))
-    q33 = 0.5 * ((p33 - S3 * K3) + (p33 - S3 * K3))
+    # P+ = P- - K Pz K^T = P- - Pxz Pxz^T / Pz (eq. 3.28): the products Pxz_i Pxz_j do not
+    # wait for Pz, and are symmetric to the bit, so P+ is symmetric without averaging
+    q00 = _fma(-(X0_ * X0_), iPz, p00)
+    q10 = _fma(-(X1_ * X0_), iPz, p10)
+    q11 = _fma(-(X1_ * X1_), iPz, p11)
+    q20 = _fma(-(X2_ * X0_), iPz, p20)
+    q21 = _fma(-(X2_ * X1_), iPz, p21)
+    q22 = _fma(-(X2_ * X2_), iPz, p22)
+    q30 = _fma(-(X3_ * X0_), iPz, p30)
+    q31 = _fma(-(X3_ * X1_), iPz, p31)
+    q32 = _fma(-(X3_ * X2_), iPz, p32)
+    q33 = _fma(-(X3_ * X3_), iPz, p33)
     return (ok, W + K0 * nu, R + K1 * nu, x + K2 * nu, y + K3 * nu,
             q00, q10, q11, q20, q21, q22, q30, q31, q32, q33, z_hat, nu, Pz)  # fmt: skip
 
