@@ -284,7 +284,7 @@ def _h(gedeon, W, R, x, y, e, n):
     """Measurement at the aircraft (e, n) for one sigma point, as the reference evaluates it."""
     dx = e - x
     dy = n - y
-    d2 = dx * dx + dy * dy
+    d2 = _fma(dy, dy, dx * dx)  # fused: dx^2 is ready first (a sigma point's y comes last)
     u = d2 / (R * R)  # eq. 3.34-3.35; -d2 / R^2 == -(d2 / R^2) exactly
     hw = W * _exp(-u)
     return hw * (1.0 - u) if gedeon else hw
@@ -512,10 +512,10 @@ def _core8(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z
         oR = gR0 if col == 0 else (gR1 if col == 1 else 0.0)
         ox = gx0 if col == 0 else (gx1 if col == 1 else (gx2 if col == 2 else 0.0))
         oy = gy0 if col == 0 else (gy1 if col == 1 else (gy2 if col == 2 else gy3))
-        aW = W + sg * oW
-        aR = R + sg * oR
-        ax = x + sg * ox
-        ay = y + sg * oy
+        aW = _fma(sg, oW, W)
+        aR = _fma(sg, oR, R)
+        ax = _fma(sg, ox, x)
+        ay = _fma(sg, oy, y)
         D = _h(gedeon, aW, aR, ax, ay, e, n) - h0
         EW = aW - W
         ER = aR - R
