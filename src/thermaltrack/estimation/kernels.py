@@ -36,7 +36,7 @@ non-central weights w,
 the same formulation as the reference, so the two agree to rounding (the kernels sum
 the differences unweighted and scale by w once, and multiply by 1/Pz: ulp-level changes).
 The 4x4 Cholesky factor is written out in closed form, from the LDL^T factorisation
-(three chained reciprocals, the four square roots alongside: a shorter chain for one
+(two chained reciprocals, the four square roots alongside: a shorter chain for one
 filter, whose steps cannot overlap); when a predicted covariance is not
 numerically positive definite the factor falls back, for that filter, to the clipped
 eigendecomposition of :func:`~thermaltrack.estimation.sigma_points.matrix_sqrt`, which
@@ -425,9 +425,8 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     # sigma points x +- gamma L[:, j] (eq. 3.20-3.22), E = X_j - X_0, D = h(X_j) - h(X_0)
     h0 = _h(gedeon, W, R, x, y, e, n)
     # column 0
-    o0, o1, o2, o3 = g * l00, g * l10, g * l20, g * l30
-    a0, a1, a2, a3 = W + o0, R + o1, x + o2, y + o3
-    b0, b1, b2, b3 = W - o0, R - o1, x - o2, y - o3
+    a0, a1, a2, a3 = _fma(g, l00, W), _fma(g, l10, R), _fma(g, l20, x), _fma(g, l30, y)
+    b0, b1, b2, b3 = _fma(-g, l00, W), _fma(-g, l10, R), _fma(-g, l20, x), _fma(-g, l30, y)
     Da = _h(gedeon, a0, a1, a2, a3, e, n) - h0
     Db = _h(gedeon, b0, b1, b2, b3, e, n) - h0
     Ea0, Ea1, Ea2, Ea3 = a0 - W, a1 - R, a2 - x, a3 - y
@@ -443,9 +442,8 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     SED2 = Ea2 * Da + Eb2 * Db
     SED3 = Ea3 * Da + Eb3 * Db
     # column 1 (its W entry is zero: those points keep W, E_W = 0)
-    o1, o2, o3 = g * l11, g * l21, g * l31
-    a1, a2, a3 = R + o1, x + o2, y + o3
-    b1, b2, b3 = R - o1, x - o2, y - o3
+    a1, a2, a3 = _fma(g, l11, R), _fma(g, l21, x), _fma(g, l31, y)
+    b1, b2, b3 = _fma(-g, l11, R), _fma(-g, l21, x), _fma(-g, l31, y)
     Da = _h(gedeon, W, a1, a2, a3, e, n) - h0
     Db = _h(gedeon, W, b1, b2, b3, e, n) - h0
     Ea1, Ea2, Ea3 = a1 - R, a2 - x, a3 - y
@@ -459,9 +457,8 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     SED2 += Ea2 * Da + Eb2 * Db
     SED3 += Ea3 * Da + Eb3 * Db
     # column 2
-    o2, o3 = g * l22, g * l32
-    a2, a3 = x + o2, y + o3
-    b2, b3 = x - o2, y - o3
+    a2, a3 = _fma(g, l22, x), _fma(g, l32, y)
+    b2, b3 = _fma(-g, l22, x), _fma(-g, l32, y)
     Da = _h(gedeon, W, R, a2, a3, e, n) - h0
     Db = _h(gedeon, W, R, b2, b3, e, n) - h0
     Ea2, Ea3 = a2 - x, a3 - y
@@ -473,9 +470,8 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     SED2 += Ea2 * Da + Eb2 * Db
     SED3 += Ea3 * Da + Eb3 * Db
     # column 3
-    o3 = g * l33
-    a3 = y + o3
-    b3 = y - o3
+    a3 = _fma(g, l33, y)
+    b3 = _fma(-g, l33, y)
     Da = _h(gedeon, W, R, x, a3, e, n) - h0
     Db = _h(gedeon, W, R, x, b3, e, n) - h0
     Ea3 = a3 - y
@@ -501,13 +497,13 @@ def _core8(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z
     # _core's straight-line code (W + (-o) is W - o exactly, a zero offset leaves the
     # coordinate as it is), and the sums below in _core's order
     h0 = _h(gedeon, W, R, x, y, e, n)
-    gW0, gR0, gx0, gy0 = g * l00, g * l10, g * l20, g * l30
-    gR1, gx1, gy1 = g * l11, g * l21, g * l31
-    gx2, gy2 = g * l22, g * l32
-    gy3 = g * l33
+    gW0, gR0, gx0, gy0 = l00, l10, l20, l30
+    gR1, gx1, gy1 = l11, l21, l31
+    gx2, gy2 = l22, l32
+    gy3 = l33
     for j in range(8):
         col = j >> 1
-        sg = 1.0 if (j & 1) == 0 else -1.0
+        sg = g if (j & 1) == 0 else -g
         oW = gW0 if col == 0 else 0.0
         oR = gR0 if col == 0 else (gR1 if col == 1 else 0.0)
         ox = gx0 if col == 0 else (gx1 if col == 1 else (gx2 if col == 2 else 0.0))
