@@ -346,7 +346,7 @@ def _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33):
     # 1/p00 instead of after it, and d3 = det(S) / d2 from the trailing 2x2 Schur
     # complement S (as accurate as S11 - t32^2 / d2): two reciprocals on the chain, not three.
     i0 = 1.0 / p00
-    det2 = p00 * p11 - p10 * p10
+    det2 = _fma(p00, p11, -(p10 * p10))  # fused: the last operation of each is on the chain
     u10 = p10 * i0
     u20 = p20 * i0
     u30 = p30 * i0
@@ -356,12 +356,12 @@ def _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33):
     i1 = p00 * (1.0 / det2)
     u21 = t21 * i1
     u31 = t31 * i1
-    d2 = (p22 - u20 * p20) - u21 * t21
-    t32 = (p32 - u30 * p20) - u31 * t21
-    s33 = (p33 - u30 * p30) - u31 * t31
+    d2 = _fma(-u21, t21, p22 - u20 * p20)
+    t32 = _fma(-u31, t21, p32 - u30 * p20)
+    s33 = _fma(-u31, t31, p33 - u30 * p30)
     i2 = 1.0 / d2
     u32 = t32 * i2
-    d3 = (d2 * s33 - t32 * t32) * i2
+    d3 = _fma(d2, s33, -(t32 * t32)) * i2
     l00 = math.sqrt(p00)
     l10 = u10 * l00
     l20 = u20 * l00
