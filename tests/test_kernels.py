@@ -5,6 +5,7 @@ Agreement is held to 1e-9 relative: a state component to 1e-9 of its size (at le
 closed form in sigma-point differences, so what separates them is rounding (about
 1e-13 relative per step); a formulation error or a missed rule would show as 1e-3 or worse.
 """
+import math
 import subprocess
 import sys
 
@@ -211,8 +212,16 @@ def test_whole_trajectory_equals_reference_on_the_circling_path(preset):
     np.testing.assert_array_equal(out[1].skipped, out[0].skipped)
 
 
-def test_exp_within_one_ulp_of_numpy_and_special_values():
-    """The kernels' own (vectorisable) exp: within 1 ulp of numpy's over the filter's range."""
+def test_exp_within_two_ulp_of_numpy_and_special_values():
+    """The kernels' own (vectorisable) exp over the filter's range.
+
+    Its error bound: the final fused multiply-add rounds once (0.5 ulp) and adds
+    r * P(r), P computed by Estrin's scheme with at most four roundings at magnitude
+    <= 1.2 and scaled by |r| <= ln2 / 2; together under 1.5 ulp of the exact value
+    (measured 1.19 at worst over 60 000 points with |r| near ln2 / 2). numpy's own exp is
+    within 1 ulp, so the two are within 2 ulp of each other.
+    """
+    import mpmath
     import numba
 
     @numba.njit(error_model="numpy")
@@ -226,9 +235,17 @@ def test_exp_within_one_ulp_of_numpy_and_special_values():
     exp(x, out)
     want = np.exp(x)
     normal = want > np.finfo(float).tiny
-    assert np.all(np.abs(out - want)[normal] <= np.spacing(want[normal]))
+    assert np.all(np.abs(out - want)[normal] <= 2 * np.spacing(want[normal]))
     assert np.all(np.abs(out - want)[~normal] <= 2 * np.spacing(0.0))  # subnormal results
-    special = np.array([np.nan, -np.inf, np.inf, 0.0, -0.0, 709.78, 709.79, -745.13, -745.14, -1e-320])
+    # against the exact value, where the reduced argument r is largest (the worst case)
+    k = rng.integers(-1000, 1000, 1500)
+    xr = k * math.log(2.0) + rng.choice([-1.0, 1.0], 1500) * rng.uniform(0.30, 0.3466, 1500)
+    got_r = np.empty_like(xr)
+    exp(xr, got_r)
+    mpmath.mp.prec = 100
+    err = [abs(float(mpmath.mpf(float(g)) - mpmath.exp(mpmath.mpf(float(v))))) / np.spacing(g) for v, g in zip(xr, got_r)]
+    assert max(err) < 1.5
+    special = np.array([np.nan, -np.inf, np.inf, 0.0, -0.0, 709.78, 709.79, -745.13, -745.14, -1e-320, -746.5, 711.0, -1e300, 1e300])
     got = np.empty_like(special)
     exp(special, got)
     with np.errstate(over="ignore"):

@@ -15,7 +15,7 @@ Speed. The batched driver lays filters across SIMD lanes: a chunk of ``LANES`` f
 is held as a structure of arrays for the whole run, and the plain update (no first
 placement, no NaN, clearly no soft reset, P- positive definite) is straight-line code in
 a loop over lanes that LLVM vectorises; the exp is the module's own (:func:`_exp`,
-within 1 ulp of numpy's) because a libm call per value blocks vectorisation. Filters
+within 1.5 ulp of the exact value, 2 ulp of numpy's) because a libm call per value blocks vectorisation. Filters
 whose step is anything else go through the full one-filter step :func:`_step` right
 after, so the rules are written once. Chunks run in parallel threads. Both paths share
 :func:`_core`, so one filter gets the same bits whichever way it is run (tested).
@@ -35,9 +35,10 @@ non-central weights w,
 
 the same formulation as the reference, so the two agree to rounding (the kernels sum
 the differences unweighted and scale by w once, and multiply by 1/Pz: ulp-level changes).
-The 4x4 Cholesky factor is written out in closed form, from the LDL^T factorisation
-(two chained reciprocals, the four square roots alongside: a shorter chain for one
-filter, whose steps cannot overlap); when a predicted covariance is not
+The 4x4 Cholesky factor is written out in closed form, in 2x2 blocks (the Schur
+complement through the 2x2 adjugate; its three reciprocals side by side, not chained,
+and the four square roots alongside: a shorter chain for one filter, whose steps cannot
+overlap); when a predicted covariance is not
 numerically positive definite the factor falls back, for that filter, to the clipped
 eigendecomposition of :func:`~thermaltrack.estimation.sigma_points.matrix_sqrt`, which
 falls back per matrix too.
@@ -197,8 +198,9 @@ def new_state(m: int, params: NDArray) -> NDArray:
 # laying filters across SIMD lanes. Cody-Waite reduction x = k ln2 + r, |r| <= ln2 / 2,
 # then Taylor to degree 13 (truncation below 6e-18 relative) and the 2^k scale put
 # together from its bits. Fused multiply-adds (each rounded once) and Estrin's scheme
-# keep its latency short: one filter's step waits for it. Within 1 ulp of libm / numpy (tests/test_kernels.py), and the
-# same arithmetic in every lane, so a filter gets the same bits on every path.
+# keep its latency short: one filter's step waits for it. Within 1.5 ulp of the exact
+# value (1.19 measured at worst) and 2 ulp of numpy's (tests/test_kernels.py); the same
+# arithmetic in every lane, so a filter gets the same bits on every path.
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01  # 0x3fe62e42fee00000: k * _LN2_HI is exact
 _LN2_LO = 1.90821492927058770002e-10
@@ -247,35 +249,43 @@ else:  # pragma: no cover
 @_jit(inline="always")
 def _exp(x):
     """exp(x) for float64 ``x``, branch-free; NaN in, NaN out; 0 below -745.2, inf above 709.8."""
-    if x < -746.0:  # exp(-746) rounds to 0 already; keeps 2^k in range below
-        x = -746.0
-    if x > 710.0:  # overflows to inf already
-        x = 710.0
+    # the range is decided at the end (two selects on a comparison made early), not by
+    # clamping x first: a clamp would sit on the step's chain between the division and
+    # the reduction. Inside [-746, 710] every operation is as it would be after a clamp.
     kf = _fma(x, _LOG2E, _SHIFTER) - _SHIFTER
     r = _fma(-kf, _LN2_LO, _fma(-kf, _LN2_HI, x))
-    # Estrin's scheme for C2..C13 (depth 4 instead of 12), then two Horner steps: the
-    # rounding of the high part is scaled by r^2 <= 0.12
+    # exp(r) = 1 + r P(r), P = 1 + r/2! + ... + r^12/13! by Estrin's scheme (depth 4
+    # instead of 12), then one fused multiply-add: P's rounding is scaled by |r| <= 0.35
     r2 = r * r
     r4 = r2 * r2
     r8 = r4 * r4
-    a0 = _fma(_C3, r, _C2)
-    a1 = _fma(_C5, r, _C4)
-    a2 = _fma(_C7, r, _C6)
-    a3 = _fma(_C9, r, _C8)
-    a4 = _fma(_C11, r, _C10)
-    a5 = _fma(_C13, r, _C12)
+    a0 = _fma(_C2, r, 1.0)
+    a1 = _fma(_C4, r, _C3)
+    a2 = _fma(_C6, r, _C5)
+    a3 = _fma(_C8, r, _C7)
+    a4 = _fma(_C10, r, _C9)
+    a5 = _fma(_C12, r, _C11)
     b0 = _fma(a1, r2, a0)
     b1 = _fma(a3, r2, a2)
     b2 = _fma(a5, r2, a4)
-    q = _fma(b2, r8, _fma(b1, r4, b0))
+    q = _fma(_fma(_C13, r4, b2), r8, _fma(b1, r4, b0))
     q = _fma(q, r, 1.0)
-    q = _fma(q, r, 1.0)
-    if not kf == kf:  # NaN: any finite k (q is NaN already)
+    # k within the exponent's range whatever x is (NaN, +-inf, huge): off the chain
+    if not kf == kf:
         kf = 0.0
+    if kf < -1080.0:
+        kf = -1080.0
+    if kf > 1030.0:
+        kf = 1030.0
     ki = np.int64(kf)
     k1 = ki >> 1
     k2 = ki - k1  # two normal powers of two, so a subnormal result is rounded once
-    return q * _bits_as_f64((k1 + 1023) << 52) * _bits_as_f64((k2 + 1023) << 52)
+    v = q * _bits_as_f64((k1 + 1023) << 52) * _bits_as_f64((k2 + 1023) << 52)
+    if x < -746.0:  # exp(-746) rounds to 0 already
+        v = 0.0
+    if x > 710.0:  # overflows to inf already
+        v = math.inf
+    return v
 
 
 # -- the step -----------------------------------------------------------------------------
@@ -338,30 +348,35 @@ def _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33):
     (ok, l00, l10, l20, l30, l11, l21, l31, l22, l32, l33). ``ok`` is False when the
     matrix is not numerically positive definite (a pivot <= 0 or NaN, as LAPACK's potrf
     decides)."""
-    # The Cholesky factor from the LDL^T factorisation: the pivots d_j (the squared
-    # diagonal of the factor) and the unit-triangular columns, with column j of the factor
-    # the unit column scaled by sqrt(d_j) (equal up to rounding); the four square roots run
-    # alongside. One filter's step waits for the last pivot, so the chain is cut short:
-    # 1/d1 = p00 / det2 (det2 = p00 p11 - p10^2, as accurate as d1 itself) starts with
-    # 1/p00 instead of after it, and d3 = det(S) / d2 from the trailing 2x2 Schur
-    # complement S (as accurate as S11 - t32^2 / d2): two reciprocals on the chain, not three.
+    # The 2x2 block form: A = P[:2, :2], B = P[2:, :2], C = P[2:, 2:]; the factor is
+    # [chol(A) 0; B chol(A)^-T chol(S)] with the Schur complement S = C - B A^-1 B^T
+    # (the same elimination as LDL^T, the pivots d_j its squared diagonal). One filter's
+    # step waits for the last pivot, so the reciprocals run side by side instead of one
+    # after another: A^-1 = adj(A) / det2, and 1/d2 = det2 / det3 with the leading 3x3
+    # minor det3 = det2 p22 - b2^T adj(A) b2 (no reciprocal needed for it).
     i0 = 1.0 / p00
     det2 = _fma(p00, p11, -(p10 * p10))  # fused: the last operation of each is on the chain
+    i2 = 1.0 / det2
+    a20 = _fma(p11, p20, -(p10 * p21))  # adj(A) b2 and adj(A) b3
+    a21 = _fma(p00, p21, -(p10 * p20))
+    a30 = _fma(p11, p30, -(p10 * p31))
+    a31 = _fma(p00, p31, -(p10 * p30))
+    q22 = _fma(p20, a20, p21 * a21)  # b_i^T adj(A) b_j
+    q32 = _fma(p30, a20, p31 * a21)
+    q33 = _fma(p30, a30, p31 * a31)
+    det3 = _fma(det2, p22, -q22)
+    d2 = _fma(-q22, i2, p22)  # S = C - B adj(A) B^T / det2
+    s32 = _fma(-q32, i2, p32)
+    s33 = _fma(-q33, i2, p33)
+    i3 = det2 * (1.0 / det3)  # 1 / d2
+    d1 = det2 * i0
+    d3 = _fma(d2, s33, -(s32 * s32)) * i3  # det(S) / d2
     u10 = p10 * i0
     u20 = p20 * i0
     u30 = p30 * i0
-    d1 = p11 - u10 * p10
-    t21 = p21 - u20 * p10
-    t31 = p31 - u30 * p10
-    i1 = p00 * (1.0 / det2)
-    u21 = t21 * i1
-    u31 = t31 * i1
-    d2 = _fma(-u21, t21, p22 - u20 * p20)
-    t32 = _fma(-u31, t21, p32 - u30 * p20)
-    s33 = _fma(-u31, t31, p33 - u30 * p30)
-    i2 = 1.0 / d2
-    u32 = t32 * i2
-    d3 = _fma(d2, s33, -(t32 * t32)) * i2
+    u21 = a21 * i2  # (A^-1 b)_1 = (p21 - u20 p10) / d1
+    u31 = a31 * i2
+    u32 = s32 * i3
     l00 = math.sqrt(p00)
     l10 = u10 * l00
     l20 = u20 * l00
@@ -381,11 +396,11 @@ def _finish(ok, W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, z,
             SD, SDD, SE0, SE1, SE2, SE3, SED0, SED1, SED2, SED3):  # fmt: skip
     """The update from the sums over the sigma points (see :func:`_core`)."""
     # unscented transform in differences (eq. 3.23-3.25), equal non-central weights w;
-    # -2 delta^2 + c delta^2 as one (c - 2) delta^2 (a fused multiply-add: the step waits for Pz)
+    # -2 delta^2 + c delta^2 as one (c - 2) delta^2, with (c - 2) w a constant so that cd
+    # and delta are one multiply each from SD (the step waits for Pz)
     delta = w * SD
-    c2 = c - 2.0
-    cd = c2 * delta
-    Pz = _fma(cd, delta, w * SDD + rn)
+    cd = ((c - 2.0) * w) * SD
+    Pz = _fma(cd, delta, _fma(w, SDD, rn))
     iPz = 1.0 / Pz
     X0_ = _fma(cd, w * SE0, w * SED0)  # Pxz (eq. 3.25)
     X1_ = _fma(cd, w * SE1, w * SED1)
@@ -422,7 +437,9 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     """
     ok, l00, l10, l20, l30, l11, l21, l31, l22, l32, l33 = _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33)
 
-    # sigma points x +- gamma L[:, j] (eq. 3.20-3.22), E = X_j - X_0, D = h(X_j) - h(X_0)
+    # sigma points x +- gamma L[:, j] (eq. 3.20-3.22), E = X_j - X_0, D = h(X_j) - h(X_0);
+    # each column's pair summed, then the columns in a balanced tree ((0 + 1) + (2 + 3)):
+    # the sums of D and D^2 are on the step's chain
     h0 = _h(gedeon, W, R, x, y, e, n)
     # column 0
     a0, a1, a2, a3 = _fma(g, l00, W), _fma(g, l10, R), _fma(g, l20, x), _fma(g, l30, y)
@@ -431,16 +448,16 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     Db = _h(gedeon, b0, b1, b2, b3, e, n) - h0
     Ea0, Ea1, Ea2, Ea3 = a0 - W, a1 - R, a2 - x, a3 - y
     Eb0, Eb1, Eb2, Eb3 = b0 - W, b1 - R, b2 - x, b3 - y
-    SD = Da + Db
-    SDD = Da * Da + Db * Db
+    D0 = Da + Db
+    DD0 = Da * Da + Db * Db
     SE0 = Ea0 + Eb0
-    SE1 = Ea1 + Eb1
-    SE2 = Ea2 + Eb2
-    SE3 = Ea3 + Eb3
+    E10 = Ea1 + Eb1
+    E20 = Ea2 + Eb2
+    E30 = Ea3 + Eb3
     SED0 = Ea0 * Da + Eb0 * Db
-    SED1 = Ea1 * Da + Eb1 * Db
-    SED2 = Ea2 * Da + Eb2 * Db
-    SED3 = Ea3 * Da + Eb3 * Db
+    ED10 = Ea1 * Da + Eb1 * Db
+    ED20 = Ea2 * Da + Eb2 * Db
+    ED30 = Ea3 * Da + Eb3 * Db
     # column 1 (its W entry is zero: those points keep W, E_W = 0)
     a1, a2, a3 = _fma(g, l11, R), _fma(g, l21, x), _fma(g, l31, y)
     b1, b2, b3 = _fma(-g, l11, R), _fma(-g, l21, x), _fma(-g, l31, y)
@@ -448,14 +465,14 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     Db = _h(gedeon, W, b1, b2, b3, e, n) - h0
     Ea1, Ea2, Ea3 = a1 - R, a2 - x, a3 - y
     Eb1, Eb2, Eb3 = b1 - R, b2 - x, b3 - y
-    SD += Da + Db
-    SDD += Da * Da + Db * Db
-    SE1 += Ea1 + Eb1
-    SE2 += Ea2 + Eb2
-    SE3 += Ea3 + Eb3
-    SED1 += Ea1 * Da + Eb1 * Db
-    SED2 += Ea2 * Da + Eb2 * Db
-    SED3 += Ea3 * Da + Eb3 * Db
+    D1 = Da + Db
+    DD1 = Da * Da + Db * Db
+    E11 = Ea1 + Eb1
+    E21 = Ea2 + Eb2
+    E31 = Ea3 + Eb3
+    ED11 = Ea1 * Da + Eb1 * Db
+    ED21 = Ea2 * Da + Eb2 * Db
+    ED31 = Ea3 * Da + Eb3 * Db
     # column 2
     a2, a3 = _fma(g, l22, x), _fma(g, l32, y)
     b2, b3 = _fma(-g, l22, x), _fma(-g, l32, y)
@@ -463,12 +480,12 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     Db = _h(gedeon, W, R, b2, b3, e, n) - h0
     Ea2, Ea3 = a2 - x, a3 - y
     Eb2, Eb3 = b2 - x, b3 - y
-    SD += Da + Db
-    SDD += Da * Da + Db * Db
-    SE2 += Ea2 + Eb2
-    SE3 += Ea3 + Eb3
-    SED2 += Ea2 * Da + Eb2 * Db
-    SED3 += Ea3 * Da + Eb3 * Db
+    D2 = Da + Db
+    DD2 = Da * Da + Db * Db
+    E22 = Ea2 + Eb2
+    E32 = Ea3 + Eb3
+    ED22 = Ea2 * Da + Eb2 * Db
+    ED32 = Ea3 * Da + Eb3 * Db
     # column 3
     a3 = _fma(g, l33, y)
     b3 = _fma(-g, l33, y)
@@ -476,10 +493,19 @@ def _core(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z,
     Db = _h(gedeon, W, R, x, b3, e, n) - h0
     Ea3 = a3 - y
     Eb3 = b3 - y
-    SD += Da + Db
-    SDD += Da * Da + Db * Db
-    SE3 += Ea3 + Eb3
-    SED3 += Ea3 * Da + Eb3 * Db
+    D3 = Da + Db
+    DD3 = Da * Da + Db * Db
+    E33 = Ea3 + Eb3
+    ED33 = Ea3 * Da + Eb3 * Db
+
+    SD = (D0 + D1) + (D2 + D3)
+    SDD = (DD0 + DD1) + (DD2 + DD3)
+    SE1 = E10 + E11
+    SE2 = (E20 + E21) + E22
+    SE3 = (E30 + E31) + (E32 + E33)
+    SED1 = ED10 + ED11
+    SED2 = (ED20 + ED21) + ED22
+    SED3 = (ED30 + ED31) + (ED32 + ED33)
 
     return _finish(ok, W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, z, w, c, rn, h0,
                    SD, SDD, SE0, SE1, SE2, SE3, SED0, SED1, SED2, SED3)  # fmt: skip
@@ -527,16 +553,16 @@ def _core8(W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, e, n, z
         B[56 + j] = ER * D
         B[64 + j] = Ex * D
         B[72 + j] = Ey * D
-    SD = (((B[0] + B[1]) + (B[2] + B[3])) + (B[4] + B[5])) + (B[6] + B[7])
-    SDD = (((B[8] + B[9]) + (B[10] + B[11])) + (B[12] + B[13])) + (B[14] + B[15])
+    SD = ((B[0] + B[1]) + (B[2] + B[3])) + ((B[4] + B[5]) + (B[6] + B[7]))
+    SDD = ((B[8] + B[9]) + (B[10] + B[11])) + ((B[12] + B[13]) + (B[14] + B[15]))
     SE0 = B[16] + B[17]
     SE1 = (B[24] + B[25]) + (B[26] + B[27])
     SE2 = ((B[32] + B[33]) + (B[34] + B[35])) + (B[36] + B[37])
-    SE3 = (((B[40] + B[41]) + (B[42] + B[43])) + (B[44] + B[45])) + (B[46] + B[47])
+    SE3 = ((B[40] + B[41]) + (B[42] + B[43])) + ((B[44] + B[45]) + (B[46] + B[47]))
     SED0 = B[48] + B[49]
     SED1 = (B[56] + B[57]) + (B[58] + B[59])
     SED2 = ((B[64] + B[65]) + (B[66] + B[67])) + (B[68] + B[69])
-    SED3 = (((B[72] + B[73]) + (B[74] + B[75])) + (B[76] + B[77])) + (B[78] + B[79])
+    SED3 = ((B[72] + B[73]) + (B[74] + B[75])) + ((B[76] + B[77]) + (B[78] + B[79]))
 
     return _finish(ok, W, R, x, y, p00, p10, p11, p20, p21, p22, p30, p31, p32, p33, z, w, c, rn, h0,
                    SD, SDD, SE0, SE1, SE2, SE3, SED0, SED1, SED2, SED3)  # fmt: skip
