@@ -313,3 +313,31 @@ def test_bad_dt_raises_naming_value(dt):
     f.reset(0.0, 0.0)
     with pytest.raises(ValueError, match=r"dt_s must be finite and > 0 s, got"):
         f.update(1.0, 1.0, 0.5, dt)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(backend="numpy"), dict(batch=3), dict(model="gedeon")])
+def test_copy_and_pickle_give_an_independent_filter_with_the_same_future(kw):
+    """copy.deepcopy and pickle (multiprocessing, checkpoints): the copy continues exactly
+    as the original would, on its own buffer (the streaming path writes through an address)."""
+    import copy
+    import pickle
+
+    rng = np.random.default_rng(3)
+    e, n = rng.uniform(-50, 50, 40), rng.uniform(-50, 50, 40)
+    z = wharington(e - 20.0, n + 10.0, 3.0, 80.0) + rng.normal(0, 0.1, 40)
+    f = ThermalUKF(presets.TABLE_4_1, **kw)
+    f.reset(0.0, 0.0)
+    for k in range(20):
+        f.update(float(e[k]), float(n[k]), float(z[k]), 0.05)
+    clones = [copy.deepcopy(f), pickle.loads(pickle.dumps(f))]
+    before = f.state.copy()
+    for g in clones:
+        assert g.backend == f.backend and g.batch == f.batch and g.model.name == f.model.name
+        for k in range(20, 40):
+            g.update(float(e[k]), float(n[k]), float(z[k]), 0.05)
+        np.testing.assert_array_equal(f.state, before)  # the original did not move
+    for k in range(20, 40):
+        f.update(float(e[k]), float(n[k]), float(z[k]), 0.05)
+    for g in clones:
+        np.testing.assert_array_equal(g.state, f.state)
+        np.testing.assert_array_equal(g.covariance, f.covariance)

@@ -86,7 +86,7 @@ __all__ = [
     "pack_params",
     "new_state",
     "stream_update",
-    "stream_update_packed",
+    "stream_update_at",
     "batch_update",
     "run_filters",
     "STATUS_UPDATED",
@@ -1056,26 +1056,52 @@ def stream_update(p, s, east_m, north_m, w_hat_mps, dt_s):
     return _step(p, s, east_m, north_m, w_hat_mps, dt_s)
 
 
+if _numba is not None:
+
+    @_intrinsic
+    def _as_pointer(typingctx, address):
+        """The int64 ``address`` as a void pointer (an LLVM inttoptr: free)."""
+        if not isinstance(address, _nbtypes.Integer):
+            return None
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], _ir.IntType(8).as_pointer())
+
+        return _nbtypes.voidptr(address), codegen
+
+    @_jit(inline="always")
+    def _buffer_at(address):
+        return _numba.carray(_as_pointer(address), (N_PARAMS + WIDTH,), np.float64)
+
+else:  # pragma: no cover
+    import ctypes
+
+    def _buffer_at(address):
+        return np.ctypeslib.as_array(ctypes.cast(address, ctypes.POINTER(ctypes.c_double)), (N_PARAMS + WIDTH,))
+
+
 @_jit(error_model="numpy")
-def stream_update_packed(buf, east_m, north_m, w_hat_mps, dt_s):
-    """:func:`stream_update` with the parameters and the row in one array,
-    ``buf = [params (N_PARAMS), row (WIDTH)]``: one array fewer to unbox per call
-    (about 0.1 us of numba's dispatch), what :meth:`ThermalUKF.update` calls."""
+def stream_update_at(address, east_m, north_m, w_hat_mps, dt_s):
+    """:func:`stream_update` on one buffer ``[params (N_PARAMS), row (WIDTH)]`` of
+    contiguous float64 given by its address (``buf.ctypes.data``), which the caller owns
+    and keeps alive: what :meth:`ThermalUKF.update` calls. An int unboxes in a fraction
+    of the time numba takes to unbox an array (about 0.15 us of a call)."""
+    buf = _buffer_at(address)
     return stream_update(buf[:N_PARAMS], buf[N_PARAMS:], east_m, north_m, w_hat_mps, dt_s)
 
 
 def stream_entry():
-    """The compiled :func:`stream_update_packed` as a directly callable entry point.
+    """The compiled :func:`stream_update_at` as a directly callable entry point.
 
     Calling a numba dispatcher resolves the argument types on every call (about 0.2 us);
     the compiled overload's entry point unboxes the arguments as its signature says and
     skips that. It raises ``TypeError`` for an argument that is not a float. Falls back to
     the dispatcher where numba does not expose the entry point (or is not installed).
     """
-    fn = stream_update_packed
+    fn = stream_update_at
     if _numba is None:  # pragma: no cover
         return fn
-    sig = (_numba.types.float64[::1],) + (_numba.types.float64,) * 4
+    sig = (_numba.types.int64,) + (_numba.types.float64,) * 4
     try:
         fn.compile(sig)
         return fn.overloads[sig].entry_point

@@ -261,7 +261,23 @@ class ThermalUKF:
             self._params = self._buf[: kernels.N_PARAMS]
             self._S = self._buf[kernels.N_PARAMS :].reshape(1, kernels.WIDTH)
             self._stream = kernels.stream_entry()
+            self._addr = self._buf.ctypes.data  # the buffer lives as long as the filter
         self._rep = self._S[0, kernels.REP : kernels.REP + 4]
+
+    # -- copying and pickling -----------------------------------------------------------
+    # The compiled entry point and the kernels module are not data, and the views into the
+    # streaming buffer must point into the copy's own buffer: a copy is a new filter of the
+    # same configuration given the same rows (copy.deepcopy, pickle, multiprocessing).
+    def __getstate__(self) -> dict:
+        return {"preset": self.preset, "model": self.model, "batch": self.batch, "backend": self.backend,
+                "rows": self._S.copy()}  # fmt: skip
+
+    def __setstate__(self, state: dict) -> None:
+        backend = state["backend"]
+        if backend == "numba" and _choose_backend("auto", state["model"])[0] != "numba":
+            backend = "auto"  # unpickled where numba is missing: the same filter on numpy
+        self.__init__(state["preset"], state["model"], state["batch"], backend)
+        self._S[...] = state["rows"]
 
     # -- shape helpers ------------------------------------------------------------------
     @property
@@ -413,7 +429,7 @@ class ThermalUKF:
         stream = self._stream
         if stream is not None and type(dt_s) in _FAST_SCALARS:
             try:
-                status = stream(self._buf, east_m, north_m, w_hat_mps, dt_s)
+                status = stream(self._addr, east_m, north_m, w_hat_mps, dt_s)
             except TypeError:  # not plain numbers: the general path sorts them out
                 pass
             else:
