@@ -79,6 +79,15 @@ def time_calls(fn, args_list, repeat: int = 1) -> np.ndarray:
     return np.array(out)
 
 
+def streaming(fn, args_list, windows: int = 5) -> tuple[float, float]:
+    """(lowest, median) over ``windows`` separate windows of the median call time [s] of
+    fn(*args) over args_list. The median of a window is what a real-time loop sees; this
+    VM's speed changes within seconds, so the lowest window is the machine undisturbed and
+    the median window what a run is likely to see (the table shows both)."""
+    meds = [float(np.median(time_calls(fn, args_list))) for _ in range(windows)]
+    return min(meds), float(np.median(meds))
+
+
 def time_loop(fn, args_list) -> float:
     """Mean time per call [s] of a tight loop (no per-call timer overhead)."""
     clock = time.perf_counter
@@ -88,15 +97,19 @@ def time_loop(fn, args_list) -> float:
     return (clock() - t0) / len(args_list)
 
 
-def best_of(fn, runs: int = 5) -> float:
-    """The shortest of ``runs`` timed calls of ``fn()`` [s]: the machine is shared, the best
-    run is the one least disturbed by other work."""
+RUNS = 9
+
+
+def best_of(fn, runs: int = RUNS) -> tuple[float, float]:
+    """(shortest, median) of ``runs`` timed calls of ``fn()`` [s]. The machine is shared:
+    the best run is the one least disturbed by other work, the median what a run is
+    likely to see; the table shows both."""
     out = []
     for _ in range(runs):
         t0 = time.perf_counter()
         fn()
         out.append(time.perf_counter() - t0)
-    return min(out)
+    return min(out), float(np.median(out))
 
 
 def bench(quick: bool) -> list[dict]:
@@ -131,29 +144,29 @@ def bench(quick: bool) -> list[dict]:
             ukf.sigmas_f = pts.sigma_points(ukf.x, ukf.P)
             ukf.update(np.array([zz]), east=ee, north=nn)
 
-        k = 300 if quick else 1000
-        t = time_calls(fp_update, args[:k])
-        row("filterpy UnscentedKalmanFilter (streaming)", "streaming", float(np.median(t)), "filterpy predict+update per sample", float(np.median(t)))
+        k = 100 if quick else 300
+        b, m = streaming(fp_update, args[:k])
+        row("filterpy UnscentedKalmanFilter (streaming)", "streaming", b, "filterpy predict+update per sample", m)
     except ImportError:
         print("  filterpy not installed: its row is skipped")
 
     # the generic numpy UKF, the readable reference (thermal_step_reference)
     ref = ThermalUKF(PRESET, backend="numpy")
     ref.reset(e[0], n[0])
-    k = 300 if quick else 1000
-    t = time_calls(ref.update, args[:k])
-    row("generic numpy UKF, ThermalUKF(backend='numpy')", "streaming", float(np.median(t)), "thermal_step_reference on ukf_predict/ukf_update", float(np.median(t)))
+    k = 100 if quick else 300
+    b, m = streaming(ref.update, args[:k])
+    row("generic numpy UKF, ThermalUKF(backend='numpy')", "streaming", b, "thermal_step_reference on ukf_predict/ukf_update", m)
     x, P = ref._x.copy(), ref._P.copy()
     step_args = [(x, P, np.array([a[0]]), np.array([a[1]]), np.array([a[2]]), np.array([DT]), PRESET, ref.model, ref.points) for a in args[:k]]
-    t = time_calls(thermal_step_reference, step_args)
-    row("thermal_step_reference (bare function)", "streaming", float(np.median(t)), "no ThermalUKF wrapper", float(np.median(t)))
+    b, m = streaming(thermal_step_reference, step_args)
+    row("thermal_step_reference (bare function)", "streaming", b, "no ThermalUKF wrapper", m)
 
     # compiled: the public object path, then the lean call
     f = ThermalUKF(PRESET)
     f.reset(e[0], n[0])
     f.update(*args[0])
-    t = time_calls(f.update, args, repeat=3)
-    row("ThermalUKF.update (numba, streaming)", "streaming", float(np.median(t)), "public API, returns a new [4] array", float(np.median(t)))
+    b, m = streaming(f.update, args)
+    row("ThermalUKF.update (numba, streaming)", "streaming", b, "public API, returns a new [4] array", m)
     loop = time_loop(f.update, args * 3)
     row("ThermalUKF.update (numba, tight loop mean)", "streaming", loop, "mean of a loop without per-call timer")
     p = kernels.pack_params(f.preset, f.model, f.points)
@@ -161,10 +174,18 @@ def bench(quick: bool) -> list[dict]:
     su = kernels.stream_update
     su(p, s, *args[0])
     lean = [(p, s) + a for a in args]
-    t = time_calls(su, lean, repeat=3)
-    row("kernels.stream_update (numba, lean streaming)", "streaming", float(np.median(t)), "one dispatch, scalars in, status out", float(np.median(t)))
+    b, m = streaming(su, lean)
+    row("kernels.stream_update (numba, lean streaming)", "streaming", b, "one dispatch, scalars in, status out", m)
     loop = time_loop(su, lean * 3)
     row("kernels.stream_update (numba, tight loop mean)", "streaming", loop, "mean of a loop without per-call timer")
+    # the compiled entry ThermalUKF.update calls: the buffer [params, row] by its address
+    entry = kernels.stream_entry()
+    buf = np.concatenate([p, kernels.new_state(1, p)[0]])
+    addr = buf.ctypes.data
+    entry(addr, *args[0])
+    at = [(addr,) + a for a in args]
+    b, m = streaming(entry, at)
+    row("kernels.stream_entry() (compiled entry, buffer by address)", "streaming", b, "what ThermalUKF.update calls; no dispatch", m)
 
     # whole-array run over a flight (one filter), full history kept
     T = 200_000 if not quick else 20_000
@@ -176,10 +197,11 @@ def bench(quick: bool) -> list[dict]:
         g.reset(E[0], N[0])
         g.run(E, N, Z, DT)
 
-    row(f"ThermalUKF.run, one filter, T={T} (numba)", "whole-array", best_of(run_one) / T, "history of state, covariance, flags kept; best of 5")
+    b, m = best_of(run_one)
+    row(f"ThermalUKF.run, one filter, T={T} (numba)", "whole-array", b / T, f"history of state, covariance, flags kept; best of {RUNS}", m / T)
     E1, N1, Z1, dt1 = E[:, None].copy(), N[:, None].copy(), Z[:, None].copy(), np.full((T, 1), DT)
-    t = best_of(lambda: kernels.run_filters(p, kernels.new_state(1, p), E1, N1, Z1, dt1, keep="none"))
-    row(f"kernels.run_filters, one filter, T={T}, no history", "whole-array", t / T, "final state only; one filter is a serial chain; best of 5")
+    b, m = best_of(lambda: kernels.run_filters(p, kernels.new_state(1, p), E1, N1, Z1, dt1, keep="none"))
+    row(f"kernels.run_filters, one filter, T={T}, no history", "whole-array", b / T, f"final state only; one filter is a serial chain; best of {RUNS}", m / T)
 
     # batched: many independent filters
     M = 10_000 if not quick else 2_000
@@ -191,16 +213,16 @@ def bench(quick: bool) -> list[dict]:
     Zb = np.ascontiguousarray(Z[:Tb, None] + rng.normal(0, 0.1, (Tb, M)))
     dtb = np.full((Tb, M), DT)
     kernels.run_filters(p, kernels.new_state(M, p), Eb[:2], Nb[:2], Zb[:2], dtb[:2], keep="none")  # compile / load
-    t = best_of(lambda: kernels.run_filters(p, kernels.new_state(M, p), Eb, Nb, Zb, dtb, keep="none"))
-    row(f"kernels.run_filters, M={M} filters x T={Tb}, no history", "batched", t / (M * Tb), f"SIMD lanes, parallel over chunks ({os.cpu_count()} cores); best of 5")
-    t = best_of(lambda: kernels.run_filters(p, kernels.new_state(M, p), Eb, Nb, Zb, dtb, keep="state"))
-    row(f"kernels.run_filters, M={M} x T={Tb}, state history", "batched", t / (M * Tb), "per-step reported state kept; best of 5")
+    b, m = best_of(lambda: kernels.run_filters(p, kernels.new_state(M, p), Eb, Nb, Zb, dtb, keep="none"))
+    row(f"kernels.run_filters, M={M} filters x T={Tb}, no history", "batched", b / (M * Tb), f"SIMD lanes, parallel over chunks ({os.cpu_count()} cores); best of {RUNS}", m / (M * Tb))
+    b, m = best_of(lambda: kernels.run_filters(p, kernels.new_state(M, p), Eb, Nb, Zb, dtb, keep="state"))
+    row(f"kernels.run_filters, M={M} x T={Tb}, state history", "batched", b / (M * Tb), f"per-step reported state kept; best of {RUNS}", m / (M * Tb))
     # the closed-loop preset: clamps, soft resets (the reset test runs in every lane)
     g44 = ThermalUKF(presets.TABLE_4_4_WHARINGTON)
     p44 = kernels.pack_params(g44.preset, g44.model, g44.points)
     kernels.run_filters(p44, kernels.new_state(M, p44), Eb[:2], Nb[:2], Zb[:2], dtb[:2], keep="none")
-    t = best_of(lambda: kernels.run_filters(p44, kernels.new_state(M, p44), Eb, Nb, Zb, dtb, keep="none"))
-    row(f"kernels.run_filters, TABLE_4_4_WHARINGTON, M={M} x T={Tb}", "batched", t / (M * Tb), "clamps and soft-reset test; best of 5")
+    b, m = best_of(lambda: kernels.run_filters(p44, kernels.new_state(M, p44), Eb, Nb, Zb, dtb, keep="none"))
+    row(f"kernels.run_filters, TABLE_4_4_WHARINGTON, M={M} x T={Tb}", "batched", b / (M * Tb), f"clamps and soft-reset test; best of {RUNS}", m / (M * Tb))
     fb = ThermalUKF(PRESET, batch=M)
     fb.reset(Eb[0], Nb[0])
     fb.update(Eb[0], Nb[0], Zb[0], DT)
@@ -209,7 +231,8 @@ def bench(quick: bool) -> list[dict]:
         for k in range(Tb):
             fb.update(Eb[k], Nb[k], Zb[k], DT)
 
-    row(f"ThermalUKF(batch={M}).update, streaming batch", "batched", best_of(stream_batch) / (M * Tb), "one call per time step for all filters; best of 5")
+    b, m = best_of(stream_batch)
+    row(f"ThermalUKF(batch={M}).update, streaming batch", "batched", b / (M * Tb), f"one call per time step for all filters; best of {RUNS}", m / (M * Tb))
     fr = ThermalUKF(PRESET, batch=1000, backend="numpy")
     fr.reset(Eb[0, :1000], Nb[0, :1000])
     t0 = time.perf_counter()
@@ -220,8 +243,8 @@ def bench(quick: bool) -> list[dict]:
     # EKF and the batch fit
     ekf = ThermalEKF(PRESET)
     ekf.reset(e[0], n[0])
-    t = time_calls(ekf.update, args[:k if quick else 1000])
-    row("ThermalEKF.update (numpy, streaming)", "streaming", float(np.median(t)), "analytic Jacobian, Joseph form", float(np.median(t)))
+    b, m = streaming(ekf.update, args[: 100 if quick else 300])
+    row("ThermalEKF.update (numpy, streaming)", "streaming", b, "analytic Jacobian, Joseph form", m)
     eb, nb, zb = data(1200 if quick else 3900, seed=3)
     bargs = list(zip(eb.tolist(), nb.tolist(), zb.tolist(), [DT] * eb.size))
     bf = BatchThermalFit(PRESET)
@@ -247,14 +270,17 @@ def markdown(rows: list[dict], meta: dict) -> str:
         f"numpy {meta['versions']['numpy']}, numba {meta['versions']['numba']}, filterpy {meta['versions']['filterpy']}, {meta['date']}; "
         f"load average {meta['load_average_at_start'][0]:.2f} at the start, {meta['load_average_at_end'][0]:.2f} at the end.",
         "",
-        "| implementation | kind | us per update | updates/s | speed-up vs filterpy |",
-        "|---|---|---:|---:|---:|",
+        "| implementation | kind | us per update | updates/s | speed-up vs filterpy | median window/run, us |",
+        "|---|---|---:|---:|---:|---:|",
     ]
     for r in rows:
         ratio = f"{fp['us_per_update'] / r['us_per_update']:.1f}x" if fp else "n/a"
-        lines.append(f"| {r['name']} | {r['kind']} | {r['us_per_update']:.3g} | {r['updates_per_s']:.3g} | {ratio} |")
-    lines += ["", "Streaming rows: median of individually timed calls (\"tight loop mean\": a loop's mean, "
-              "without the timer's own ~0.1 us). Batch-fit row: one fit, made once per ten 20 Hz samples."]
+        med = "" if r["median_us"] is None or r["kind"] == "batch-fit" else f"{r['median_us']:.3g}"
+        lines.append(f"| {r['name']} | {r['kind']} | {r['us_per_update']:.3g} | {r['updates_per_s']:.3g} | {ratio} | {med} |")
+    lines += ["", "Streaming rows: the median of individually timed calls, in the lowest of 5 separate windows "
+              "(last column: the median window); \"tight loop mean\": a loop's mean, without the timer's own ~0.1 us. "
+              f"Whole-array and batched rows: the best of {RUNS} runs (last column: the median run). "
+              "Batch-fit row: the median fit, made once per ten 20 Hz samples."]
     return "\n".join(lines)
 
 
