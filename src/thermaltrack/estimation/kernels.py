@@ -928,98 +928,109 @@ def _sym(s, i, j):
     return 0.5 * (s[P0 + 4 * i + j] + s[P0 + 4 * j + i])
 
 
-@_jit(error_model="numpy")
-def _run_one(p, s, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip):
-    """Filter row ``s`` over columns 0 of ``e, n, z, dt [T, 1]`` (see :func:`run_filters`)."""
-    q0, q1, q2, q3 = p[_Q], p[_Q + 1], p[_Q + 2], p[_Q + 3]
-    mode = p[_SCALING]
-    rn = p[_RN]
-    gedeon = p[_MODEL] != 0.0
-    g, w, c = p[_GAMMA], p[_WI], p[_CSUM]
-    wlo, whi, rlo, rhi = p[_WLO], p[_WHI], p[_RLO], p[_RHI]
-    clamp = p[_CLAMP_STATE] != 0.0
-    no_reset = p[_HAS_RESET] == 0.0
-    rfac, rmin = p[_RESET_FACTOR], p[_RESET_MIN]
-    # the soft reset is "hypot(dx, dy) > limit" (_step); here only a distance clearly
-    # inside the limit takes the plain update: squared, with a relative margin far above
-    # the rounding of d2 and limit^2 (a few ulp), and limit^2 well inside the normal range
-    lo_margin = 1.0 - 1e-12
-    B = np.empty(80)  # _core8's scratch
-    W, R, x, y = s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3]
-    P00, P11, P22, P33 = s[P0], s[P0 + 5], s[P0 + 10], s[P0 + 15]
-    P10, P20, P21 = _sym(s, 1, 0), _sym(s, 2, 0), _sym(s, 2, 1)
-    P30, P31, P32 = _sym(s, 3, 0), _sym(s, 3, 1), _sym(s, 3, 2)
-    init = s[INIT] != 0.0
-    dirty = False  # the locals hold plain updates not yet written to the row
-    last_plain = False
-    n_plain = 0.0
-    z_hat = nu = Pz = 0.0
-    for k in range(e.shape[0]):
-        ek = e[k, 0]
-        nk = n[k, 0]
-        zk = z[k, 0]
-        dtk = dt[k, 0]
-        plain = init & (ek - ek == 0.0) & (nk - nk == 0.0) & (zk - zk == 0.0)
-        if plain and not no_reset:
-            lim = rfac * _clip(R, rlo, rhi)
-            lim = rmin if lim < rmin else lim
-            L2 = lim * lim
-            dx = ek - x
-            dy = nk - y
-            plain = (dx * dx + dy * dy < L2 * lo_margin) & (L2 > 1e-280) & (L2 < 1e280)
-        if plain:
-            sq = _noise_scale(mode, dtk)
-            r = _core8(W, R, x, y, P00 + q0 * sq, P10, P11 + q1 * sq, P20, P21, P22 + q2 * sq, P30, P31, P32,
-                       P33 + q3 * sq, ek, nk, zk, gedeon, g, w, c, rn, B)  # fmt: skip
-            plain = r[0]
-        if plain:
-            W, R, x, y = r[1], r[2], r[3], r[4]
-            if clamp:
-                W = _clip(W, wlo, whi)
-                R = _clip(R, rlo, rhi)
-            P00, P10, P11, P20, P21, P22, P30, P31, P32, P33 = r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12], r[13], r[14]
-            z_hat, nu, Pz = r[15], r[16], r[17]
-            n_plain += 1.0
-            dirty = True
-            last_plain = True
+def _make_run_one(gedeon_model: bool):
+    """:func:`_run_one` for one model: the model a constant in the compiled loop, so the
+    sigma-point loop is compiled for that model alone instead of for both behind a
+    branch. numba's cache keys a closure by its values."""
+
+    @_jit(error_model="numpy")
+    def _run_one(p, s, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip):
+        """Filter row ``s`` over columns 0 of ``e, n, z, dt [T, 1]`` (see :func:`run_filters`)."""
+        q0, q1, q2, q3 = p[_Q], p[_Q + 1], p[_Q + 2], p[_Q + 3]
+        mode = p[_SCALING]
+        rn = p[_RN]
+        gedeon = gedeon_model
+        g, w, c = p[_GAMMA], p[_WI], p[_CSUM]
+        wlo, whi, rlo, rhi = p[_WLO], p[_WHI], p[_RLO], p[_RHI]
+        clamp = p[_CLAMP_STATE] != 0.0
+        no_reset = p[_HAS_RESET] == 0.0
+        rfac, rmin = p[_RESET_FACTOR], p[_RESET_MIN]
+        # the soft reset is "hypot(dx, dy) > limit" (_step); here only a distance clearly
+        # inside the limit takes the plain update: squared, with a relative margin far above
+        # the rounding of d2 and limit^2 (a few ulp), and limit^2 well inside the normal range
+        lo_margin = 1.0 - 1e-12
+        B = np.empty(80)  # _core8's scratch
+        W, R, x, y = s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3]
+        P00, P11, P22, P33 = s[P0], s[P0 + 5], s[P0 + 10], s[P0 + 15]
+        P10, P20, P21 = _sym(s, 1, 0), _sym(s, 2, 0), _sym(s, 2, 1)
+        P30, P31, P32 = _sym(s, 3, 0), _sym(s, 3, 1), _sym(s, 3, 2)
+        init = s[INIT] != 0.0
+        dirty = False  # the locals hold plain updates not yet written to the row
+        last_plain = False
+        n_plain = 0.0
+        z_hat = nu = Pz = 0.0
+        for k in range(e.shape[0]):
+            ek = e[k, 0]
+            nk = n[k, 0]
+            zk = z[k, 0]
+            dtk = dt[k, 0]
+            plain = init & (ek - ek == 0.0) & (nk - nk == 0.0) & (zk - zk == 0.0)
+            if plain and not no_reset:
+                lim = rfac * _clip(R, rlo, rhi)
+                lim = rmin if lim < rmin else lim
+                L2 = lim * lim
+                dx = ek - x
+                dy = nk - y
+                plain = (dx * dx + dy * dy < L2 * lo_margin) & (L2 > 1e-280) & (L2 < 1e280)
+            if plain:
+                sq = _noise_scale(mode, dtk)
+                r = _core8(W, R, x, y, P00 + q0 * sq, P10, P11 + q1 * sq, P20, P21, P22 + q2 * sq, P30, P31, P32,
+                           P33 + q3 * sq, ek, nk, zk, gedeon, g, w, c, rn, B)  # fmt: skip
+                plain = r[0]
+            if plain:
+                W, R, x, y = r[1], r[2], r[3], r[4]
+                if clamp:
+                    W = _clip(W, wlo, whi)
+                    R = _clip(R, rlo, rhi)
+                P00, P10, P11, P20, P21, P22, P30, P31, P32, P33 = r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12], r[13], r[14]
+                z_hat, nu, Pz = r[15], r[16], r[17]
+                n_plain += 1.0
+                dirty = True
+                last_plain = True
+                if keep >= 1:
+                    out_innov[k, 0] = nu
+                    out_reset[k, 0] = False
+                    out_skip[k, 0] = False
+            else:  # every other rule, exactly: _step on the row
+                if dirty:
+                    s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3] = W, R, x, y
+                    _store_lower(s, P00, P10, P11, P20, P21, P22, P30, P31, P32, P33)
+                    dirty = False
+                _step(p, s, ek, nk, zk, dtk)
+                W, R, x, y = s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3]
+                P00, P11, P22, P33 = s[P0], s[P0 + 5], s[P0 + 10], s[P0 + 15]
+                P10, P20, P21 = _sym(s, 1, 0), _sym(s, 2, 0), _sym(s, 2, 1)
+                P30, P31, P32 = _sym(s, 3, 0), _sym(s, 3, 1), _sym(s, 3, 2)
+                init = s[INIT] != 0.0
+                last_plain = False
+                if keep >= 1:
+                    out_innov[k, 0] = s[INNOV]
+                    out_reset[k, 0] = s[SOFT_RESET] != 0.0
+                    out_skip[k, 0] = s[SKIPPED] != 0.0
             if keep >= 1:
-                out_innov[k, 0] = nu
-                out_reset[k, 0] = False
-                out_skip[k, 0] = False
-        else:  # every other rule, exactly: _step on the row
-            if dirty:
-                s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3] = W, R, x, y
-                _store_lower(s, P00, P10, P11, P20, P21, P22, P30, P31, P32, P33)
-                dirty = False
-            _step(p, s, ek, nk, zk, dtk)
-            W, R, x, y = s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3]
-            P00, P11, P22, P33 = s[P0], s[P0 + 5], s[P0 + 10], s[P0 + 15]
-            P10, P20, P21 = _sym(s, 1, 0), _sym(s, 2, 0), _sym(s, 2, 1)
-            P30, P31, P32 = _sym(s, 3, 0), _sym(s, 3, 1), _sym(s, 3, 2)
-            init = s[INIT] != 0.0
-            last_plain = False
-            if keep >= 1:
-                out_innov[k, 0] = s[INNOV]
-                out_reset[k, 0] = s[SOFT_RESET] != 0.0
-                out_skip[k, 0] = s[SKIPPED] != 0.0
-        if keep >= 1:
-            out_state[k, 0, 0] = _clip(W, wlo, whi)
-            out_state[k, 0, 1] = _clip(R, rlo, rhi)
-            out_state[k, 0, 2] = x
-            out_state[k, 0, 3] = y
-        if keep >= 2:
-            _store_cov(out_cov, k, P00, P10, P11, P20, P21, P22, P30, P31, P32, P33)
-    if dirty:
-        s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3] = W, R, x, y
-        _store_lower(s, P00, P10, P11, P20, P21, P22, P30, P31, P32, P33)
-    if last_plain:
-        s[PRED] = z_hat
-        s[INNOV] = nu
-        s[INNOV_VAR] = Pz
-        s[SOFT_RESET] = 0.0
-        s[SKIPPED] = 0.0
-    s[N_UPDATES] += n_plain
-    _report(p, s)
+                out_state[k, 0, 0] = _clip(W, wlo, whi)
+                out_state[k, 0, 1] = _clip(R, rlo, rhi)
+                out_state[k, 0, 2] = x
+                out_state[k, 0, 3] = y
+            if keep >= 2:
+                _store_cov(out_cov, k, P00, P10, P11, P20, P21, P22, P30, P31, P32, P33)
+        if dirty:
+            s[X0], s[X0 + 1], s[X0 + 2], s[X0 + 3] = W, R, x, y
+            _store_lower(s, P00, P10, P11, P20, P21, P22, P30, P31, P32, P33)
+        if last_plain:
+            s[PRED] = z_hat
+            s[INNOV] = nu
+            s[INNOV_VAR] = Pz
+            s[SOFT_RESET] = 0.0
+            s[SKIPPED] = 0.0
+        s[N_UPDATES] += n_plain
+        _report(p, s)
+
+    return _run_one
+
+
+#: the one-filter loop by model (Wharington, Gedeon)
+_RUN_ONE = (_make_run_one(False), _make_run_one(True))
 
 
 @_jit(inline="always")
@@ -1161,7 +1172,7 @@ def run_filters(
         "skipped": np.empty(shape, dtype=np.bool_),
     }
     if M == 1:  # one filter: the serial chain, kept in registers
-        fn, first = _run_one, S[0]
+        fn, first = _RUN_ONE[int(p[_MODEL] != 0.0)], S[0]
     else:
         fn, first = (_run_parallel if M > LANES else _run_serial), S
     fn(
