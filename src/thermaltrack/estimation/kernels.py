@@ -20,8 +20,8 @@ whose step is anything else go through the full one-filter step :func:`_step` ri
 after, so the rules are written once. Chunks run in parallel threads. Both paths share
 :func:`_core`, so one filter gets the same bits whichever way it is run (tested).
 One filter over a whole flight (:func:`run_filters` with ``M == 1``) is a serial chain
-instead, each step waiting for the previous covariance: :func:`_run_one` keeps the
-state in registers, and :func:`_core8` evaluates the eight sigma points in a loop that
+instead, each step waiting for the previous covariance: its loop (compiled per model
+by :func:`_make_run_one`) keeps the state in registers, and :func:`_core8` evaluates the eight sigma points in a loop that
 LLVM vectorises across them; the same operations in the same order as :func:`_core`,
 so the same bits again (tested).
 
