@@ -270,13 +270,10 @@ def _exp(x):
     b2 = _fma(a5, r2, a4)
     q = _fma(_fma(_C13, r4, b2), r8, _fma(b1, r4, b0))
     q = _fma(q, r, 1.0)
-    # k within the exponent's range whatever x is (NaN, +-inf, huge): off the chain
-    if not kf == kf:
-        kf = 0.0
-    if kf < -1080.0:
-        kf = -1080.0
-    if kf > 1030.0:
-        kf = 1030.0
+    # k within the exponent's range whatever x is (NaN, +-inf, huge), off the chain: two
+    # selects, NaN taking the lower bound (the result is NaN already)
+    kf = kf if kf > -1080.0 else -1080.0
+    kf = kf if kf < 1030.0 else 1030.0
     ki = np.int64(kf)
     k1 = ki >> 1
     k2 = ki - k1  # two normal powers of two, so a subnormal result is rounded once
