@@ -341,3 +341,40 @@ def test_copy_and_pickle_give_an_independent_filter_with_the_same_future(kw):
     for g in clones:
         np.testing.assert_array_equal(g.state, f.state)
         np.testing.assert_array_equal(g.covariance, f.covariance)
+
+
+def test_streaming_update_equals_the_general_path_and_leaves_no_cycle():
+    """One compiled filter's update is a function bound at construction (the fast path);
+    it must give what the general method gives for any input types, keep dt validation,
+    respect a subclass's own update, and not keep the filter alive by a reference cycle."""
+    import gc
+    import weakref
+
+    f = ThermalUKF(presets.TABLE_4_1)
+    if f.backend != "numba":
+        pytest.skip("numba not installed: no streaming fast path")
+    g = ThermalUKF(presets.TABLE_4_1)
+    f.reset(0.0, 0.0)
+    g.reset(0.0, 0.0)
+    inputs = [(10.0, 5.0, 1.0, 0.05), (np.float64(11.0), 5, 1.2, np.float64(0.05)), (np.array(12.0), 4.0, 0.9, 0.05),
+              (13.0, float("nan"), 1.0, 0.05), (14.0, 3.0, 1.1, 0.1)]  # fmt: skip
+    for args in inputs:
+        np.testing.assert_array_equal(f.update(*args), ThermalUKF.update(g, *args))
+    np.testing.assert_array_equal(f.covariance, g.covariance)
+    with pytest.raises(ValueError, match="dt_s"):
+        f.update(1.0, 1.0, 1.0, 0.0)
+
+    class Mine(ThermalUKF):
+        def update(self, east_m, north_m, w_hat_mps, dt_s):
+            return "mine"
+
+    assert Mine(presets.TABLE_4_1).update(1.0, 1.0, 1.0, 0.05) == "mine"
+    gc.disable()
+    try:
+        h = ThermalUKF(presets.TABLE_4_1)
+        h.update(1.0, 2.0, 1.0, 0.05)
+        ref = weakref.ref(h)
+        del h
+        assert ref() is None
+    finally:
+        gc.enable()
