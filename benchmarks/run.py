@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import sys
@@ -130,8 +131,8 @@ def bench(quick: bool) -> list[dict]:
 
         pts = MerweScaledSigmaPoints(4, alpha=PRESET.alpha, beta=PRESET.beta, kappa=PRESET.kappa)
 
-        def hx(s, east, north):
-            return np.array([wharington(east - s[2], north - s[3], s[0], s[1])])
+        def hx(s, east, north):  # eq. 3.33 written the way a filterpy user would (scalar math)
+            return np.array([s[0] * math.exp(-((east - s[2]) ** 2 + (north - s[3]) ** 2) / s[1] ** 2)])
 
         ukf = UnscentedKalmanFilter(dim_x=4, dim_z=1, dt=DT, hx=hx, fx=lambda s, dt: s, points=pts)
         ukf.x = PRESET.initial_state(e[0], n[0]).copy()
