@@ -738,18 +738,20 @@ _NF = 28
 _LOW = ((0, 0), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2), (3, 0), (3, 1), (3, 2), (3, 3))
 
 
+@_jit(inline="always")
+def _plain_params(p):
+    """What the plain update reads from the parameter vector: the process noise, its
+    scaling, Rn, the sigma constants, the clamps and the reset rule (see pack_params)."""
+    return (p[_Q], p[_Q + 1], p[_Q + 2], p[_Q + 3], p[_SCALING], p[_RN], p[_GAMMA], p[_WI], p[_CSUM],
+            p[_WLO], p[_WHI], p[_RLO], p[_RHI], p[_CLAMP_STATE] != 0.0, p[_HAS_RESET] == 0.0,
+            p[_RESET_FACTOR], p[_RESET_MIN])  # fmt: skip
+
+
 @_jit(error_model="numpy")
 def _lanes(p, B, nl):
     """The plain update for lanes 0..nl-1 of the chunk buffer ``B`` (vectorised)."""
-    q0, q1, q2, q3 = p[_Q], p[_Q + 1], p[_Q + 2], p[_Q + 3]
-    mode = p[_SCALING]
-    rn = p[_RN]
+    q0, q1, q2, q3, mode, rn, g, w, c, wlo, whi, rlo, rhi, clamp, no_reset, rfac, rmin = _plain_params(p)
     gedeon = p[_MODEL] != 0.0
-    g, w, c = p[_GAMMA], p[_WI], p[_CSUM]
-    wlo, whi, rlo, rhi = p[_WLO], p[_WHI], p[_RLO], p[_RHI]
-    clamp = p[_CLAMP_STATE] != 0.0
-    no_reset = p[_HAS_RESET] == 0.0
-    rfac, rmin = p[_RESET_FACTOR], p[_RESET_MIN]
     # a soft reset is decided exactly (math.hypot) in _step; here only filters clearly
     # inside the limit (by far more than sqrt's and hypot's rounding) take the plain update
     margin = 1.0 - 1e-12
@@ -933,15 +935,8 @@ def _make_run_one(gedeon_model: bool):
     @_jit(error_model="numpy")
     def _run_one(p, s, e, n, z, dt, keep, out_state, out_cov, out_innov, out_reset, out_skip):
         """Filter row ``s`` over columns 0 of ``e, n, z, dt [T, 1]`` (see :func:`run_filters`)."""
-        q0, q1, q2, q3 = p[_Q], p[_Q + 1], p[_Q + 2], p[_Q + 3]
-        mode = p[_SCALING]
-        rn = p[_RN]
+        q0, q1, q2, q3, mode, rn, g, w, c, wlo, whi, rlo, rhi, clamp, no_reset, rfac, rmin = _plain_params(p)
         gedeon = gedeon_model
-        g, w, c = p[_GAMMA], p[_WI], p[_CSUM]
-        wlo, whi, rlo, rhi = p[_WLO], p[_WHI], p[_RLO], p[_RHI]
-        clamp = p[_CLAMP_STATE] != 0.0
-        no_reset = p[_HAS_RESET] == 0.0
-        rfac, rmin = p[_RESET_FACTOR], p[_RESET_MIN]
         # the soft reset is "hypot(dx, dy) > limit" (_step); here only a distance clearly
         # inside the limit takes the plain update: squared, with a relative margin far above
         # the rounding of d2 and limit^2 (a few ulp), and limit^2 well inside the normal range
