@@ -21,9 +21,9 @@ after, so the rules are written once. Chunks run in parallel threads. Both paths
 :func:`_core`, so one filter gets the same bits whichever way it is run (tested).
 One filter over a whole flight (:func:`run_filters` with ``M == 1``) is a serial chain
 instead, each step waiting for the previous covariance: its loop (compiled per model
-by :func:`_make_run_one`) keeps the state in registers, and :func:`_core8` evaluates the eight sigma points in a loop that
-LLVM vectorises across them; the same operations in the same order as :func:`_core`,
-so the same bits again (tested).
+by :func:`_make_run_one`) keeps the state in registers, and :func:`_core8` evaluates
+the eight sigma points in a loop that LLVM vectorises across them; the same operations
+in the same order as :func:`_core`, so the same bits again (tested).
 
 Formulation. The same closed form in sigma-point differences as the generic UKF
 (:mod:`thermaltrack.estimation.ukf`): with D_j = h(X_j) - h(X_0) (j = 1..2N) and equal

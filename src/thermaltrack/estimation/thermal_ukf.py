@@ -271,7 +271,8 @@ class ThermalUKF:
         """:meth:`update` for one compiled filter as a plain function bound to this filter's
         entry point, buffer address and reported-state view: it skips Python's method
         binding and three attribute lookups a call (3-8 % of a call here, in four paired
-        runs of 30 windows). Behaves exactly as :meth:`update`; not used for subclasses that override it."""
+        runs of 30 windows). Behaves exactly as :meth:`update`; not used for subclasses
+        that override it."""
         stream, addr, copy, fast = self._stream, self._addr, self._rep.copy, _FAST_SCALARS
         owner = weakref.ref(self)  # no reference cycle: the filter is freed as before
 
