@@ -335,3 +335,54 @@ def test_backend_choice():
 def test_import_thermaltrack_does_not_import_numba():
     code = "import sys, thermaltrack; sys.exit('numba' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_closed_form_factor_agrees_with_lapack_and_refuses_only_what_is_not_positive_definite():
+    """kernels._factor (the written-out 4x4 Cholesky factor) against numpy's (LAPACK).
+
+    - On the covariances the filter itself produces (every 5th P- of runs on the open-loop
+      paths), the two factors agree to within their forward-error bound, 2 kappa(P) eps.
+    - On random SPD matrices up to kappa = 1e12 it never refuses what LAPACK factors, and
+      L L^T reproduces P to 1e-9 relative (the tolerance the kernels are held to).
+    - On rank-deficient matrices, whatever it accepts is finite (a refusal goes to the
+      eigen fallback).
+    """
+    import numba
+
+    @numba.njit(error_model="numpy")  # as the kernels: 1/0 is inf, not an exception
+    def factor(P):
+        return kernels._factor(P[0, 0], P[1, 0], P[1, 1], P[2, 0], P[2, 1], P[2, 2], P[3, 0], P[3, 1], P[3, 2], P[3, 3])
+
+    def as_matrix(r):
+        return np.array([[r[1], 0, 0, 0], [r[2], r[5], 0, 0], [r[3], r[6], r[8], 0], [r[4], r[7], r[9], r[10]]])
+
+    eps = np.finfo(float).eps
+    mats = []
+    for path in (circling(), straight_line_path()):
+        z = wharington(path.east_m - 500.0, path.north_m - 500.0, 3.0, 150.0)
+        for preset in (presets.TABLE_4_1, presets.FLIGHT_CODE):
+            f = ThermalUKF(preset, backend="numpy")
+            f.reset(path.east_m[0], path.north_m[0])
+            h = f.run(path.east_m, path.north_m, z + np.random.default_rng(1).normal(0, 0.1, z.size), 1.0)
+            mats += [C + preset.process_noise_matrix(1.0) for C in h.covariance[::5]]
+    for P in mats:
+        r = factor(P)
+        assert r[0]
+        L = np.linalg.cholesky(P)
+        assert np.max(np.abs(as_matrix(r) - L)) <= 2 * np.linalg.cond(P) * eps * np.max(np.abs(L))
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        V, _r = np.linalg.qr(rng.normal(size=(4, 4)))
+        P = (V * 10.0 ** rng.uniform(-6, 6, 4)) @ V.T
+        P = 0.5 * (P + P.T)
+        np.linalg.cholesky(P)  # LAPACK factors all of these
+        r = factor(P)
+        assert r[0]
+        L = as_matrix(r)
+        assert np.max(np.abs(L @ L.T - P)) <= 1e-9 * np.max(np.abs(P))
+    for _ in range(2000):
+        A = rng.normal(size=(4, int(rng.integers(1, 4))))
+        P = A @ A.T + np.diag(rng.uniform(-1e-15, 1e-15, 4)) * np.trace(A @ A.T)
+        r = factor(P)
+        if r[0]:
+            assert np.all(np.isfinite(r[1:]))

@@ -35,11 +35,12 @@ non-central weights w,
 
 the same formulation as the reference, so the two agree to rounding (the kernels sum
 the differences unweighted and scale by w once, and multiply by 1/Pz: ulp-level changes).
-The 4x4 Cholesky factor is written out in closed form, in 2x2 blocks (the Schur
-complement through the 2x2 adjugate; its three reciprocals side by side, not chained,
-and the four square roots alongside: a shorter chain for one filter, whose steps cannot
-overlap); when a predicted covariance is not
-numerically positive definite the factor falls back, for that filter, to the clipped
+The 4x4 Cholesky factor is written out in closed form, from the LDL^T factorisation
+(two chained reciprocals, the four square roots alongside: a shorter chain for one
+filter, whose steps cannot overlap; a 2x2 block form with the reciprocals side by side
+was tried and dropped: it lost backward stability on ill-conditioned matrices); when a
+predicted covariance is not numerically positive definite the factor falls back, for
+that filter, to the clipped
 eigendecomposition of :func:`~thermaltrack.estimation.sigma_points.matrix_sqrt`, which
 falls back per matrix too.
 
@@ -345,35 +346,30 @@ def _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33):
     (ok, l00, l10, l20, l30, l11, l21, l31, l22, l32, l33). ``ok`` is False when the
     matrix is not numerically positive definite (a pivot <= 0 or NaN, as LAPACK's potrf
     decides)."""
-    # The 2x2 block form: A = P[:2, :2], B = P[2:, :2], C = P[2:, 2:]; the factor is
-    # [chol(A) 0; B chol(A)^-T chol(S)] with the Schur complement S = C - B A^-1 B^T
-    # (the same elimination as LDL^T, the pivots d_j its squared diagonal). One filter's
-    # step waits for the last pivot, so the reciprocals run side by side instead of one
-    # after another: A^-1 = adj(A) / det2, and 1/d2 = det2 / det3 with the leading 3x3
-    # minor det3 = det2 p22 - b2^T adj(A) b2 (no reciprocal needed for it).
+    # The Cholesky factor from the LDL^T factorisation: the pivots d_j (the squared
+    # diagonal of the factor) and the unit-triangular columns, with column j of the factor
+    # the unit column scaled by sqrt(d_j) (equal up to rounding); the four square roots run
+    # alongside. One filter's step waits for the last pivot, so the chain is cut short:
+    # 1/d1 = p00 / det2 (det2 = p00 p11 - p10^2, as accurate as d1 itself) starts with
+    # 1/p00 instead of after it, and d3 = det(S) / d2 from the trailing 2x2 Schur
+    # complement S (as accurate as S11 - t32^2 / d2): two reciprocals on the chain, not three.
     i0 = 1.0 / p00
     det2 = _fma(p00, p11, -(p10 * p10))  # fused: the last operation of each is on the chain
-    i2 = 1.0 / det2
-    a20 = _fma(p11, p20, -(p10 * p21))  # adj(A) b2 and adj(A) b3
-    a21 = _fma(p00, p21, -(p10 * p20))
-    a30 = _fma(p11, p30, -(p10 * p31))
-    a31 = _fma(p00, p31, -(p10 * p30))
-    q22 = _fma(p20, a20, p21 * a21)  # b_i^T adj(A) b_j
-    q32 = _fma(p30, a20, p31 * a21)
-    q33 = _fma(p30, a30, p31 * a31)
-    det3 = _fma(det2, p22, -q22)
-    d2 = _fma(-q22, i2, p22)  # S = C - B adj(A) B^T / det2
-    s32 = _fma(-q32, i2, p32)
-    s33 = _fma(-q33, i2, p33)
-    i3 = det2 * (1.0 / det3)  # 1 / d2
-    d1 = det2 * i0
-    d3 = _fma(d2, s33, -(s32 * s32)) * i3  # det(S) / d2
     u10 = p10 * i0
     u20 = p20 * i0
     u30 = p30 * i0
-    u21 = a21 * i2  # (A^-1 b)_1 = (p21 - u20 p10) / d1
-    u31 = a31 * i2
-    u32 = s32 * i3
+    d1 = p11 - u10 * p10
+    t21 = p21 - u20 * p10
+    t31 = p31 - u30 * p10
+    i1 = p00 * (1.0 / det2)
+    u21 = t21 * i1
+    u31 = t31 * i1
+    d2 = _fma(-u21, t21, p22 - u20 * p20)
+    t32 = _fma(-u31, t21, p32 - u30 * p20)
+    s33 = _fma(-u31, t31, p33 - u30 * p30)
+    i2 = 1.0 / d2
+    u32 = t32 * i2
+    d3 = _fma(d2, s33, -(t32 * t32)) * i2
     l00 = math.sqrt(p00)
     l10 = u10 * l00
     l20 = u20 * l00
@@ -384,7 +380,8 @@ def _factor(p00, p10, p11, p20, p21, p22, p30, p31, p32, p33):
     l22 = math.sqrt(d2)
     l32 = u32 * l22
     l33 = math.sqrt(d3)
-    ok = (p00 > 0.0) & (d1 > 0.0) & (d2 > 0.0) & (d3 > 0.0)
+    # an infinite d3 (d2 rounded to a tiny pivot) is not a pivot either
+    ok = (p00 > 0.0) & (d1 > 0.0) & (d2 > 0.0) & (d3 > 0.0) & (d3 < math.inf)
     return ok, l00, l10, l20, l30, l11, l21, l31, l22, l32, l33
 
 
