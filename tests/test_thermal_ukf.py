@@ -358,17 +358,20 @@ def test_streaming_update_equals_the_general_path_and_leaves_no_cycle():
     g.reset(0.0, 0.0)
     inputs = [(10.0, 5.0, 1.0, 0.05), (np.float64(11.0), 5, 1.2, np.float64(0.05)), (np.array(12.0), 4.0, 0.9, 0.05),
               (13.0, float("nan"), 1.0, 0.05), (14.0, 3.0, 1.1, 0.1)]  # fmt: skip
-    for args in inputs:
-        np.testing.assert_array_equal(f.update(*args), ThermalUKF.update(g, *args))
+    for args in inputs:  # step() is the general path (argument handling, then the kernels)
+        np.testing.assert_array_equal(f.update(*args), g.step(*args).state)
     np.testing.assert_array_equal(f.covariance, g.covariance)
     with pytest.raises(ValueError, match="dt_s"):
         f.update(1.0, 1.0, 1.0, 0.0)
 
     class Mine(ThermalUKF):
         def update(self, east_m, north_m, w_hat_mps, dt_s):
-            return "mine"
+            return ("mine", super().update(east_m, north_m, w_hat_mps, dt_s))
 
-    assert Mine(presets.TABLE_4_1).update(1.0, 1.0, 1.0, 0.05) == "mine"
+    m = Mine(presets.TABLE_4_1)
+    tag, state = m.update(10.0, 5.0, 1.0, 0.05)
+    assert tag == "mine"
+    np.testing.assert_array_equal(state, ThermalUKF(presets.TABLE_4_1).update(10.0, 5.0, 1.0, 0.05))
     gc.disable()
     try:
         h = ThermalUKF(presets.TABLE_4_1)

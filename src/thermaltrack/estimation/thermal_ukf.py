@@ -264,20 +264,23 @@ class ThermalUKF:
             self._stream = kernels.stream_entry()
             self._addr = self._buf.ctypes.data  # the buffer lives as long as the filter
         self._rep = self._S[0, kernels.REP : kernels.REP + 4]
-        if self._stream is not None and type(self).update is ThermalUKF.update:
-            self.update = self._streaming_update()
+        self._fast_update = self._streaming_update() if self._stream is not None else None
+        if self._fast_update is not None and type(self).update is ThermalUKF.update:
+            self.update = self._fast_update  # skips the method below: one call fewer
 
     def _streaming_update(self):
         """:meth:`update` for one compiled filter as a plain function bound to this filter's
         entry point, buffer address and reported-state view: it skips Python's method
         binding and three attribute lookups a call (3-8 % of a call here, in four paired
-        runs of 30 windows). Behaves exactly as :meth:`update`; not used for subclasses
-        that override it."""
+        runs of 30 windows). The one place the fast path is written: :meth:`update`
+        calls it too (a subclass that overrides ``update`` keeps its own)."""
         stream, addr, copy, fast = self._stream, self._addr, self._rep.copy, _FAST_SCALARS
         owner = weakref.ref(self)  # no reference cycle: the filter is freed as before
 
         def general(east_m, north_m, w_hat_mps, dt_s):
-            return ThermalUKF.update(owner(), east_m, north_m, w_hat_mps, dt_s)
+            f = owner()
+            f._advance(east_m, north_m, w_hat_mps, dt_s)
+            return f.state
 
         def update(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
             if type(dt_s) in fast:
@@ -452,19 +455,11 @@ class ThermalUKF:
         """One predict + update (see :meth:`step`); returns the reported state ``[..., 4]``.
 
         For a single filter given Python floats this is one call into the compiled
-        kernel (the streaming fast path); anything else goes through :meth:`step`'s
-        argument handling.
+        kernel (the streaming fast path, :meth:`_streaming_update`); anything else goes
+        through :meth:`step`'s argument handling.
         """
-        stream = self._stream
-        if stream is not None and type(dt_s) in _FAST_SCALARS:
-            try:
-                status = stream(self._addr, east_m, north_m, w_hat_mps, dt_s)
-            except TypeError:  # not plain numbers: the general path sorts them out
-                pass
-            else:
-                if status < 0:
-                    validate_dt(dt_s)  # raises, naming the value
-                return self._rep.copy()
+        if self._fast_update is not None:
+            return self._fast_update(east_m, north_m, w_hat_mps, dt_s)
         self._advance(east_m, north_m, w_hat_mps, dt_s)
         return self.state
 
