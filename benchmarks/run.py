@@ -68,15 +68,14 @@ def data(T: int, seed: int = 0):
     return e, n, z
 
 
-def time_calls(fn, args_list, repeat: int = 1) -> np.ndarray:
-    """Per-call times [s] of fn(*args) over args_list (repeated), perf_counter resolution."""
+def time_calls(fn, args_list) -> np.ndarray:
+    """Per-call times [s] of fn(*args) over args_list, perf_counter resolution."""
     clock = time.perf_counter
     out = []
-    for _ in range(repeat):
-        for args in args_list:
-            t0 = clock()
-            fn(*args)
-            out.append(clock() - t0)
+    for args in args_list:
+        t0 = clock()
+        fn(*args)
+        out.append(clock() - t0)
     return np.array(out)
 
 
