@@ -3,29 +3,55 @@
 The package follows the block diagram of Hazard (2010):
 telemetry -> energy rate (``sensing``) -> thermal filter (``estimation``) -> soaring
 controller (``control``).
+
+The names below are imported when first used (PEP 562 ``__getattr__``), so ``import
+thermaltrack`` (and the ``thermaltrack`` command's start) does not pay for the filter's,
+the sensing module's or scipy's imports until they are needed.
 """
 from __future__ import annotations
 
+import importlib
+
 __version__ = "0.1.0"
 
-from . import presets  # noqa: F401
-from .estimation.thermal_ukf import ThermalUKF, UpdateInfo  # noqa: F401
-from .models import FILTER_MODELS, gedeon, get_filter_model, wharington  # noqa: F401
-from .sensing import (  # noqa: F401
-    ARDUPILOT_DEFAULT_POLAR,
-    ENERGY_RATE_DEFAULT,
-    ENERGY_RATE_THESIS,
-    SBXC_POLAR,
-    SBXC_POLYNOMIAL_POLAR,
-    SBXC_THESIS_POLAR,
-    EnergyRate,
-    EnergyRateConfig,
-    PhysicalPolar,
-    PolynomialPolar,
-)
-from .telemetry import Telemetry, TelemetrySample  # noqa: F401
+#: public name -> the module it lives in (imported on first access)
+_LAZY: dict[str, str] = {
+    "ThermalUKF": ".estimation.thermal_ukf",
+    "UpdateInfo": ".estimation.thermal_ukf",
+    "FILTER_MODELS": ".models",
+    "gedeon": ".models",
+    "get_filter_model": ".models",
+    "wharington": ".models",
+    "ARDUPILOT_DEFAULT_POLAR": ".sensing",
+    "ENERGY_RATE_DEFAULT": ".sensing",
+    "ENERGY_RATE_THESIS": ".sensing",
+    "SBXC_POLAR": ".sensing",
+    "SBXC_POLYNOMIAL_POLAR": ".sensing",
+    "SBXC_THESIS_POLAR": ".sensing",
+    "EnergyRate": ".sensing",
+    "EnergyRateConfig": ".sensing",
+    "PhysicalPolar": ".sensing",
+    "PolynomialPolar": ".sensing",
+    "Telemetry": ".telemetry",
+    "TelemetrySample": ".telemetry",
+}
 
 __all__ = ["ThermalUKF", "UpdateInfo", "presets", "wharington", "gedeon", "get_filter_model", "FILTER_MODELS", "__version__",
            "Telemetry", "TelemetrySample", "EnergyRate", "EnergyRateConfig", "ENERGY_RATE_DEFAULT", "ENERGY_RATE_THESIS",
            "PolynomialPolar", "PhysicalPolar", "SBXC_POLAR", "SBXC_POLYNOMIAL_POLAR", "SBXC_THESIS_POLAR",
            "ARDUPILOT_DEFAULT_POLAR"]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+    elif name == "presets":
+        value = importlib.import_module(".presets", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # the next access is a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

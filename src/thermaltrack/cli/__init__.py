@@ -1,23 +1,44 @@
 """The ``thermaltrack`` command: one subcommand per job, each in its own module.
 
 Each module in ``SUBCOMMANDS`` exposes ``register(subparsers)`` (adds its parser and sets
-``func``) and ``run(args) -> int``. Modules are imported only when the command runs, so
-``import thermaltrack`` stays fast.
+``func``) and ``run(args) -> int``. The parser is lazy: ``thermaltrack --help`` lists the
+commands from :data:`COMMAND_HELP` and a command's module is imported, and its parser
+built, only when that command is chosen (or its ``--help`` asked for), so ``thermaltrack
+track`` does not pay for importing ``live`` (pymavlink, scipy.optimize) or ``map`` (dask).
+``build_parser(lazy=False)`` builds every command's parser at once, as the modules
+register them (tests/test_cli_lazy.py: the same help and options both ways).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 import sys
+from collections.abc import Callable, Iterator, MutableMapping
 from typing import NoReturn
 
 from ..errors import OPTIONAL_PACKAGES, MissingExtraError, ThermaltrackError
 
-__all__ = ["main", "build_parser", "SUBCOMMANDS"]
+__all__ = ["main", "build_parser", "SUBCOMMANDS", "COMMAND_HELP"]
 
 #: subcommand modules under ``thermaltrack.cli``, in the order ``--help`` lists them
 SUBCOMMANDS: list[str] = ["openloop", "closedloop", "wind", "compare", "demo", "live", "sim_vehicle", "track", "aircraft", "map",
                           "mission"]
+
+#: each command's one-line help in ``thermaltrack --help``, without importing its module; the
+#: same text as the module's ``add_parser(help=...)`` (tests/test_cli_lazy.py)
+COMMAND_HELP: dict[str, str] = {
+    "openloop": "open-loop tracking experiment (thesis section 4.1, Table 4.2)",
+    "closedloop": "closed-loop soaring experiment (thesis section 4.4, Tables 4.3-4.4)",
+    "wind": "closed loop in wind: no drift vs autopilot wind vs estimated wind (docs/wind.md)",
+    "compare": "UKF vs EKF vs batch least squares on identical samples (thesis section 4.2)",
+    "demo": "run the experiments on their defaults and write an index page",
+    "live": "MAVLink companion: track thermals live and command the orbit",
+    "sim-vehicle": "simulated ArduPlane-style glider speaking MAVLink (for testing live)",
+    "track": "find thermals in a recorded flight (IGC, .bin, .tlog, superlog.csv)",
+    "aircraft": "simulated aircraft: list, measure a JSBSim polar, energy-rate budget",
+    "map": "thermal hotspot map from many flights (IGC archives, folders, zip/tar)",
+    "mission": "many thermals: a cross-country task or endurance with a thermal memory",
+}
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -55,7 +76,71 @@ class _SubParsers:
         return self._action.add_parser(name, **kwargs)
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _LazyParsers(MutableMapping):
+    """The subparsers' name -> parser map (argparse's ``_name_parser_map`` and ``choices``)
+    with each parser built on its first look-up: argparse looks up only the chosen command."""
+
+    def __init__(self, build: Callable[[str], None]):
+        self._parsers: dict[str, argparse.ArgumentParser | None] = {}
+        self._build = build
+
+    def __getitem__(self, name: str) -> argparse.ArgumentParser:
+        parser = self._parsers[name]  # KeyError for an unknown command, as argparse expects
+        if parser is None:
+            self._build(name)
+            parser = self._parsers[name]
+        return parser
+
+    def __setitem__(self, name: str, parser) -> None:
+        self._parsers[name] = parser
+
+    def __delitem__(self, name: str) -> None:
+        del self._parsers[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._parsers)
+
+    def __len__(self) -> int:
+        return len(self._parsers)
+
+
+class _LazySubParsers:
+    """What a module's ``register`` is given when its command is chosen: ``add_parser``
+    makes the parser as argparse's would (prog, :class:`HelpFormatter`), under the name the
+    listing already has; the listing's help is :data:`COMMAND_HELP`'s."""
+
+    def __init__(self, action: argparse._SubParsersAction, parsers: _LazyParsers):
+        self._action, self._parsers = action, parsers
+
+    def add_parser(self, name: str, **kwargs) -> argparse.ArgumentParser:
+        kwargs.pop("help", None)
+        kwargs.setdefault("prog", f"{self._action._prog_prefix} {name}")
+        kwargs["formatter_class"] = HelpFormatter
+        parser = self._action._parser_class(**kwargs)
+        self._parsers[name] = parser
+        return parser
+
+
+def _command_module(name: str):
+    """The module of command ``name`` (a module name of SUBCOMMANDS), or the
+    :class:`MissingExtraError` of the optional package it needs."""
+    try:
+        return importlib.import_module(f"{__name__}.{name}")
+    except ModuleNotFoundError as exc:  # an optional extra is missing
+        if exc.name and exc.name.startswith(__name__):
+            raise
+        return MissingExtraError(exc.name, f"thermaltrack {name.replace('_', '-')}")
+
+
+def _add_stand_in(sub, name: str, err: MissingExtraError) -> None:
+    stand_in = sub.add_parser(name.replace("_", "-"), help=f"(unavailable: {err})")
+    stand_in.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    stand_in.set_defaults(func=_unavailable(err))
+
+
+def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
+    """The ``thermaltrack`` parser; ``lazy`` (the default): each command's parser is built
+    when the command is chosen (module docstring), else all of them now."""
     from .. import __version__
 
     parser = Parser(
@@ -64,19 +149,31 @@ def build_parser() -> argparse.ArgumentParser:
         description="Find and track atmospheric thermals with an Unscented Kalman Filter (Hazard 2010).",
     )
     parser.add_argument("--version", action="version", version=f"thermaltrack {__version__}")
-    sub = _SubParsers(parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser))
-    for name in SUBCOMMANDS:
-        try:
-            module = importlib.import_module(f"{__name__}.{name}")
-        except ModuleNotFoundError as exc:  # an optional extra is missing
-            if exc.name and exc.name.startswith(__name__):
-                raise
-            err = MissingExtraError(exc.name, f"thermaltrack {name.replace('_', '-')}")
-            stand_in = sub.add_parser(name.replace("_", "-"), help=f"(unavailable: {err})")
-            stand_in.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-            stand_in.set_defaults(func=_unavailable(err))
-            continue
-        module.register(sub)
+    action = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    if not lazy:
+        sub = _SubParsers(action)
+        for name in SUBCOMMANDS:
+            module = _command_module(name)
+            if isinstance(module, MissingExtraError):
+                _add_stand_in(sub, name, module)
+            else:
+                module.register(sub)
+        return parser
+    modules = {name.replace("_", "-"): name for name in SUBCOMMANDS}
+
+    def build(command: str) -> None:
+        module = _command_module(modules[command])
+        lazy_sub = _LazySubParsers(action, parsers)
+        if isinstance(module, MissingExtraError):
+            _add_stand_in(lazy_sub, modules[command], module)
+        else:
+            module.register(lazy_sub)
+
+    parsers = _LazyParsers(build)
+    action._name_parser_map = action.choices = parsers
+    for command in modules:
+        parsers[command] = None
+        action._choices_actions.append(action._ChoicesPseudoAction(command, (), COMMAND_HELP[command]))
     return parser
 
 

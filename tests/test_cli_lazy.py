@@ -1,0 +1,71 @@
+"""The ``thermaltrack`` parser is lazy (issue 18, speed): a command's module is imported
+only when that command is chosen, and the lazy parser is the full one, option for option."""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from thermaltrack.cli import COMMAND_HELP, SUBCOMMANDS, build_parser
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+def _commands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+def _options(p: argparse.ArgumentParser) -> list[tuple]:
+    return [(tuple(a.option_strings), a.dest, repr(a.default), repr(a.choices), a.nargs, a.help, a.required)
+            for a in p._actions]
+
+
+def test_the_listing_is_the_full_parsers():
+    assert build_parser().format_help() == build_parser(lazy=False).format_help()
+    assert list(COMMAND_HELP) == [name.replace("_", "-") for name in SUBCOMMANDS]
+
+
+@pytest.mark.parametrize("name", list(COMMAND_HELP))
+def test_each_command_has_the_same_help_and_options(name):
+    lazy, full = build_parser(), build_parser(lazy=False)
+    a, b = _commands(lazy)[name], _commands(full)[name]
+    assert a.prog == b.prog == f"thermaltrack {name}"
+    assert a.format_help() == b.format_help()
+    assert _options(a) == _options(b)
+    assert a.get_default("func") is b.get_default("func") is not None  # the same run function
+
+
+def test_an_unknown_command_is_one_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(["trak"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "invalid choice: 'trak'" in err[0] and "'track'" in err[0]
+
+
+def test_track_parses_without_the_heavy_packages():
+    # a new process: what `thermaltrack track FILE --no-figures` has imported once its
+    # arguments are parsed and the package is loaded (none of these is needed for that)
+    code = ("import sys\nfrom thermaltrack.cli import build_parser\n"
+            "args = build_parser().parse_args(['track', 'f.igc', '--no-figures'])\n"
+            "import thermaltrack\n"
+            "print(' '.join(sorted({m.split('.')[0] for m in sys.modules} & "
+            "{'scipy', 'numba', 'matplotlib', 'pymavlink', 'dask', 'distributed', 'pyarrow', 'h3', 'jsbsim'})))\n")
+    out = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=SRC), capture_output=True,
+                         text=True, check=True).stdout
+    assert out.strip() == ""
+
+
+def test_the_package_names_load_when_used():
+    import thermaltrack
+
+    assert thermaltrack.ThermalUKF.__name__ == "ThermalUKF"
+    assert thermaltrack.presets.TABLE_4_1.name
+    assert set(thermaltrack.__all__) <= set(dir(thermaltrack))
+    with pytest.raises(AttributeError):
+        thermaltrack.no_such_name  # noqa: B018
