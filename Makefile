@@ -27,8 +27,12 @@ demo: $(VENV)/.stamp-all
 test: $(VENV)/.stamp-test
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 -q
 
+# the one-filter kernel built ahead of time first (estimation/kernel_aot.py; the JIT stays
+# the path when it cannot be built), then the filter and map rows, then `thermaltrack track`
 bench: $(VENV)/.stamp-bench
+	-$(BIN)/python -m thermaltrack.estimation.kernel_aot
 	$(BIN)/python benchmarks/run.py --archive
+	MPLBACKEND=Agg $(BIN)/python benchmarks/run.py --track
 
 # Refresh the map's vendored JavaScript from the npm registry (versions pinned in
 # package.json / package-lock.json); the copies ship inside the Python package.

@@ -10,7 +10,7 @@ the sensing module's or scipy's imports until they are needed.
 """
 from __future__ import annotations
 
-import importlib
+from ._lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -34,6 +34,7 @@ _LAZY: dict[str, str] = {
     "PolynomialPolar": ".sensing",
     "Telemetry": ".telemetry",
     "TelemetrySample": ".telemetry",
+    "presets": ".presets",
 }
 
 __all__ = ["ThermalUKF", "UpdateInfo", "presets", "wharington", "gedeon", "get_filter_model", "FILTER_MODELS", "__version__",
@@ -42,16 +43,4 @@ __all__ = ["ThermalUKF", "UpdateInfo", "presets", "wharington", "gedeon", "get_f
            "ARDUPILOT_DEFAULT_POLAR"]
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
-    elif name == "presets":
-        value = importlib.import_module(".presets", __name__)
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value  # the next access is a plain attribute
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, __all__)

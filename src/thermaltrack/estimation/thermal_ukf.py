@@ -29,6 +29,7 @@ from .contract import (
     drift_centre,
     sanitize_wind,
 )
+from . import kernel_aot
 from .sigma_points import MerweScaledSigmaPoints
 # the step's rules (thermal_step.py); finish_step, prepare_step and run_by_steps are
 # re-exported for the modules that import them from here
@@ -65,6 +66,12 @@ def _choose_backend(backend: str, model: FilterModel) -> tuple[str, str]:
         raise ConfigurationError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
     if backend == "numpy":
         return "numpy", "requested"
+    from .kernel_layout import supports_model
+
+    if supports_model(model) and kernel_aot.load() is not None:
+        # built ahead of time from these kernels (kernel_aot.py): numba is installed, and
+        # a whole-flight run of one filter needs no numba import
+        return "numba", "compiled kernels (thermaltrack.estimation.kernels; one filter's run built ahead of time)"
     from . import kernels
 
     if not kernels.NUMBA_AVAILABLE:
@@ -120,9 +127,9 @@ class _NumbaStore:
 
     def __init__(self, m: int, preset: ThermalFilterPreset, model: FilterModel, points: MerweScaledSigmaPoints,
                  single: bool) -> None:  # fmt: skip
-        from . import kernels
+        from . import kernel_layout
 
-        self.k = k = kernels
+        self.k = k = kernel_layout  # the layouts only: numba is imported when a kernel runs
         self.params = k.pack_params(preset, model, points)
         self.S = k.new_state(m, self.params)
         self.addr = None
@@ -235,18 +242,40 @@ class ThermalUKF:
         self._input_reason = None  # the last step's input rejections (contract.REASONS codes)
         if self.backend == "numba":
             self._store = _NumbaStore(m, self.preset, self.model, self.points, single=self.batch is None)
-            self._kernels = self._store.k
             self._params, self._S = self._store.params, self._store.S
             if self.batch is None:
-                self._stream = self._kernels.stream_entry()
                 self._stream_wind = None  # compiled on the first step in wind
                 self._addr = self._store.addr
-                self._rep = self._S[0, self._kernels.REP : self._kernels.REP + 4]
-                self._fast_update = self._streaming_update()
+                self._rep = self._S[0, self._store.k.REP : self._store.k.REP + 4]
+                self._fast_update = self._first_streaming_update()
                 if type(self).update is ThermalUKF.update:
                     self.update = self._fast_update  # skips the method below: one call fewer
         else:
             self._store = _NumpyStore(m, self.preset)
+
+    @property
+    def _kernels(self):
+        """The compiled kernels module, imported (numba with it) when a kernel first runs."""
+        from . import kernels
+
+        return kernels
+
+    def _first_streaming_update(self):
+        """:meth:`update` until the first call, which compiles (or loads from numba's
+        cache) the streaming entry and puts :meth:`_streaming_update` in its place: a
+        filter that only runs whole sequences (``thermaltrack track``) never loads it."""
+        owner = weakref.ref(self)  # no reference cycle, as _streaming_update
+
+        def update(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
+            f = owner()
+            f._stream = f._kernels.stream_entry()
+            f._fast_update = f._streaming_update()
+            if "update" in f.__dict__:
+                f.update = f._fast_update
+            return f._fast_update(east_m, north_m, w_hat_mps, dt_s)
+
+        update.__doc__ = ThermalUKF.update.__doc__
+        return update
 
     def _streaming_update(self):
         """:meth:`update` for one compiled filter as a plain function bound to this filter's
@@ -446,7 +475,7 @@ class ThermalUKF:
             we = self._per_filter(wind_east_mps, "wind_east_mps")
             wn = self._per_filter(wind_north_mps, "wind_north_mps")
         if self.backend == "numba":
-            if windy and self._stream is not None:  # one filter: the streaming entry with the wind
+            if windy and self.batch is None:  # one filter: the streaming entry with the wind
                 if self._stream_wind is None:
                     self._stream_wind = self._kernels.stream_entry(wind=True)
                 self._stream_wind(self._addr, float(e[0]), float(n[0]), float(z[0]), float(dt[0]),
@@ -562,7 +591,11 @@ class ThermalUKF:
         wind = {}
         if windy:
             wind = {"wind_east_mps": per_step(we, "wind_east_mps"), "wind_north_mps": per_step(wn, "wind_north_mps")}
-        out = self._kernels.run_filters(self._params, self._S, e, n, z, dt, keep="all", **wind)
+        aot = kernel_aot.load() if m == 1 else None
+        if aot is not None:  # the same loop built ahead of time: no numba start (kernel_aot.py)
+            out = kernel_aot.run_one(aot, self._params, self._S, e, n, z, dt, **wind)
+        else:
+            out = self._kernels.run_filters(self._params, self._S, e, n, z, dt, keep="all", **wind)
         if self.batch is None:
             out = {key: val[:, 0] for key, val in out.items()}
         return FilterHistory(out["state"], out["covariance"], out["innovation_mps"], out["soft_reset"], out["skipped"])

@@ -6,22 +6,19 @@ pymavlink are imported only when a file is read, so the superlog writer works wi
 them. Wind, the no-airspeed energy path and tracking live in ``wind``, ``igc_energy``,
 ``tracking`` and ``pipeline``. See ``docs/flights.md``.
 """
-from .circling import CirclingSegment, detect_circling  # noqa: F401
-from .flight import Flight, LoggedWind  # noqa: F401
-from .igc import read_igc  # noqa: F401
-from .load import load_flight, sniff_kind  # noqa: F401
-from .mavlink import read_mavlink  # noqa: F401
-from .superlog import (  # noqa: F401
-    SUPERLOG_ALL_COLUMNS,
-    SUPERLOG_COLUMNS,
-    SUPERLOG_WIND_COLUMNS,
-    Superlog,
-    SuperlogRow,
-    SuperlogWriter,
-    read_superlog,
-    write_superlog,
-)
+from .._lazy import lazy_exports
+
+#: public name -> its module (imported on first use: ../_lazy.py)
+_LAZY: dict[str, str] = {
+    "CirclingSegment": ".circling", "detect_circling": ".circling", "Flight": ".flight", "LoggedWind": ".flight",
+    "read_igc": ".igc", "load_flight": ".load", "sniff_kind": ".load", "read_mavlink": ".mavlink",
+    "SUPERLOG_ALL_COLUMNS": ".superlog", "SUPERLOG_COLUMNS": ".superlog", "SUPERLOG_WIND_COLUMNS": ".superlog",
+    "Superlog": ".superlog", "SuperlogRow": ".superlog", "SuperlogWriter": ".superlog",
+    "read_superlog": ".superlog", "write_superlog": ".superlog",
+}
 
 __all__ = ["Flight", "LoggedWind", "load_flight", "sniff_kind", "read_igc", "read_mavlink", "detect_circling",
            "CirclingSegment", "SUPERLOG_COLUMNS", "SUPERLOG_ALL_COLUMNS", "SUPERLOG_WIND_COLUMNS", "Superlog",
            "SuperlogRow", "SuperlogWriter", "read_superlog", "write_superlog"]
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, __all__)

@@ -11,28 +11,20 @@
 """
 from __future__ import annotations
 
-from .energy_rate import (
-    ENERGY_RATE_DEFAULT,
-    ENERGY_RATE_THESIS,
-    EnergyRate,
-    EnergyRateConfig,
-    EnergyRateReading,
-    EnergyRateResult,
-)
-from .polar import (
-    ARDUPILOT_DEFAULT_POLAR,
-    SBXC_POLAR,
-    SBXC_POLYNOMIAL_POLAR,
-    SBXC_THESIS_POLAR,
-    PhysicalPolar,
-    PolynomialPolar,
-    SinkPolar,
-    fit_physical_polar,
-    fit_polynomial_polar,
-)
-from .polar_presets import POLAR_PRESETS, describe_polars, get_polar, polar_names
-from .quaternion import quat_conjugate, quat_from_euler, quat_multiply, quat_to_dcm, rotate_vector
-from .wind import CirclingWindEstimator, WindEstimate, WindEstimateSeries, WindTriangleEstimator
+from .._lazy import lazy_exports
+
+#: public name -> its module (imported on first use: ../_lazy.py)
+_LAZY: dict[str, str] = {
+    "ENERGY_RATE_DEFAULT": ".energy_rate", "ENERGY_RATE_THESIS": ".energy_rate", "EnergyRate": ".energy_rate",
+    "EnergyRateConfig": ".energy_rate", "EnergyRateReading": ".energy_rate", "EnergyRateResult": ".energy_rate",
+    "ARDUPILOT_DEFAULT_POLAR": ".polar", "SBXC_POLAR": ".polar", "SBXC_POLYNOMIAL_POLAR": ".polar",
+    "SBXC_THESIS_POLAR": ".polar", "PhysicalPolar": ".polar", "PolynomialPolar": ".polar", "SinkPolar": ".polar",
+    "fit_physical_polar": ".polar", "fit_polynomial_polar": ".polar", "POLAR_PRESETS": ".polar_presets",
+    "describe_polars": ".polar_presets", "get_polar": ".polar_presets", "polar_names": ".polar_presets",
+    "quat_conjugate": ".quaternion", "quat_from_euler": ".quaternion", "quat_multiply": ".quaternion",
+    "quat_to_dcm": ".quaternion", "rotate_vector": ".quaternion", "CirclingWindEstimator": ".wind",
+    "WindEstimate": ".wind", "WindEstimateSeries": ".wind", "WindTriangleEstimator": ".wind",
+}
 
 __all__ = [
     "EnergyRate", "EnergyRateConfig", "EnergyRateResult", "EnergyRateReading",
@@ -43,3 +35,5 @@ __all__ = [
     "quat_from_euler", "quat_conjugate", "quat_multiply", "rotate_vector", "quat_to_dcm",
     "WindEstimate", "WindEstimateSeries", "WindTriangleEstimator", "CirclingWindEstimator",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY, __all__)

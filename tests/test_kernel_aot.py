@@ -1,0 +1,118 @@
+"""The one-filter loop built ahead of time (estimation/kernel_aot.py) is the JIT's loop:
+the same bits on every path of the step (plain updates, soft resets, NaN samples, the
+drift, a refused wind, the gate), and ``thermaltrack track`` runs it without numba."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from _flightdata import flight_file
+from thermaltrack import ThermalUKF, presets
+from thermaltrack.estimation import kernel_aot
+
+kernels = pytest.importorskip("thermaltrack.estimation.kernels")
+pytestmark = pytest.mark.skipif(not kernels.NUMBA_AVAILABLE, reason="numba not installed")
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+@pytest.fixture(scope="module")
+def aot():
+    kernel_aot.build()  # a no-op once built for these sources (about 30 s the first time)
+    kernel_aot._loaded = False
+    module = kernel_aot.load()
+    assert module is not None
+    return module
+
+
+def _inputs(seed: int, T: int = 3000):
+    """Circles round a drifting thermal, a 1.5 km excursion (soft resets) and back, an
+    outlier the gate refuses, NaN samples, and a wind that is refused for a few steps."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(T, dtype=float)
+    away = (t > 1200) & (t < 1500)
+    e = 120.0 * np.cos(0.21 * t) + 0.8 * t + np.where(away, 1500.0, 0.0) + rng.normal(0, 3, T)
+    n = 120.0 * np.sin(0.21 * t) + rng.normal(0, 3, T)
+    d2 = (e - 0.8 * t) ** 2 + n**2
+    z = 2.5 * np.exp(-d2 / 110.0**2) - 0.6 + rng.normal(0, 0.3, T)
+    z[rng.choice(T, 30, replace=False)] = np.nan
+    z[2500] = 45.0  # far outside the innovation: gated under a finite gate
+    dt = rng.uniform(0.5, 1.5, T)
+    we, wn = np.full(T, 0.8), np.full(T, -0.3)
+    we[100:105] = np.nan
+    return [a[:, None] for a in (e, n, z, dt, we, wn)]
+
+
+@pytest.mark.parametrize("model", ["wharington", "gedeon"])
+@pytest.mark.parametrize("preset", [presets.RECORDED_FLIGHT, presets.RECORDED_FLIGHT_SLOW, presets.TABLE_4_4_WHARINGTON,
+                                    presets.TABLE_4_1.replace(name="GATED", innovation_gate=50.0)])
+@pytest.mark.parametrize("windy", [False, True])
+def test_the_built_loop_gives_the_jit_bits(aot, model, preset, windy):
+    f = ThermalUKF(preset=preset, model=model)
+    p = kernels.pack_params(f.preset, f.model, f.points)
+    e, n, z, dt, we, wn = _inputs(seed=7)
+    wind = {"wind_east_mps": we, "wind_north_mps": wn} if windy else {}
+    S_jit, S_aot = kernels.new_state(1, p), kernels.new_state(1, p)
+    jit = kernels.run_filters(p, S_jit, e, n, z, dt, keep="all", **wind)
+    out = kernel_aot.run_one(aot, p, S_aot, e, n, z, dt, **wind)
+    for key in jit:
+        np.testing.assert_array_equal(out[key], jit[key], err_msg=key)  # NaN where NaN, else bit for bit
+    np.testing.assert_array_equal(S_aot, S_jit)  # the row: mean, covariance, counters, last step
+    # the paths the test means to cover ran
+    assert jit["skipped"].any()
+    assert jit["soft_reset"].any() == (preset.reset_radius_factor is not None)
+    if preset.name == "GATED":
+        assert S_jit[0, kernels.N_GATED] > 0
+    if windy:
+        assert S_jit[0, kernels.N_BAD_WIND] == 5
+
+
+def test_the_filter_runs_it_and_the_jit_gives_the_same(aot, monkeypatch):
+    e, n, z, dt, we, wn = (a[:, 0] for a in _inputs(seed=3))
+    f = ThermalUKF(preset=presets.RECORDED_FLIGHT)
+    a = f.run(e, n, z, dt, wind_east_mps=we, wind_north_mps=wn)
+    monkeypatch.setattr(kernel_aot, "_loaded", None)  # as if not built: the JIT loop
+    g = ThermalUKF(preset=presets.RECORDED_FLIGHT)
+    b = g.run(e, n, z, dt, wind_east_mps=we, wind_north_mps=wn)
+    np.testing.assert_array_equal(a.state, b.state)
+    np.testing.assert_array_equal(a.covariance, b.covariance)
+    assert f.estimate.n_soft_resets == g.estimate.n_soft_resets > 0
+    assert f.estimate.n_bad_wind == g.estimate.n_bad_wind == 5
+    # and the streaming step after the run continues both the same (JIT entry, lazily made)
+    assert np.array_equal(f.update(10.0, 5.0, 1.0, 1.0), g.update(10.0, 5.0, 1.0, 1.0))
+
+
+def test_a_stale_or_disabled_build_is_not_loaded(aot, monkeypatch, tmp_path):
+    monkeypatch.setattr(kernel_aot, "_loaded", False)
+    monkeypatch.setenv("THERMALTRACK_NO_AOT", "1")
+    assert kernel_aot.load() is None
+    monkeypatch.delenv("THERMALTRACK_NO_AOT")
+    monkeypatch.setattr(kernel_aot, "_loaded", False)
+    monkeypatch.setattr(kernel_aot, "module_path", lambda: tmp_path / "run_one_0000.so")  # other sources: no file
+    assert kernel_aot.load() is None
+    assert ThermalUKF().backend == "numba"  # the JIT, as before the build
+
+
+def test_the_key_follows_the_kernels_source(aot, monkeypatch, tmp_path):
+    here = Path(kernel_aot.__file__).parent
+    a = kernel_aot.module_path()
+    (tmp_path / "kernels.py").write_bytes((here / "kernels.py").read_bytes() + b"\n# changed\n")
+    real = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes",
+                        lambda self: real(tmp_path / "kernels.py") if self.name == "kernels.py" else real(self))
+    assert kernel_aot.module_path() != a
+
+
+def test_track_runs_without_numba(aot, tmp_path):
+    code = ("import sys\nfrom thermaltrack.cli import main\n"
+            f"rc = main(['track', {str(flight_file('igc_lib_napret.igc'))!r}, '--out', {str(tmp_path)!r}, '--quiet', "
+            "'--no-figures'])\n"
+            "print(rc, ' '.join(sorted({m.split('.')[0] for m in sys.modules} & {'numba', 'scipy', 'matplotlib'})))\n")
+    out = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=SRC, MPLBACKEND="Agg"),
+                         capture_output=True, text=True, check=True).stdout.strip().splitlines()
+    assert out[-1].strip() == "0"  # exit 0, and none of the three imported
+    assert (tmp_path / "thermals.json").exists()
