@@ -327,6 +327,31 @@ print(len(detect_circling(t - t[0], e, n, alt)))
 """
 
 
+#: the bench's 5-hour flight (issue 18: "a 5-hour, 5,000-fix flight"): a sailplane on a
+#: straight 600 km task with a thermal every 7 km, a fix every 3.5 s (tests/_synthetic_igc.py,
+#: the synthetic flights' generator; seeded, so the same file every time)
+SYNTHETIC_5H = HERE.parent / "out" / "bench_track" / "synthetic_5h.igc"
+
+
+def synthetic_5h_flight() -> Path:
+    """Write :data:`SYNTHETIC_5H` once (about 6 CPU s) and return its path."""
+    if SYNTHETIC_5H.exists():
+        return SYNTHETIC_5H
+    sys.path.insert(0, str(HERE.parent / "tests"))
+    from _synthetic_igc import SAILPLANE, Thermal, fly, write_igc
+
+    rng = np.random.default_rng(5)
+    thermals = tuple(Thermal(7000.0 * (k + 1) + rng.uniform(-500, 500), rng.uniform(-300, 300),
+                             float(rng.uniform(150, 300))) for k in range(60))
+    truth = fly(SAILPLANE, thermals, duration_s=18000.0, dt_s=0.5, route_m=((-1000.0, 0.0), (600000.0, 0.0)),
+                start_height_m=1500.0, model="wharington", strength_mps=3.5, radius_m=150.0)
+    SYNTHETIC_5H.parent.mkdir(parents=True, exist_ok=True)
+    tmp = SYNTHETIC_5H.with_name(f".{SYNTHETIC_5H.name}.tmp")
+    write_igc(tmp, truth, fix_s=3.5)
+    os.replace(tmp, SYNTHETIC_5H)
+    return SYNTHETIC_5H
+
+
 def bench_track(runs: int) -> list[dict]:
     """Wall-clock seconds of whole processes, best and median of ``runs``, and their CPU
     seconds (user + system of the child: what the machine's load does not inflate much,
@@ -339,10 +364,13 @@ def bench_track(runs: int) -> list[dict]:
     py = sys.executable
     env = dict(os.environ, PYTHONPATH=str(HERE.parent / "src"), MPLBACKEND="Agg")
     out = []
-    for name in ("xcsoar_0asljd01.igc", "igc_lib_olsztyn.igc", "igc_lib_napret.igc"):
-        path = data / name
+    flights = [synthetic_5h_flight()] + [data / name for name in ("xcsoar_0asljd01.igc", "igc_lib_olsztyn.igc",
+                                                                  "igc_lib_napret.igc")]
+    for path in flights:
         if not path.exists():
             continue
+        name = path.name
+        n_fixes = sum(1 for line in path.read_bytes().splitlines() if line.startswith(b"B"))
         with tempfile.TemporaryDirectory() as tmp:
             cmds = {
                 "thermaltrack track (figures)": [py, "-m", "thermaltrack", "track", str(path), "--out", tmp, "--quiet"],
@@ -360,11 +388,19 @@ def bench_track(runs: int) -> list[dict]:
                     times.append(time.perf_counter() - t0)
                     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
                     cpu.append(r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
-                out.append({"flight": name, "what": label, "best_s": min(times), "median_s": float(np.median(times)),
-                            "cpu_best_s": min(cpu), "cpu_median_s": float(np.median(cpu))})
+                out.append({"flight": name, "fixes": n_fixes, "what": label, "best_s": min(times),
+                            "median_s": float(np.median(times)), "cpu_best_s": min(cpu),
+                            "cpu_median_s": float(np.median(cpu)), "load_average": list(os.getloadavg())})
                 print(f"  {name:<24} {label:<36} wall best {min(times):6.2f} s median {np.median(times):6.2f} s; "
-                      f"cpu best {min(cpu):6.2f} s", flush=True)
+                      f"cpu best {min(cpu):6.2f} s median {np.median(cpu):6.2f} s", flush=True)
     return out
+
+
+def _aot_built() -> bool:
+    """Whether the one-filter kernel is built ahead of time (estimation/kernel_aot.py)."""
+    from thermaltrack.estimation import kernel_aot
+
+    return kernel_aot.load() is not None
 
 
 def main(argv=None) -> int:
@@ -389,7 +425,7 @@ def main(argv=None) -> int:
         rows = bench_track(args.runs)
         res = {"meta": {"cpu": cpu_model(), "cpu_count": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
                         "load_average_at_start": load0, "load_average_at_end": list(os.getloadavg()),
-                        "runs": args.runs}, "rows": rows}
+                        "runs": args.runs, "one_filter_built_ahead_of_time": _aot_built()}, "rows": rows}
         out = HERE / "track_results.json"
         tmp = out.with_name(f".{out.name}.tmp")
         tmp.write_text(json.dumps(res, indent=2) + "\n")

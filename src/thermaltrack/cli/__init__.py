@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from collections.abc import Callable, Iterator, MutableMapping
+from collections.abc import Callable, Iterator
 from typing import NoReturn
 
 from ..errors import OPTIONAL_PACKAGES, MissingExtraError, ThermaltrackError
@@ -76,32 +76,34 @@ class _SubParsers:
         return self._action.add_parser(name, **kwargs)
 
 
-class _LazyParsers(MutableMapping):
+class _LazyParsers(dict):
     """The subparsers' name -> parser map (argparse's ``_name_parser_map`` and ``choices``)
-    with each parser built on its first look-up: argparse looks up only the chosen command."""
+    with each parser built on its first look-up: argparse looks up only the chosen command.
+    A dict (code that walks ``choices`` expects one) whose every read goes through
+    :meth:`__getitem__` (``__iter__`` overridden, so ``dict(choices)`` does too)."""
 
     def __init__(self, build: Callable[[str], None]):
-        self._parsers: dict[str, argparse.ArgumentParser | None] = {}
+        super().__init__()
         self._build = build
 
     def __getitem__(self, name: str) -> argparse.ArgumentParser:
-        parser = self._parsers[name]  # KeyError for an unknown command, as argparse expects
+        parser = super().__getitem__(name)  # KeyError for an unknown command, as argparse expects
         if parser is None:
             self._build(name)
-            parser = self._parsers[name]
+            parser = super().__getitem__(name)
         return parser
 
-    def __setitem__(self, name: str, parser) -> None:
-        self._parsers[name] = parser
-
-    def __delitem__(self, name: str) -> None:
-        del self._parsers[name]
+    def get(self, name, default=None):
+        return self[name] if name in self else default
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._parsers)
+        return iter(list(self.keys()))
 
-    def __len__(self) -> int:
-        return len(self._parsers)
+    def values(self):
+        return [self[k] for k in self.keys()]
+
+    def items(self):
+        return [(k, self[k]) for k in self.keys()]
 
 
 class _LazySubParsers:

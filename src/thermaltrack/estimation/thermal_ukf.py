@@ -247,7 +247,7 @@ class ThermalUKF:
                 self._stream_wind = None  # compiled on the first step in wind
                 self._addr = self._store.addr
                 self._rep = self._S[0, self._store.k.REP : self._store.k.REP + 4]
-                self._fast_update = self._first_streaming_update()
+                self._fast_update = self._streaming_update()
                 if type(self).update is ThermalUKF.update:
                     self.update = self._fast_update  # skips the method below: one call fewer
         else:
@@ -260,31 +260,23 @@ class ThermalUKF:
 
         return kernels
 
-    def _first_streaming_update(self):
-        """:meth:`update` until the first call, which compiles (or loads from numba's
-        cache) the streaming entry and puts :meth:`_streaming_update` in its place: a
-        filter that only runs whole sequences (``thermaltrack track``) never loads it."""
-        owner = weakref.ref(self)  # no reference cycle, as _streaming_update
-
-        def update(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, dt_s: ArrayLike) -> NDArray:
-            f = owner()
-            f._stream = f._kernels.stream_entry()
-            f._fast_update = f._streaming_update()
-            if "update" in f.__dict__:
-                f.update = f._fast_update
-            return f._fast_update(east_m, north_m, w_hat_mps, dt_s)
-
-        update.__doc__ = ThermalUKF.update.__doc__
-        return update
-
     def _streaming_update(self):
         """:meth:`update` for one compiled filter as a plain function bound to this filter's
         entry point, buffer address and reported-state view: it skips Python's method
         binding and three attribute lookups a call (3-8 % of a call here, in four paired
         runs of 30 windows). The one place the fast path is written: :meth:`update`
         calls it too (a subclass that overrides ``update`` keeps its own)."""
-        stream, addr, copy, fast = self._stream, self._addr, self._rep.copy, _FAST_SCALARS
+        addr, copy, fast = self._addr, self._rep.copy, _FAST_SCALARS
         owner = weakref.ref(self)  # no reference cycle: the filter is freed as before
+
+        def stream(*args):  # the first call makes the entry (a filter that only runs whole
+            nonlocal stream  # sequences, as thermaltrack track's, never loads numba for it)
+            from . import kernels
+
+            stream = kernels.stream_entry()
+            if (f := owner()) is not None:
+                f._stream = stream
+            return stream(*args)
 
         def general(east_m, north_m, w_hat_mps, dt_s):
             f = owner()
