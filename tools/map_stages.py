@@ -7,11 +7,14 @@ never committed), runs :func:`thermaltrack.maps.flights.process_bytes` on every 
 to load the kernels, then again with each stage wrapped in a CPU timer
 (``time.process_time``): the reader, circling, the wind, the energy rate, the filter and its
 thermal records (``track_flight``), the trusted-thermal stage (``offline_thermals``: climbs,
-smoother, one fit per thermal), the cells. With trusted thermals and with
+smoother, one fit per thermal; and inside it the segments, the climbs, the smoother and the
+fits), the cells. With trusted thermals and with
 ``--thermals filter``. Writes ``map_stages.json`` (seconds, share and CPU us per fix of each
 stage, and the load average). Run it with ``OPENBLAS_NUM_THREADS=1``: Dask's workers run so
 (its nanny sets it), and a threaded BLAS on a loaded machine costs more than it gives here.
-Stages nest (the reader's ``Telemetry`` is inside the reader), so the shares do not add to 100 %.
+Stages nest (the reader's ``Telemetry`` is inside the reader, the climbs inside
+``offline_thermals``), so the shares do not add to 100 %; ``rest`` is the total less the
+top-level stages (the thermal and flight rows of ``process_bytes``, the ground sources).
 """
 from __future__ import annotations
 
@@ -32,6 +35,10 @@ STAGES = [
     ("thermaltrack.flightlog.pipeline", "track_flight"), ("thermaltrack.flightlog.pipeline", "offline_thermals"),
     ("thermaltrack.flightlog.pipeline", "match_climbs"), ("thermaltrack.maps.flights", "track_cells"),
     ("thermaltrack.maps.flights", "flight_id"),
+    # inside offline_thermals (the trusted-thermal stage) and track_flight
+    ("thermaltrack.flightlog.offline", "flight_segments"), ("thermaltrack.flightlog.offline", "find_climbs"),
+    ("thermaltrack.flightlog.offline", "urts_smooth"), ("thermaltrack.flightlog.offline", "fit_thermal"),
+    ("thermaltrack.flightlog.tracking", "_near_spans"), ("thermaltrack.flightlog.tracking", "_cut_records"),
 ]
 
 
@@ -77,6 +84,8 @@ def main(argv=None) -> int:
             c0 = time.process_time()
             n = sum(mf.process_bytes(name, raw, cfg).n_fixes for name, raw in data)
             total = time.process_time() - c0
+            inner = {"flight_segments", "find_climbs", "urts_smooth", "fit_thermal", "_near_spans", "_cut_records"}
+            acc["rest"] = total - sum(v for k, v in acc.items() if k not in inner)
             stages = {k: {"cpu_s": v, "share": v / total, "cpu_us_per_fix": v / n * 1e6}
                       for k, v in sorted(acc.items(), key=lambda kv: -kv[1])}
             label = "trusted" if trusted else "filter"

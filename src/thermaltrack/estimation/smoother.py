@@ -79,11 +79,24 @@ def chain_breaks(soft_reset: ArrayLike) -> NDArray:
     return r
 
 
+def _compiled_drift_pass(m, P, dt, preset, we, wn, brk, skip, ms, Ps, G) -> bool:
+    """The backward pass for the drift's linear dynamics, compiled (the transform's exact
+    moments, :func:`.offline_kernels.rts_backward`), into ``ms, Ps, G``; False without numba."""
+    from . import offline_kernels as ok
+
+    if not ok.NUMBA_AVAILABLE:
+        return False
+    q = np.asarray(preset.process_noise, float) * np.asarray(preset.noise_scale(dt), float)[:, None]
+    drift = np.column_stack([we * dt, wn * dt])
+    ok.rts_backward(m, P, np.ascontiguousarray(q), drift, np.ascontiguousarray(~brk[1:]), skip, ms, Ps, G)
+    return True
+
+
 def urts_smooth(state: ArrayLike, covariance: ArrayLike, dt_s: ArrayLike, preset: ThermalFilterPreset, *,
                 soft_reset: ArrayLike | None = None, skipped: ArrayLike | None = None,
                 wind_east_mps: ArrayLike = 0.0, wind_north_mps: ArrayLike = 0.0,
                 dynamics: Callable[[NDArray, int], NDArray] | None = None,
-                points: MerweScaledSigmaPoints | None = None) -> SmoothedHistory:
+                points: MerweScaledSigmaPoints | None = None, backend: str = "auto") -> SmoothedHistory:
     """Unscented RTS smoother (Särkkä 2008, eq. 12-15) over one filter's history.
 
     Parameters
@@ -100,6 +113,11 @@ def urts_smooth(state: ArrayLike, covariance: ArrayLike, dt_s: ArrayLike, preset
         ``k - 1`` to steps ``k``, ``k`` an index array ``[K]``)
     points : sigma points (default: scaled, alpha = 1, beta = 2, kappa = 0; the
         transform is exact for the linear drift whatever the choice)
+    backend : ``"auto"``: for the drift dynamics (``dynamics`` and ``points`` not given)
+        the compiled backward pass of :func:`.offline_kernels.rts_backward`, which uses the
+        transform's exact result (``m- = m + d``, ``P- = sym(P) + Q``, ``C = sym(P)``;
+        equal to the unscented form within rounding, tested) when numba is there;
+        ``"numpy"``: the unscented form below, always
     """
     m = np.asarray(state, float)
     P = np.asarray(covariance, float)
@@ -109,18 +127,24 @@ def urts_smooth(state: ArrayLike, covariance: ArrayLike, dt_s: ArrayLike, preset
     dt = np.broadcast_to(np.asarray(dt_s, float), (T,))
     brk = chain_breaks(np.zeros(T, bool) if soft_reset is None else soft_reset)
     skip = np.zeros(T, bool) if skipped is None else np.asarray(skipped, bool)
+    we = np.broadcast_to(np.nan_to_num(np.asarray(wind_east_mps, float)), (T,))
+    wn = np.broadcast_to(np.nan_to_num(np.asarray(wind_north_mps, float)), (T,))
+    drift_given = dynamics is None
     if dynamics is None:
-        we = np.broadcast_to(np.nan_to_num(np.asarray(wind_east_mps, float)), (T,))
-        wn = np.broadcast_to(np.nan_to_num(np.asarray(wind_north_mps, float)), (T,))
         dynamics = drift_dynamics(we * dt, wn * dt)
     pts = points or MerweScaledSigmaPoints(4, alpha=1.0, beta=2.0, kappa=0.0)
     Wm, Wc = pts.Wm, pts.Wc
-    Q = preset.process_noise_matrix(dt)                      # [T, 4, 4], eq. 3.31/3.32
+    if backend not in ("auto", "numpy"):
+        raise ValueError(f"backend must be auto or numpy, got {backend!r}")
     ms = m.copy()
     Ps = P.copy()
     G = np.zeros((T, 4, 4))
     if T < 2:
         return SmoothedHistory(ms, Ps, G)
+    if backend == "auto" and drift_given and points is None and _compiled_drift_pass(m, P, dt, preset, we, wn, brk,
+                                                                                        skip, ms, Ps, G):
+        return SmoothedHistory(ms, Ps, G)
+    Q = preset.process_noise_matrix(dt)                      # [T, 4, 4], eq. 3.31/3.32
     # the unscented quantities of every step at once (eq. 12-13); only the backward pass
     # itself (eq. 14-15) is a loop, of small matrix products
     X = pts.sigma_points(m[:-1], P[:-1])                     # [T-1, S, 4], steps 0..T-2

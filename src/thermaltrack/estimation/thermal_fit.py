@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..models.filter_models import FilterModel, get_filter_model
+from ..models.filter_models import FILTER_MODELS, FilterModel, get_filter_model
 
 __all__ = ["ThermalFit", "ThermalFitConfig", "fit_thermal", "ellipse_axes", "chi2_2dof"]
 
@@ -189,10 +189,54 @@ def _autocorrelation_time(res: NDArray, max_lag: int = 200) -> float:
     return tau
 
 
+def _iterate_numpy(mdl, e, n, z, starts, mu0, info0, sigma, lo, hi, max_iter):
+    """The reference iteration: fit, re-estimate the noise from the residuals, fit again;
+    then the Laplace covariance (before the position error). Returns
+    (theta, cov, sigma, n_eff, converged)."""
+    h, jac = mdl.measure, mdl.jacobian
+    theta = mu0
+    n_eff = float(z.size)
+    converged = False
+    for _ in range(2):  # fit, re-estimate the noise from the residuals, fit again
+        # from the prior's mean and from the filter's estimate; the lower cost wins
+        best = min((_solve_map(h, jac, e, n, z, x0, mu0, info0, sigma, lo, hi, max_iter) for x0 in starts),
+                   key=lambda r: r[1])
+        theta, _, converged = best
+        starts = [theta]
+        res = h(theta, e, n) - z
+        rms = float(np.sqrt(np.mean(res**2)))
+        n_eff = z.size / _autocorrelation_time(res)
+        sigma = max(rms, 0.05) * math.sqrt(z.size / max(n_eff, 1.0))
+    J = jac(theta, e, n) / sigma
+    cov = np.linalg.inv(J.T @ J + info0)
+    cov = 0.5 * (cov + cov.T)
+    return theta, cov, sigma, n_eff, converged
+
+
+def _iterate(mdl, e, n, z, starts, mu0, info0, sigma, lo, hi, max_iter, backend):
+    """:func:`_iterate_numpy`, or its compiled twin (:func:`.offline_kernels.map_fit`: the
+    same decisions in the same order, equal to the reference within rounding; tested)."""
+    if backend not in ("auto", "numpy", "compiled"):
+        raise ValueError(f"backend must be auto, numpy or compiled, got {backend!r}")
+    if backend != "numpy":
+        from . import offline_kernels as ok
+
+        code = ok.MODEL_CODES.get(mdl.name) if FILTER_MODELS.get(mdl.name) is mdl else None
+        if ok.NUMBA_AVAILABLE and code is not None:
+            theta = np.empty(4)
+            cov = np.empty((4, 4))
+            sig, n_eff, conv = ok.map_fit(code, e, n, z, np.array(starts, float), mu0, np.ascontiguousarray(info0, float),
+                                          sigma, lo, hi, max_iter, _STEP_TOL, theta, cov)
+            return theta, cov, float(sig), float(n_eff), bool(conv)
+        if backend == "compiled":
+            raise ValueError(f"no compiled fit for model {mdl.name!r} (numba available: {ok.NUMBA_AVAILABLE})")
+    return _iterate_numpy(mdl, e, n, z, starts, mu0, info0, sigma, lo, hi, max_iter)
+
+
 def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, seed: ArrayLike,
                 circle_centre_m: tuple[float, float], circle_radius_m: float,
                 model: FilterModel | str = "wharington", noise_sd_mps: float = 0.5,
-                config: ThermalFitConfig = ThermalFitConfig()) -> ThermalFit:
+                config: ThermalFitConfig = ThermalFitConfig(), backend: str = "auto") -> ThermalFit:
     """Fit one thermal to the samples of a climb (module docstring).
 
     Parameters
@@ -203,6 +247,9 @@ def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, 
         W and R are used as the priors' means (the centre's prior is the circles')
     circle_centre_m, circle_radius_m : the circles' centroid and radius (same frame)
     noise_sd_mps : the starting per-sample noise (the filter's sqrt(Rn))
+    backend : ``"auto"`` (the compiled iteration of :mod:`.offline_kernels` for the
+        Wharington and Gedeon models when numba is there, else numpy), ``"numpy"`` (the
+        reference below, :func:`_iterate_numpy`) or ``"compiled"``
     """
     mdl = get_filter_model(model)
     e = np.asarray(east_m, float)
@@ -221,26 +268,10 @@ def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, 
     r0 = float(np.clip(s[1] if np.isfinite(s[1]) else 2.0 * circle_radius_m, rl, rh))
     mu0 = np.array([w0, r0, float(circle_centre_m[0]), float(circle_centre_m[1])])
     prior_sd = np.array([config.strength_prior_sd_mps, config.radius_prior_sd_m, csd, csd])
-    h, jac = mdl.measure, mdl.jacobian
     info0 = np.diag(1.0 / prior_sd**2)
-    sigma = float(noise_sd_mps)
-    theta = mu0
-    n_eff = float(z.size)
-    converged = False
     starts = [mu0] + ([s] if np.all(np.isfinite(s)) else [])
-    for _ in range(2):  # fit, re-estimate the noise from the residuals, fit again
-        # from the prior's mean and from the filter's estimate; the lower cost wins
-        best = min((_solve_map(h, jac, e, n, z, x0, mu0, info0, sigma, lo, hi, config.max_iter) for x0 in starts),
-                   key=lambda r: r[1])
-        theta, _, converged = best
-        starts = [theta]
-        res = h(theta, e, n) - z
-        rms = float(np.sqrt(np.mean(res**2)))
-        n_eff = z.size / _autocorrelation_time(res)
-        sigma = max(rms, 0.05) * math.sqrt(z.size / max(n_eff, 1.0))
-    J = jac(theta, e, n) / sigma
-    cov = np.linalg.inv(J.T @ J + info0)
-    cov = 0.5 * (cov + cov.T)
+    theta, cov, sigma, n_eff, converged = _iterate(mdl, e, n, z, starts, mu0, info0, float(noise_sd_mps), lo, hi,
+                                                   config.max_iter, backend)
     sd = np.sqrt(np.diag(cov))
     cov[2, 2] += config.position_sd_m**2
     cov[3, 3] += config.position_sd_m**2

@@ -161,7 +161,7 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
         used = np.zeros(t_all.size, bool)
         used[idx] = True
         w_all = np.where(used, w_all, np.nan)  # the samples the filter used
-    thermals: list[OfflineThermal] = []
+    fitted: list[tuple] = []
     notes: list[str] = []
     for c in climbs:
         if not c.is_thermal:
@@ -177,10 +177,16 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
         fit = fit_thermal(ea[sl], na[sl], w_all[sl], seed=sm.smoothed[jm], circle_centre_m=(c.circle_east_m, c.circle_north_m),
                           circle_radius_m=c.circle_radius_m, model=result.model,
                           noise_sd_mps=math.sqrt(result.preset.measurement_noise), config=fit_config)
-        tm = 0.5 * (c.start_s + c.end_s)
-        drift = np.array([(np.interp(x, t_all, de_all), np.interp(x, t_all, dn_all)) for x in (c.start_s, tm, c.end_s)])
-        thermals.append(_thermal(flight, result, c, fit, len(thermals) + 1, _segment_of(segments, tm),
-                                 alt[sl], w_all[sl], sm.x_air[j1], sm.smoothed[jm], drift))
+        fitted.append((c, fit, alt[sl], w_all[sl], sm.x_air[j1], sm.smoothed[jm]))
+    # the air's displacement at every thermal's start, mid and end time, and the centres
+    # there on the ground, in one interpolation and one conversion for the flight
+    tq = np.array([(c.start_s, 0.5 * (c.start_s + c.end_s), c.end_s) for c, *_ in fitted]).reshape(-1)
+    drift = np.column_stack([np.interp(tq, t_all, de_all), np.interp(tq, t_all, dn_all)]).reshape(-1, 3, 2)
+    centre = np.array([f.state[2:] for _, f, *_ in fitted]).reshape(-1, 1, 2) + drift
+    lat, lon, _ = enu_to_geodetic(centre[..., 0], centre[..., 1], np.zeros(centre.shape[:2]), tel.home)
+    thermals = [_thermal(flight, result, c, fit, i + 1, _segment_of(segments, 0.5 * (c.start_s + c.end_s)), a_sl, w_sl,
+                         x_end, x_mid, drift[i], lat[i], lon[i])
+                for i, (c, fit, a_sl, w_sl, x_end, x_mid) in enumerate(fitted)]
     sm_ground = sm.smoothed.copy()
     sm_ground[:, 2] += de_all[idx]
     sm_ground[:, 3] += dn_all[idx]
@@ -217,15 +223,14 @@ class _PieceSmoother:
 
 def _thermal(flight: Flight, result: TrackResult, c: Climb, fit: ThermalFit, index: int, segment: int,
              alt_m: np.ndarray, w_hat_mps: np.ndarray, filtered_air: np.ndarray, smoothed_air: np.ndarray,
-             drift_m: np.ndarray) -> OfflineThermal:
+             drift_m: np.ndarray, lat: np.ndarray, lon: np.ndarray) -> OfflineThermal:
     """The record of one fitted climb: the air-mass centre moved to its start, mid and end times
-    (``drift_m`` [3, 2]: the air's displacement since the first fix at them)."""
-    tel = flight.telemetry
+    (``drift_m`` [3, 2]: the air's displacement since the first fix at them; ``lat``/``lon``
+    [3]: the centre there, on the ground)."""
     W, R, ce, cn = fit.state
     tm = 0.5 * (c.start_s + c.end_s)
     d = drift_m
     pe, pn = ce + d[:, 0], cn + d[:, 1]
-    lat, lon, _ = enu_to_geodetic(pe, pn, np.zeros(3), tel.home)
     sd = np.sqrt(np.diag(fit.covariance))
     P = fit.covariance
     we, wn = result.wind.at(tm)

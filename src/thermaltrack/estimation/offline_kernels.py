@@ -1,0 +1,372 @@
+"""Compiled fast paths of the recorded-flight (offline) stage: the per-climb fit and the RTS pass.
+
+Two kernels, each the numba twin of a numpy reference that stays in place as the oracle
+(and as the path without numba):
+
+* :func:`map_fit` is :func:`.thermal_fit.fit_thermal`'s whole iteration (both noise
+  passes, every start, the Levenberg-Marquardt loop of ``_solve_map``, the residuals'
+  autocorrelation time and the Laplace covariance) for the Wharington (eq. 3.34) and
+  Gedeon (eq. 3.35) models, in the same order of decisions. The exponentials of the
+  accepted candidate's cost are kept for the next iteration's Jacobian (the numpy path
+  evaluates them twice). The 4 x 4 solves are Gaussian elimination with partial pivoting
+  (LAPACK's ``gesv`` is the same algorithm; the rounding differs in the last bits).
+* :func:`rts_backward` is the backward pass of :func:`.smoother.urts_smooth` for the
+  estimator contract's drift dynamics (``centre += wind * dt``, linear), where the
+  unscented transform is exact: ``m-_{k+1} = m_k + d_{k+1}``,
+  ``P-_{k+1} = sym(P_k) + Q_{k+1}``, ``C_{k+1} = sym(P_k)`` (Särkkä 2008, eq. 12-15).
+
+Why: on the synthetic archive these two were 58 % of ``thermaltrack map``'s per-flight
+time with trusted thermals (cProfile over 50 flights: the fits' small numpy calls and the
+smoother's Python loop over every step; docs/maps.md, "Where a flight's time goes").
+Equality with the references is tested (``tests/test_offline_kernels.py``).
+
+numba compiles them on first use (``cache=True`` keeps the machine code); the module is
+imported only when a recorded flight is fitted, not by ``import thermaltrack``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    import numba as _numba
+
+    NUMBA_AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised only without the 'fast' extra
+    _numba = None
+    NUMBA_AVAILABLE = False
+
+__all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward"]
+
+#: the models the compiled fit knows (FilterModel.name -> code)
+MODEL_CODES = {"wharington": 0, "gedeon": 1}
+
+
+def _jit(f):
+    if _numba is None:  # pragma: no cover
+        return f
+    return _numba.njit(cache=True, fastmath=False, nogil=True)(f)
+
+
+@_jit
+def _solve4(A, B, X, M):
+    """X = A^-1 B for a 4 x 4 ``A`` and ``B [4, k]`` (Gaussian elimination with partial
+    pivoting, LAPACK gesv's algorithm); False when a pivot is exactly 0 or not finite
+    (where LAPACK raises LinAlgError or returns NaN). ``M [4, 4 + k]`` is scratch space;
+    ``A`` and ``B`` are not changed."""
+    k = B.shape[1]
+    w = 4 + k
+    for i in range(4):
+        for j in range(4):
+            M[i, j] = A[i, j]
+        for j in range(k):
+            M[i, 4 + j] = B[i, j]
+    for c in range(4):
+        p = c
+        best = abs(M[c, c])
+        for i in range(c + 1, 4):
+            if abs(M[i, c]) > best:
+                best = abs(M[i, c])
+                p = i
+        if best == 0.0 or not math.isfinite(best):
+            return False
+        if p != c:
+            for j in range(w):
+                t = M[c, j]
+                M[c, j] = M[p, j]
+                M[p, j] = t
+        piv = M[c, c]
+        for i in range(c + 1, 4):
+            f = M[i, c] / piv
+            if f != 0.0:
+                for j in range(c, w):
+                    M[i, j] -= f * M[c, j]
+    for r in range(k):
+        for i in range(3, -1, -1):
+            s = M[i, 4 + r]
+            for j in range(i + 1, 4):
+                s -= M[i, j] * X[j, r]
+            X[i, r] = s / M[i, i]
+    return True
+
+
+@_jit
+def _cost(model, th, e, n, z, inv_sigma, mu0, info0, ex):
+    """The MAP cost at ``th`` (thermal_fit's ``cost``); leaves exp(-d^2/R^2) per sample in ``ex``."""
+    W, R, x, y = th[0], th[1], th[2], th[3]
+    R2 = R * R
+    s = 0.0
+    for k in range(z.size):
+        dx = e[k] - x
+        dy = n[k] - y
+        u = (dx * dx + dy * dy) / R2
+        q = math.exp(-u)
+        ex[k] = q
+        if model == 0:
+            h = W * q
+        else:
+            h = W * q * (1.0 - u)
+        r = (h - z[k]) * inv_sigma
+        s += r * r
+    p = 0.0
+    for i in range(4):
+        for j in range(4):
+            p += (th[i] - mu0[i]) * info0[i, j] * (th[j] - mu0[j])
+    return s + p
+
+
+@_jit
+def _normal_equations(model, th, e, n, z, inv_sigma, ex, A, g, resid):
+    """A = J^T J (J = jac / sigma), g = J^T r (r = (h - z) / sigma) from the kept exponentials;
+    the raw residuals h - z go to ``resid``."""
+    W, R, x, y = th[0], th[1], th[2], th[3]
+    R2 = R * R
+    R3 = R2 * R
+    for i in range(4):
+        g[i] = 0.0
+        for j in range(4):
+            A[i, j] = 0.0
+    J = np.empty(4)
+    for k in range(z.size):
+        dx = e[k] - x
+        dy = n[k] - y
+        d2 = dx * dx + dy * dy
+        q = ex[k]
+        if model == 0:      # eq. 3.34 and wharington_jacobian
+            h = W * q
+            J[0] = q
+            J[1] = 2.0 * h * d2 / R3
+            J[2] = 2.0 * h * dx / R2
+            J[3] = 2.0 * h * dy / R2
+        else:               # eq. 3.35 and gedeon_jacobian
+            u = d2 / R2
+            h = W * q * (1.0 - u)
+            dz_du = W * q * (u - 2.0)
+            J[0] = q * (1.0 - u)
+            J[1] = dz_du * (-2.0 * u / R)
+            J[2] = dz_du * (-2.0 * dx / R2)
+            J[3] = dz_du * (-2.0 * dy / R2)
+        rr = h - z[k]
+        resid[k] = rr
+        r = rr * inv_sigma
+        for i in range(4):
+            Ji = J[i] * inv_sigma
+            g[i] += Ji * r
+            for j in range(i, 4):
+                A[i, j] += Ji * J[j] * inv_sigma
+    for i in range(4):
+        for j in range(i):
+            A[i, j] = A[j, i]
+
+
+@_jit
+def _solve_map(model, e, n, z, start, mu0, info0, sigma, lo, hi, max_iter, step_tol, theta, ex):
+    """thermal_fit._solve_map: LM from ``start``; theta (out), returns (cost, converged)."""
+    inv_sigma = 1.0 / sigma
+    for i in range(4):
+        theta[i] = min(max(start[i], lo[i]), hi[i])
+    c0 = _cost(model, theta, e, n, z, inv_sigma, mu0, info0, ex)
+    ex_c = np.empty(z.size)
+    resid = np.empty(z.size)
+    A = np.empty((4, 4))
+    Ad = np.empty((4, 4))
+    g = np.empty(4)
+    mg = np.empty((4, 1))
+    dth = np.empty((4, 1))
+    M = np.empty((4, 5))
+    cand = np.empty(4)
+    lam = 1e-3
+    converged = False
+    c1 = c0
+    for _ in range(max_iter):
+        _normal_equations(model, theta, e, n, z, inv_sigma, ex, A, g, resid)
+        for i in range(4):
+            for j in range(4):
+                A[i, j] += info0[i, j]
+                g[i] += info0[i, j] * (theta[j] - mu0[j])
+        for i in range(4):
+            mg[i, 0] = -g[i]
+        step_ok = False
+        for _t in range(12):
+            for i in range(4):
+                for j in range(4):
+                    Ad[i, j] = A[i, j]
+                Ad[i, i] = A[i, i] + lam * A[i, i]
+            if not _solve4(Ad, mg, dth, M):
+                lam *= 10.0
+                continue
+            for i in range(4):
+                cand[i] = min(max(theta[i] + dth[i, 0], lo[i]), hi[i])
+            c1 = _cost(model, cand, e, n, z, inv_sigma, mu0, info0, ex_c)
+            if c1 < c0:
+                step_ok = True
+                break
+            lam *= 10.0
+        if not step_ok:
+            converged = True
+            break
+        small = True
+        for i in range(4):
+            if not abs(cand[i] - theta[i]) <= step_tol[i]:
+                small = False
+        small = small or c0 - c1 <= 1e-6 * c0
+        for i in range(4):
+            theta[i] = cand[i]
+        ex[:] = ex_c
+        c0 = c1
+        lam = max(lam / 10.0, 1e-9)
+        if small:
+            converged = True
+            break
+    return c0, converged
+
+
+@_jit
+def _autocorrelation_time(res, max_lag):
+    """thermal_fit._autocorrelation_time (Sokal's window at rho < 0.05)."""
+    m = res.size
+    if m < 4:
+        return 1.0
+    mean = 0.0
+    for k in range(m):
+        mean += res[k]
+    mean /= m
+    r = res - mean
+    v = 0.0
+    for k in range(m):
+        v += r[k] * r[k]
+    if v <= 0:
+        return 1.0
+    tau = 1.0
+    for lag in range(1, min(max_lag, m // 2)):
+        s = 0.0
+        for k in range(m - lag):
+            s += r[k] * r[k + lag]
+        rho = s / v
+        if rho < 0.05:
+            break
+        tau += 2.0 * rho
+    return tau
+
+
+@_jit
+def map_fit(model, e, n, z, starts, mu0, info0, sigma0, lo, hi, max_iter, step_tol, out_theta, out_cov):
+    """fit_thermal's two passes from ``starts [k, 4]``; fills theta and the Laplace covariance
+    (before the position error is added); returns (sigma, n_eff, converged)."""
+    m = z.size
+    ex = np.empty(m)
+    ex_best = np.empty(m)
+    th = np.empty(4)
+    th_best = np.empty(4)
+    sigma = sigma0
+    n_eff = float(m)
+    converged = False
+    resid = np.empty(m)
+    A = np.empty((4, 4))
+    g = np.empty(4)
+    n_starts = starts.shape[0]
+    for _pass in range(2):
+        best = np.inf
+        first = True
+        conv_best = False
+        for s in range(n_starts if _pass == 0 else 1):
+            x0 = starts[s] if _pass == 0 else th_best.copy()
+            c, conv = _solve_map(model, e, n, z, x0, mu0, info0, sigma, lo, hi, max_iter, step_tol, th, ex)
+            if first or c < best:          # Python's min(): the first of equal costs
+                best = c
+                conv_best = conv
+                th_best[:] = th
+                ex_best[:] = ex
+                first = False
+        converged = conv_best
+        # residuals at the optimum, from its exponentials
+        _normal_equations(model, th_best, e, n, z, 1.0, ex_best, A, g, resid)
+        ss = 0.0
+        for k in range(m):
+            ss += resid[k] * resid[k]
+        rms = math.sqrt(ss / m)
+        n_eff = m / _autocorrelation_time(resid, 200)
+        sigma = max(rms, 0.05) * math.sqrt(m / max(n_eff, 1.0))
+    inv_sigma = 1.0 / sigma
+    _normal_equations(model, th_best, e, n, z, inv_sigma, ex_best, A, g, resid)
+    for i in range(4):
+        for j in range(4):
+            A[i, j] += info0[i, j]
+    # the inverse (np.linalg.inv is gesv against the identity too)
+    if not _solve4(A, np.eye(4), out_cov, np.empty((4, 8))):
+        out_cov[:, :] = np.nan
+    for i in range(4):
+        for j in range(i + 1, 4):
+            s = 0.5 * (out_cov[i, j] + out_cov[j, i])
+            out_cov[i, j] = s
+            out_cov[j, i] = s
+    out_theta[:] = th_best
+    return sigma, n_eff, converged
+
+
+@_jit
+def rts_backward(m, P, qdiag, drift, link, skip, ms, Ps, G):
+    """The RTS backward pass for the drift dynamics (module docstring), in place on
+    ``ms``/``Ps`` (copies of ``m``/``P``) and ``G`` (zeros). ``qdiag [T, 4]`` is the
+    process noise's diagonal, ``drift [T, 2]`` the centre's move into each step,
+    ``link[k]``: step k+1 continues step k's piece, ``skip[k]``: step k did nothing."""
+    T = m.shape[0]
+    Pp = np.empty((4, 4))
+    Ct = np.empty((4, 4))
+    GkT = np.empty((4, 4))
+    M = np.empty((4, 8))
+    dm = np.empty(4)
+    D = np.empty((4, 4))
+    GD = np.empty((4, 4))
+    for k in range(T - 2, -1, -1):
+        if not link[k]:
+            continue
+        if skip[k + 1]:
+            for i in range(4):
+                for j in range(4):
+                    G[k, i, j] = 1.0 if i == j else 0.0
+                    Ps[k, i, j] = Ps[k + 1, i, j]
+                ms[k, i] = ms[k + 1, i]
+            continue
+        for i in range(4):
+            for j in range(4):
+                s = 0.5 * (P[k, i, j] + P[k, j, i])     # the sigma points' covariance: sym(P_k)
+                Ct[j, i] = s
+                Pp[j, i] = s
+            Pp[i, i] += qdiag[k + 1, i]
+        # G = C Pp^-1: G^T = solve(Pp^T, C^T) (urts_smooth's solve; Pp, C symmetric)
+        if not _solve4(Pp, Ct, GkT, M):
+            GkT[:, :] = np.nan
+        Gk = GkT.T
+        for i in range(4):
+            mp = m[k, i]
+            if i == 2:
+                mp += drift[k + 1, 0]
+            elif i == 3:
+                mp += drift[k + 1, 1]
+            dm[i] = ms[k + 1, i] - mp
+        for i in range(4):
+            s = 0.0
+            for j in range(4):
+                s += Gk[i, j] * dm[j]
+            ms[k, i] = m[k, i] + s
+            for j in range(4):
+                G[k, i, j] = Gk[i, j]
+                D[i, j] = Ps[k + 1, i, j] - Pp[i, j]
+        for i in range(4):
+            for j in range(4):
+                s = 0.0
+                for l in range(4):
+                    s += Gk[i, l] * D[l, j]
+                GD[i, j] = s
+        for i in range(4):
+            for j in range(4):
+                s = 0.0
+                for l in range(4):
+                    s += GD[i, l] * Gk[j, l]
+                D[i, j] = P[k, i, j] + s
+        for i in range(4):
+            for j in range(4):
+                Ps[k, i, j] = 0.5 * (D[i, j] + D[j, i])
+    return ms
