@@ -281,17 +281,21 @@ def _step_wind(time_s: np.ndarray, idx: np.ndarray, wind: WindSeries) -> np.ndar
 
 
 def _near_spans(t: np.ndarray, near: np.ndarray, reset: np.ndarray, max_gap_s: float) -> list[tuple[int, int]]:
-    """Runs of "near" steps (first, last), cut at every soft reset, gaps up to ``max_gap_s`` bridged."""
-    cuts = np.concatenate([[0], np.flatnonzero(reset), [t.size]])
-    spans: list[tuple[int, int]] = []
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        sel = np.flatnonzero(near[a:b]) + a
-        if sel.size == 0:
-            continue
-        breaks = np.flatnonzero(np.diff(t[sel]) > max_gap_s)
-        for lo, hi in zip(np.concatenate([[0], breaks + 1]), np.concatenate([breaks, [sel.size - 1]])):
-            spans.append((int(sel[lo]), int(sel[hi])))
-    return spans
+    """Runs of "near" steps (first, last), cut at every soft reset, gaps up to ``max_gap_s`` bridged.
+
+    In one pass over the near steps (a flight has hundreds of soft resets: a loop over the
+    pieces between them cost more than the filter, docs/maps.md): a run starts at the first
+    near step, after a reset (its piece, the count of resets so far, changes) or after a gap.
+    """
+    sel = np.flatnonzero(near)
+    if sel.size == 0:
+        return []
+    piece = np.cumsum(np.asarray(reset, bool))[sel]
+    new = np.ones(sel.size, bool)
+    new[1:] = (piece[1:] != piece[:-1]) | (np.diff(t[sel]) > max_gap_s)
+    first = np.flatnonzero(new)
+    last = np.append(first[1:] - 1, sel.size - 1)
+    return list(zip(sel[first].tolist(), sel[last].tolist()))
 
 
 def _cut_records(flight: Flight, idx: np.ndarray, run, spans: list[tuple[int, int]], wind: WindSeries,
@@ -308,10 +312,11 @@ def _cut_records(flight: Flight, idx: np.ndarray, run, spans: list[tuple[int, in
     heading = np.arctan2(np.diff(tel.east_m[idx], prepend=np.nan), np.diff(tel.north_m[idx], prepend=np.nan))
     dpsi = np.nan_to_num((np.diff(heading, prepend=np.nan) + np.pi) % (2 * np.pi) - np.pi)
     in_thermal = np.zeros(idx.size, bool)
-    records: list[ThermalRecord] = []
-    for s0, s1 in spans:
-        if s1 - s0 < 2 or t[s1] - t[s0] < min_duration_s:
-            continue
+    kept: list[tuple[int, int, float, float]] = []
+    # most spans are a few steps after a soft reset: the length and duration rules for all at once
+    se = np.array(spans, dtype=np.int64).reshape(-1, 2)
+    long_enough = (se[:, 1] - se[:, 0] >= 2) & ~(t[se[:, 1]] - t[se[:, 0]] < min_duration_s)
+    for s0, s1 in se[long_enough].tolist():
         gain = h_climb[s1] - h_climb[s0]
         mean_w = float(np.mean(z[s0:s1 + 1]))
         if gain <= 0 or mean_w < min_strength_mps:
@@ -319,23 +324,37 @@ def _cut_records(flight: Flight, idx: np.ndarray, run, spans: list[tuple[int, in
         if abs(np.sum(dpsi[s0 + 1:s1 + 1])) < np.radians(min_turn_deg):
             continue  # no full circle: the centre is not observable (thesis 4.1), e.g. a launch
         in_thermal[s0:s1 + 1] = True
-        records.append(_record(flight, idx, run, s0, s1, len(records) + 1, float(gain), mean_w, wind))
+        kept.append((s0, s1, float(gain), mean_w))
+    # every record's three centres (base, mid, top) on the ground in one conversion for the flight
+    pts_e, pts_n = _record_points(run, kept)
+    lat, lon, _ = enu_to_geodetic(pts_e, pts_n, np.zeros(pts_e.shape), tel.home)
+    records = [_record(flight, idx, run, s0, s1, k + 1, gain, mean_w, wind, pts_e[k], pts_n[k], lat[k], lon[k])
+               for k, (s0, s1, gain, mean_w) in enumerate(kept)]
     return records, in_thermal
 
 
-def _record(flight: Flight, idx: np.ndarray, run, s0: int, s1: int, index: int, gain: float, mean_w: float,
-            wind: WindSeries) -> ThermalRecord:
-    """One record of steps ``s0..s1``: the filter's estimate at its end, the centre drifting over it."""
-    tel = flight.telemetry
+def _record_points(run, kept: list[tuple[int, int, float, float]]) -> tuple[np.ndarray, np.ndarray]:
+    """``[k, 3]`` east and north [m] of each record's centre at its start, mid time and end: the
+    filter's estimate at the end, in the air-mass frame, moved by the drift to those times."""
     t, est = run.time_s, run.estimate
     de, dn = run.drift_m[:, 0], run.drift_m[:, 1]  # the air mass's displacement since the first fix [m]
-    W, R, ge, gn = (float(getattr(est, k)[s1]) for k in ("strength_mps", "radius_m", "east_m", "north_m"))
+    s0 = np.array([k[0] for k in kept], dtype=np.int64)
+    s1 = np.array([k[1] for k in kept], dtype=np.int64)
+    ge, gn = np.asarray(est.east_m, float)[s1], np.asarray(est.north_m, float)[s1]
     ce, cn = ge - de[s1], gn - dn[s1]  # the centre in the air-mass frame, moved to the record's times
     tm = 0.5 * (t[s0] + t[s1])
-    d_mid = (np.interp(tm, t, de), np.interp(tm, t, dn))
-    pts_e = np.array([ce + de[s0], ce + d_mid[0], ge])
-    pts_n = np.array([cn + dn[s0], cn + d_mid[1], gn])
-    lat, lon, _ = enu_to_geodetic(pts_e, pts_n, np.zeros(3), tel.home)
+    return (np.column_stack([ce + de[s0], ce + np.interp(tm, t, de), ge]).reshape(-1, 3),
+            np.column_stack([cn + dn[s0], cn + np.interp(tm, t, dn), gn]).reshape(-1, 3))
+
+
+def _record(flight: Flight, idx: np.ndarray, run, s0: int, s1: int, index: int, gain: float, mean_w: float,
+            wind: WindSeries, pts_e: np.ndarray, pts_n: np.ndarray, lat: np.ndarray, lon: np.ndarray) -> ThermalRecord:
+    """One record of steps ``s0..s1``: the filter's estimate at its end, the centre drifting over it
+    (``pts_*``, ``lat``/``lon`` [3]: the centre at its start, mid time and end, :func:`_record_points`)."""
+    tel = flight.telemetry
+    t, est = run.time_s, run.estimate
+    W, R = (float(getattr(est, k)[s1]) for k in ("strength_mps", "radius_m"))
+    tm = 0.5 * (t[s0] + t[s1])
     Pc = run.covariance[s1]
     alt = tel.alt_m[idx[s0:s1 + 1]]
     we, wn = wind.at(tm)
