@@ -167,7 +167,10 @@ def engine_row(inputs: list, out: Path, workers: int, label: str, *, fresh: bool
     tr = np.array(mem.trace)
     n = len(tr)
     q = max(n // 4, 1)
+    steady = max(r.last_commit_s - r.first_commit_s, 1e-9)
     row = {"name": f"end to end, {label}", "files": r.n_processed, "fixes": r.n_fixes, "seconds": r.elapsed_s,
+           "batch_size": r.batch_size, "first_commit_s": r.first_commit_s, "last_commit_s": r.last_commit_s,
+           "outputs_s": r.outputs_s, "steady_fixes_per_s": (r.n_fixes - r.first_commit_fixes) / steady,
            "us_per_fix": r.elapsed_s / max(r.n_fixes, 1) * 1e6, "fixes_per_s": r.n_fixes / r.elapsed_s,
            "fixes_per_s_per_worker": r.n_fixes / r.elapsed_s / max(workers, 1),
            "pipeline_fixes_per_s_per_core": r.n_fixes / max(r.pipeline_s, 1e-9), "failed": r.n_failed,
@@ -196,14 +199,20 @@ def accuracy(out: Path, truth: dict, res: int = 7) -> dict:
             "resolution": res}
 
 
-def bench_archive(root: Path, n_flights: int, *, big: int = 0, quick: bool = False, subset: int = 300,
+def bench_archive(root: Path, n_flights: int, *, big: int = 0, quick: bool = False, subset: int = 0,
                   save: Path | None = None, speed_only: bool = False) -> dict:
     """Every row, saved to ``save`` after each (a long run stopped early keeps what it measured).
 
-    Speed (one worker against two) on the first ``subset`` flights; hotspots on all
-    ``n_flights`` (resuming the catalogue of an earlier, interrupted run when there is
+    Speed (one worker against two) on the first ``subset`` flights (0: all ``n_flights``;
+    the hotspots are then those of the two-worker run); hotspots on all ``n_flights``
+    (with a subset: resuming the catalogue of an earlier, interrupted run when there is
     one); memory over the ``big`` archive. ``speed_only``: the reader, pipeline and
     1-against-2-worker rows only.
+
+    Each engine row has the end-to-end time (the run as a user sees it: the cluster's start,
+    the workers' warm-up, the flights, the outputs) and the steady rate between the first and
+    the last committed batch (the flights alone); ``speedup_vs_1_worker`` is the end-to-end
+    ratio, the issue's target, ``steady_speedup_vs_1_worker`` that of the steady rates.
     """
     root.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = []
@@ -223,12 +232,14 @@ def bench_archive(root: Path, n_flights: int, *, big: int = 0, quick: bool = Fal
     keep()
     rows += pipeline_rows(synth[: (20 if quick else 50)])
     keep()
-    sub = synth[:subset]
+    whole = subset <= 0 or subset >= len(synth)
+    sub = synth if whole else synth[:subset]
     r1, traces["1 worker"] = engine_row(sub, root / "sub_1", 1, f"LocalCluster 1 worker, {len(sub)} flights")
     rows.append(r1)
     keep()
     r2, traces["2 workers"] = engine_row(sub, root / "sub_2", 2, f"LocalCluster 2 workers, {len(sub)} flights")
     r2["speedup_vs_1_worker"] = r1["seconds"] / r2["seconds"]
+    r2["steady_speedup_vs_1_worker"] = r2["steady_fixes_per_s"] / r1["steady_fixes_per_s"]
     r2["cores_obtained_vs_1_worker"] = r2["cores_obtained"] / r1["cores_obtained"]
     rows.append(r2)
     keep()
@@ -236,10 +247,13 @@ def bench_archive(root: Path, n_flights: int, *, big: int = 0, quick: bool = Fal
         result["memory_figure"] = str(memory_figure(traces, root / "maps_memory.png"))
         keep()
         return result
-    ra, _ = engine_row([arch], root / "out_1", 2, f"LocalCluster 2 workers, the rest of {n_flights} flights (resumed)",
-                       fresh=False)
-    rows.append(ra)
-    result["accuracy"] = accuracy(root / "out_1", truth)
+    if whole:
+        result["accuracy"] = accuracy(root / "sub_2", truth)
+    else:
+        ra, _ = engine_row([arch], root / "out_1", 2, f"LocalCluster 2 workers, the rest of {n_flights} flights (resumed)",
+                           fresh=False)
+        rows.append(ra)
+        result["accuracy"] = accuracy(root / "out_1", truth)
     keep()
     if big:
         arch_b, truth_b = archive(root, big, seed=2, hotspots_per_flight=(1, 3))
@@ -293,7 +307,11 @@ def markdown(res: dict) -> str:
         if "cores_obtained" in r:
             note.append(f"{r['cores_obtained']:.2f} cores obtained (client + workers CPU / wall)")
         if "speedup_vs_1_worker" in r:
-            note.append(f"{r['speedup_vs_1_worker']:.2f}x one worker (cores obtained {r['cores_obtained_vs_1_worker']:.2f}x)")
+            note.append(f"{r['speedup_vs_1_worker']:.2f}x one worker end to end, {r['steady_speedup_vs_1_worker']:.2f}x "
+                        f"between the first and last batch (cores obtained {r['cores_obtained_vs_1_worker']:.2f}x)")
+        if "first_commit_s" in r:
+            note.append(f"first batch in at {r['first_commit_s']:.1f} s, last at {r['last_commit_s']:.1f} s, outputs "
+                        f"{r['outputs_s']:.1f} s, {r['batch_size']} flights a task; steady {r['steady_fixes_per_s']:,.0f} fixes/s")
         if "pipeline_fixes_per_s_per_core" in r:
             note.append(f"{r['pipeline_fixes_per_s_per_core']:,.0f} fixes/s per core inside the pipeline")
         if "client_peak_mb" in r:

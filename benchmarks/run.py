@@ -380,7 +380,8 @@ def main(argv=None) -> int:
     ap.add_argument("--archive-flights", type=int, default=2000, help="synthetic archive size (default 2000)")
     ap.add_argument("--archive-big", type=int, default=0, help="also a run over an archive of this many flights (memory)")
     ap.add_argument("--archive-dir", default=str(HERE.parent / "out" / "bench_archive"))
-    ap.add_argument("--archive-subset", type=int, default=300, help="flights of the 1- against 2-worker rows (default 300)")
+    ap.add_argument("--archive-subset", type=int, default=0,
+                    help="flights of the 1- against 2-worker rows (default 0: the whole archive)")
     ap.add_argument("--archive-speed-only", action="store_true",
                     help="only the reader, pipeline and 1- against 2-worker rows (no hotspot or memory run)")
     args = ap.parse_args(argv)
@@ -425,6 +426,13 @@ def main(argv=None) -> int:
         res["markdown"] = archive_markdown(res)
         print()
         print(res["markdown"])
+        old = doc.get("archive") or (json.loads(out.read_text()).get("archive") or {} if out.exists() else {})
+        if old.get("rows"):   # the runs docs/maps.md quotes stay, the last make bench as previous_make_bench
+            res["previous_make_bench"] = {k: old[k] for k in ("rows", "meta", "note", "accuracy") if k in old}
+            for k, v in old.items():
+                if k not in res and k not in ("rows", "meta", "note", "accuracy", "markdown", "n_flights", "n_fixes",
+                                              "memory_figure", "previous_make_bench"):
+                    res[k] = v
         doc["archive"] = res
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(doc, indent=2, default=str) + "\n")

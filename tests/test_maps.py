@@ -206,6 +206,19 @@ def test_cli_map_and_its_errors(archive, tmp_path, capsys):
     assert main(["map", str(arch), "--out", str(out), "--resolution", "12"]) == 2
 
 
+def test_automatic_batch_size_aims_at_16_tasks_per_worker_within_8_to_64(archive, tmp_path):
+    from thermaltrack.maps.engine import BATCHES_PER_WORKER, auto_batch_size
+
+    assert BATCHES_PER_WORKER == 16
+    assert auto_batch_size(300, 2) == 10 and auto_batch_size(2000, 2) == 63 and auto_batch_size(2000, 1) == 64
+    assert auto_batch_size(10, 2) == 8 and auto_batch_size(10**6, 4) == 64 and auto_batch_size(0, 0) == 8
+    arch, truth = archive
+    r = run_map([arch], tmp_path / "out", MapConfig())
+    assert r.batch_size == 8 and json.loads((tmp_path / "out" / "summary.json").read_text())["batch_size"] == 8
+    assert 0 < r.first_commit_s <= r.last_commit_s < r.elapsed_s and r.outputs_s > 0
+    assert main(["map", str(arch), "--out", str(tmp_path / "cli"), "--batch-size", "-1", "--quiet"]) == 2
+
+
 def test_demo_maps_section(tmp_path):
     assert main(["demo", "--out", str(tmp_path), "--sections", "maps"]) == 0
     md = (tmp_path / "index.md").read_text()

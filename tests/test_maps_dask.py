@@ -81,11 +81,19 @@ def _worker_log_lengths(dask_worker):
     return (dask_worker.batched_stream.recent_message_log.maxlen, dask_worker.state.stimulus_log.maxlen)
 
 
+def _thread_env():
+    import os
+
+    from thermaltrack.maps.engine import WORKER_ENV
+
+    return {k: os.environ.get(k) for k in WORKER_ENV}
+
+
 def test_dask_keeps_a_few_messages_not_every_batch(archive, tmp_path):
     # Dask keeps the last 1000 messages of every stream by default, each carrying a batch's
     # bytes: the client's memory grew with the archive (docs/maps.md). The cluster the engine
     # starts and its client keep DASK_LOG_LENGTH.
-    from thermaltrack.maps.engine import DASK_LOG_LENGTH
+    from thermaltrack.maps.engine import DASK_LOG_LENGTH, WORKER_ENV
 
     d, truth, _ = archive
     seen = {}
@@ -95,12 +103,15 @@ def test_dask_keeps_a_few_messages_not_every_batch(archive, tmp_path):
             seen["client"] = client.scheduler_comm.recent_message_log.maxlen
             seen["scheduler"] = client.run_on_scheduler(_scheduler_log_lengths)
             seen["workers"] = sorted({tuple(v) for v in client.run(_worker_log_lengths).values()})
+            seen["env"] = list(client.run(_thread_env).values())
 
     r = run_map([d], tmp_path / "out", MapConfig(batch_size=4, trusted=False), workers=2, on_batch=on_batch)
     assert r.n_processed == len(truth.flights)
     assert seen["client"] == DASK_LOG_LENGTH < 100
     assert seen["scheduler"] == [DASK_LOG_LENGTH]
     assert seen["workers"] == [(DASK_LOG_LENGTH, DASK_LOG_LENGTH)]
+    # one thread per worker for numba and BLAS too: two workers on two cores, not four threads each
+    assert seen["env"] == [{k: "1" for k in WORKER_ENV}] * 2
     import dask
 
     assert dask.config.get("distributed.admin.low-level-log-length") == 1000   # the caller's setting is back

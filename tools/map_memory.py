@@ -141,7 +141,7 @@ def main(argv=None) -> int:
     res = {"n_flights": args.flights, "fixes": r.n_fixes, "processed": r.n_processed, "failed": r.n_failed,
            "elapsed_s": r.elapsed_s, "pipeline_s": r.pipeline_s, "n_workers": r.n_workers, "cells": r.n_cells,
            "hotspots": r.n_hotspots, "generate_s": gen_s, "accuracy": accuracy(out, truth),
-           "memory": summarise(s.trace, r.n_processed, cfg.batch_size), "trace": s.trace}
+           "batch_size": r.batch_size, "memory": summarise(s.trace, r.n_processed, r.batch_size), "trace": s.trace}
     dest = Path(args.out)
     dest.mkdir(parents=True, exist_ok=True)
     tmp = dest / f".memory_{args.flights}.json.tmp"

@@ -32,7 +32,8 @@ def register(subparsers) -> None:
                    help="run on an existing Dask distributed cluster, e.g. tcp://10.0.0.5:8786 (default: none)")
     p.add_argument("--min-thermals", type=int, default=5, metavar="N",
                    help="a hotspot has at least N thermals (default 5)")
-    p.add_argument("--batch-size", type=int, default=8, metavar="N", help="flights per task (default 8)")
+    p.add_argument("--batch-size", type=int, default=0, metavar="N",
+                   help="flights per task (default 0: automatic, the archive over 16 tasks per worker, 8..64)")
     p.add_argument("--thermals", default="trusted", choices=["trusted", "filter"],
                    help="trusted: the pipeline's trusted thermals (smoothed filter, one fit per thermal; as track "
                         "prints); filter: the forward filter's records, about 3x faster (default trusted)")
@@ -49,13 +50,15 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 <= args.resolution <= 8:
         raise ConfigurationError(f"--resolution must be 0..8, got {args.resolution}")
+    if args.batch_size < 0:
+        raise ConfigurationError(f"--batch-size must be >= 0 (0: automatic), got {args.batch_size}")
     if args.workers is not None and args.workers < 0:
         raise ConfigurationError(f"--workers must be >= 0, got {args.workers}")
     workers = args.workers
     if workers is None:
         n = os.cpu_count() or 1
         workers = n if n > 1 else 0
-    cfg = MapConfig(resolution=args.resolution, min_thermals=args.min_thermals, batch_size=max(1, args.batch_size),
+    cfg = MapConfig(resolution=args.resolution, min_thermals=args.min_thermals, batch_size=args.batch_size,
                     keep_names=args.keep_names, tracks=args.tracks, trusted=args.thermals == "trusted")
     r = run_map(args.inputs, args.out, cfg, workers=0 if args.scheduler else workers, scheduler=args.scheduler,
                 quiet=args.quiet)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -40,10 +41,30 @@ from .flights import FlightOutcome, FlightWorkConfig, process_bytes
 from .hotspots import CellStats, HotspotConfig, compute_cells
 from .inputs import InputItem, expand_inputs, flight_id
 
-__all__ = ["MapConfig", "MapRun", "run_map", "process_batch", "write_outputs", "DASK_LOG_LENGTH"]
+__all__ = ["MapConfig", "MapRun", "run_map", "process_batch", "write_outputs", "auto_batch_size", "DASK_LOG_LENGTH",
+           "WORKER_ENV"]
 
 #: messages each Dask stream keeps for debugging in the cluster the engine starts (module docstring)
 DASK_LOG_LENGTH = 8
+#: the environment of the workers the engine starts: one thread each for BLAS, OpenMP and
+#: numba (Dask's nanny sets the first three already; numba's threading layer would start a
+#: thread per core in each worker process)
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+#: batches per worker the automatic batch size aims at (the last batches leave a worker idle
+#: for half a batch on average: 1/32 of the run), and its bounds [flights]
+BATCHES_PER_WORKER = 16
+BATCH_SIZE_BOUNDS = (8, 64)
+
+
+def auto_batch_size(n_inputs: int, n_workers: int) -> int:
+    """Flights per task: ``n_inputs / (BATCHES_PER_WORKER * workers)`` within BATCH_SIZE_BOUNDS.
+
+    Bigger tasks cost the client and the scheduler less per flight (one task, one commit of
+    Parquet parts and one manifest line per batch: about 15 ms of the client's CPU each,
+    docs/maps.md); enough of them per worker keep the last ones from idling a worker long.
+    """
+    lo, hi = BATCH_SIZE_BOUNDS
+    return int(min(max(-(-n_inputs // (BATCHES_PER_WORKER * max(n_workers, 1))), lo), hi))
 
 
 @dataclass(frozen=True)
@@ -51,7 +72,7 @@ class MapConfig:
     resolution: int = 7             #: H3 resolution of the map's cells
     min_thermals: int = 5           #: a hotspot has at least this many thermals
     sigma: float = 4.0              #: ... and this many Poisson deviations above the background
-    batch_size: int = 8             #: flights per task
+    batch_size: int = 0             #: flights per task; 0: chosen from the archive and the workers (auto_batch_size)
     in_flight: int = 3              #: batches queued per worker
     keep_names: bool = False        #: store pilot names and registrations
     trusted: bool = True            #: trusted thermals (smoother + fit) rather than the filter's records
@@ -73,6 +94,11 @@ class MapRun:
     n_fixes: int = 0                #: fixes of the processed flights
     elapsed_s: float = 0.0
     pipeline_s: float = 0.0         #: the workers' time inside the per-flight pipeline
+    batch_size: int = 0             #: flights per task used
+    first_commit_s: float = 0.0     #: from the start to the first committed batch (cluster start, warm-up)
+    first_commit_fixes: int = 0     #: fixes of the first committed batch
+    last_commit_s: float = 0.0      #: from the start to the last committed batch
+    outputs_s: float = 0.0          #: the cells, the hotspots and the output files from the whole catalogue
     n_workers: int = 0
     executor: str = "in-process"
     n_cells: int = 0
@@ -153,7 +179,12 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
     cat = Catalogue.open(out / "catalogue")
     wcfg = FlightWorkConfig(keep_names=cfg.keep_names, trusted=cfg.trusted)
     prog = _Progress(len(items), quiet)
-    batches = _batches(items, cat, run, cfg.batch_size, lambda: prog.update(1))
+    todo = items
+
+    def batches(n_workers: int) -> Iterator[list[tuple[str, bytes | str]]]:
+        run.batch_size = cfg.batch_size or auto_batch_size(len(todo), n_workers)
+        return _batches(todo, cat, run, run.batch_size, lambda: prog.update(1))
+
     k = 0
 
     def commit(result: tuple[list[FlightOutcome], float], client: Any) -> None:
@@ -168,49 +199,70 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
         run.pipeline_s += dt
         prog.update(len(outcomes), failed)
         k += 1
+        run.last_commit_s = time.perf_counter() - t0
+        if k == 1:
+            run.first_commit_s, run.first_commit_fixes = run.last_commit_s, run.n_fixes
         if on_batch is not None:
             on_batch(k, client)
 
+    closing = None
     try:
         if scheduler is None and workers <= 0:
-            for b in batches:
+            for b in batches(1):
                 commit(process_batch(b, wcfg), None)
         else:
-            _run_dask(batches, wcfg, cfg, run, commit, workers=workers, scheduler=scheduler)
+            closing = _run_dask(batches, wcfg, cfg, run, commit, workers=workers, scheduler=scheduler)
     finally:
         prog.close()
-    write_outputs(cat, out, cfg, run)
+    t_out = time.perf_counter()
+    try:
+        write_outputs(cat, out, cfg, run)   # while the cluster closes (its workers' shutdown takes a while)
+    finally:
+        if closing is not None:
+            closing.join()
+    run.outputs_s = time.perf_counter() - t_out
     run.elapsed_s = time.perf_counter() - t0
     _atomic_json(out / "summary.json", asdict(run))
     return run
 
 
-def _run_dask(batches: Iterator, wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *, workers: int,
-              scheduler: str | None) -> None:
+def _run_dask(batches: Callable[[int], Iterator], wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *,
+              workers: int, scheduler: str | None):
+    """The batches on a Dask cluster; returns the (started) thread that closes the client and
+    the cluster the engine started, for the caller to join."""
     import dask
 
     # every BatchedSend, scheduler log and worker stimulus log made from here on keeps this
     # many messages, not 1000 batches' bytes (module docstring); LocalCluster's nannies pass
     # the configuration to the worker processes they start
     with dask.config.set({"distributed.admin.low-level-log-length": DASK_LOG_LENGTH}):
-        _run_dask_cluster(batches, wcfg, cfg, run, commit, workers=workers, scheduler=scheduler)
+        return _run_dask_cluster(batches, wcfg, cfg, run, commit, workers=workers, scheduler=scheduler)
 
 
-def _run_dask_cluster(batches: Iterator, wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *,
-                      workers: int, scheduler: str | None) -> None:
+def _run_dask_cluster(batches: Callable[[int], Iterator], wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *,
+                      workers: int, scheduler: str | None):
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
     if scheduler is None:
+        # the scheduler runs in this process (LocalCluster's default); single-threaded
+        # workers, their libraries single-threaded too (WORKER_ENV)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=40)
+                               dashboard_address=None, silence_logs=40, env=dict(WORKER_ENV))
         client = Client(cluster)
         run.executor = f"LocalCluster({workers} workers, loopback)"
     else:
         client = Client(scheduler)
         run.executor = f"Dask cluster at {scheduler}"
+
+    def close() -> None:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
     try:
         run.n_workers = len(client.scheduler_info()["workers"])
+        todo = batches(run.n_workers)
         limit = max(1, cfg.in_flight * max(run.n_workers, 1))
         ac = as_completed()
         pending = 0
@@ -219,7 +271,7 @@ def _run_dask_cluster(batches: Iterator, wcfg: FlightWorkConfig, cfg: MapConfig,
         def top_up() -> None:
             nonlocal pending, exhausted
             while not exhausted and pending < limit:
-                b = next(batches, None)
+                b = next(todo, None)
                 if b is None:
                     exhausted = True
                     return
@@ -233,10 +285,12 @@ def _run_dask_cluster(batches: Iterator, wcfg: FlightWorkConfig, cfg: MapConfig,
             commit(fut.result(), client)
             fut.release()
             top_up()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    except BaseException:
+        close()
+        raise
+    closing = threading.Thread(target=close, name="thermaltrack-map-close", daemon=True)
+    closing.start()
+    return closing
 
 
 def _atomic_json(path: Path, obj: Any) -> None:
