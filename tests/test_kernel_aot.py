@@ -116,3 +116,24 @@ def test_track_runs_without_numba(aot, tmp_path):
                          capture_output=True, text=True, check=True).stdout.strip().splitlines()
     assert out[-1].strip() == "0"  # exit 0, and none of the three imported
     assert (tmp_path / "thermals.json").exists()
+
+
+@pytest.mark.parametrize("name", ["igc_lib_napret.igc", "xcsoar_0asljd01.igc"])
+def test_the_offline_kernels_built_give_the_jit_thermals(aot, monkeypatch, name):
+    # the per-climb fit and the smoother's backward pass (offline_kernels.py) through the
+    # build, then through the JIT: every trusted thermal's numbers the same, bit for bit
+    from thermaltrack.flightlog.load import load_flight
+    from thermaltrack.flightlog.pipeline import analyse_flight
+
+    def thermals():
+        a = analyse_flight(load_flight(flight_file(name)))
+        return [(t.lat_deg, t.lon_deg, t.strength_mps, t.radius_m, t.centre_cov_m2, t.strength_status)
+                for t in a.offline.thermals]
+
+    assert isinstance(kernel_aot.offline_kernels(), kernel_aot._OfflineKernels)
+    built = thermals()
+    monkeypatch.setattr(kernel_aot, "_loaded", None)
+    from thermaltrack.estimation import offline_kernels
+
+    assert kernel_aot.offline_kernels() is offline_kernels
+    assert thermals() == built and len(built) >= 3

@@ -1,4 +1,4 @@
-"""The one-filter loop of :mod:`.kernels` compiled ahead of time, loaded without numba.
+"""The kernels a single recorded flight runs, compiled ahead of time and loaded without numba.
 
 Why. A single filter over a whole recorded flight costs about 1 ms in the compiled loop
 (5,000 steps), but a new process pays about 0.8 CPU s before it runs: ``import numba``
@@ -10,12 +10,15 @@ functions (:func:`.kernels._make_run_one`'s loop, per model) compiled by numba's
 compiler (``numba.pycc``) into a plain extension module load in under a millisecond, and
 need neither numba nor scipy at run time.
 
-What. :func:`build` compiles the Wharington and Gedeon loops for this machine's CPU
+What. :func:`build` compiles the filter's one-filter loops (Wharington and Gedeon) and the
+offline stage's two kernels (:mod:`.offline_kernels`: the per-climb fit and the RTS
+backward pass, which ``track``'s trusted thermals run) for this machine's CPU
 (``target_cpu="host"``, as numba's JIT does) into ``__pycache__/`` beside this file, named
 by a key of the kernels' sources, numba's version and the Python ABI, so any change to
 them needs a new build (and until then the JIT runs, as before). :func:`load` returns
 the module, or None when it is not built, is stale, or ``THERMALTRACK_NO_AOT=1`` is set;
-:func:`run_one` is :func:`.kernels.run_filters` for one filter on it, the same bits
+:func:`run_one` is :func:`.kernels.run_filters` for one filter on it and
+:func:`offline_kernels` stands in for :mod:`.offline_kernels`, the same bits
 (tests/test_kernel_aot.py). The streaming and batched entries stay JIT-compiled.
 
 Build: ``python -m thermaltrack.estimation.kernel_aot`` (``make venv`` and ``make bench``
@@ -36,35 +39,43 @@ from types import ModuleType
 import numpy as np
 from numpy.typing import NDArray
 
-from .kernel_layout import _MODEL, _wind_inputs
+from .kernel_layout import _MODEL, MODEL_CODES, _wind_inputs
 
-__all__ = ["build", "load", "run_one", "module_path"]
+__all__ = ["build", "load", "run_one", "offline_kernels", "module_path"]
 
 #: the extension's module name (its ``PyInit_`` symbol); the file name carries the key
-MODULE_NAME = "_thermaltrack_run_one"
+MODULE_NAME = "_thermaltrack_kernels"
 #: the kernels' inputs whose change needs a new build (numba freezes their constants)
-_SOURCES = ("kernels.py", "kernel_layout.py", "kernel_aot.py", "contract.py", "thermal_step.py",
+_SOURCES = ("kernels.py", "kernel_layout.py", "kernel_aot.py", "offline_kernels.py", "contract.py", "thermal_step.py",
             "../constants.py", "../models/filter_models.py")
 #: the exported loop's signature: p, s, e, n, z, dt, we, wn, windy, keep, and the outputs
 _SIGNATURE = ("void(f8[:], f8[:], f8[:,:], f8[:,:], f8[:,:], f8[:,:], f8[:,:], f8[:,:], b1, i8, "
               "f8[:,:,:], f8[:,:,:,:], f8[:,:], b1[:,:], b1[:,:])")
 _EXPORTS = ("run_one_wharington", "run_one_gedeon")  # by the model code _MODEL: 0, 1
+#: offline_kernels' two entries, as numba's JIT types them there, with any array layout
+_OFFLINE_SIGNATURES = {
+    "map_fit": "Tuple((f8, f8, b1))(i8, f8[:], f8[:], f8[:], f8[:,:], f8[:], f8[:,:], f8, f8[:], f8[:], i8, f8[:], "
+               "f8[:], f8[:,:])",
+    "rts_backward": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], b1[:], b1[:], f8[:,:], f8[:,:,:], f8[:,:,:])",
+}
 
 _loaded: ModuleType | None | bool = False  # False: not looked for yet
+_offline: _OfflineKernels | None = None
 
 
-def _numba_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("numba")
-    except PackageNotFoundError:
+def _numba_id() -> str:
+    """The installed numba, without importing it (importlib.metadata costs 10 ms): its
+    package file's path, size and time; "" when numba is not installed."""
+    spec = importlib.util.find_spec("numba")
+    if spec is None or not spec.origin:
         return ""
+    st = os.stat(spec.origin)
+    return f"{spec.origin} {st.st_size} {st.st_mtime_ns}"
 
 
 def module_path() -> Path | None:
     """Where this build of the kernels lives (None without numba installed)."""
-    nb = _numba_version()
+    nb = _numba_id()
     if not nb:
         return None
     here = Path(__file__).resolve().parent
@@ -72,7 +83,7 @@ def module_path() -> Path | None:
     for name in _SOURCES:
         h.update((here / name).read_bytes())
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    return here / "__pycache__" / f"run_one_{h.hexdigest()[:16]}{suffix}"
+    return here / "__pycache__" / f"kernels_{h.hexdigest()[:16]}{suffix}"
 
 
 def load() -> ModuleType | None:
@@ -121,6 +132,33 @@ def run_one(module: ModuleType, p: NDArray, S: NDArray, east_m: NDArray, north_m
     return out
 
 
+class _OfflineKernels:
+    """:mod:`.offline_kernels`' interface (``NUMBA_AVAILABLE``, ``MODEL_CODES``, ``map_fit``,
+    ``rts_backward``) on the built module."""
+
+    NUMBA_AVAILABLE = True
+
+    def __init__(self, module: ModuleType):
+        self.module = module
+        self.MODEL_CODES = MODEL_CODES
+        self.map_fit = module.map_fit
+        self.rts_backward = module.rts_backward
+
+
+def offline_kernels():
+    """What the offline stage calls its compiled kernels through: the ahead-of-time build
+    when there is one (no numba start), else :mod:`.offline_kernels` itself (JIT)."""
+    global _offline
+    module = load()
+    if module is not None:
+        if _offline is None or _offline.module is not module:
+            _offline = _OfflineKernels(module)
+        return _offline
+    from . import offline_kernels as ok
+
+    return ok
+
+
 def build(verbose: bool = False) -> Path:
     """Compile the one-filter loops into :func:`module_path` (atomically; a no-op when
     it is there). Raises ``RuntimeError`` naming what is missing."""
@@ -150,6 +188,10 @@ def build(verbose: bool = False) -> Path:
             cc.verbose = verbose
             for name, fn in zip(_EXPORTS, kernels._RUN_ONE):
                 cc.export(name, _SIGNATURE)(fn.py_func)
+            from . import offline_kernels as ok
+
+            for name, sig in _OFFLINE_SIGNATURES.items():
+                cc.export(name, sig)(getattr(ok, name).py_func)
             try:
                 cc.compile()
             except Exception as exc:  # a compiler missing, or numba refusing

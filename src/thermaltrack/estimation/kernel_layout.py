@@ -15,6 +15,10 @@ from ..models.filter_models import FilterModel, gedeon_from_d2, wharington_from_
 from ..presets import NOISE_SCALINGS, ThermalFilterPreset
 from .sigma_points import MerweScaledSigmaPoints
 
+#: the compiled kernels' model codes (FilterModel.name -> code): the parameter vector's
+#: _MODEL here and offline_kernels' model argument
+MODEL_CODES = {"wharington": 0, "gedeon": 1}
+
 # -- layouts ------------------------------------------------------------------------------
 # parameter vector
 _Q = 0  # 0..3 process-noise variances [W, R, x, y]
@@ -31,7 +35,7 @@ _RESET_MIN = 19
 _GAMMA = 20
 _WI = 21  # non-central weight 1 / (2 (n + lambda)), equal for mean and covariance
 _CSUM = 22  # sum of the covariance weights, as the reference sums them
-_MODEL = 23  # 0 Wharington, 1 Gedeon
+_MODEL = 23  # 0 Wharington, 1 Gedeon (MODEL_CODES)
 _GATE = 24  # innovation gate on nu^2 / Pz (inf: off)
 _PIVOT = 25  # MIN_PIVOT_RATIO: the guard's smallest relative pivot of an accepted covariance
 _VRATIO = 26  # MIN_VARIANCE_RATIO: the guard's smallest P+_jj / P-_jj

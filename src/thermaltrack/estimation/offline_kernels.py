@@ -39,8 +39,8 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
 
 __all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward"]
 
-#: the models the compiled fit knows (FilterModel.name -> code)
-MODEL_CODES = {"wharington": 0, "gedeon": 1}
+#: the models the compiled fit knows (FilterModel.name -> code; numba-free, for kernel_aot.py)
+from .kernel_layout import MODEL_CODES  # noqa: E402
 
 
 def _jit(f):

@@ -82,8 +82,9 @@ def chain_breaks(soft_reset: ArrayLike) -> NDArray:
 def _compiled_drift_pass(m, P, dt, preset, we, wn, brk, skip, ms, Ps, G) -> bool:
     """The backward pass for the drift's linear dynamics, compiled (the transform's exact
     moments, :func:`.offline_kernels.rts_backward`), into ``ms, Ps, G``; False without numba."""
-    from . import offline_kernels as ok
+    from .kernel_aot import offline_kernels
 
+    ok = offline_kernels()  # built ahead of time when it is (no numba start), else the JIT's
     if not ok.NUMBA_AVAILABLE:
         return False
     q = np.asarray(preset.process_noise, float) * np.asarray(preset.noise_scale(dt), float)[:, None]

@@ -219,7 +219,9 @@ def _iterate(mdl, e, n, z, starts, mu0, info0, sigma, lo, hi, max_iter, backend)
     if backend not in ("auto", "numpy", "compiled"):
         raise ValueError(f"backend must be auto, numpy or compiled, got {backend!r}")
     if backend != "numpy":
-        from . import offline_kernels as ok
+        from .kernel_aot import offline_kernels
+
+        ok = offline_kernels()  # built ahead of time when it is (no numba start), else the JIT's
 
         code = ok.MODEL_CODES.get(mdl.name) if FILTER_MODELS.get(mdl.name) is mdl else None
         if ok.NUMBA_AVAILABLE and code is not None:
