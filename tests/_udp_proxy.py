@@ -57,14 +57,16 @@ def longest_loss_run(faults: "Faults", message_type: str, n: int) -> int:
 
 @dataclass(frozen=True)
 class Faults:
-    loss: float = 0.10
-    duplicate: float = 0.05
-    reorder: float = 0.05
-    corrupt: float = 0.02
-    blackout_s: tuple[float, float] | None = None  #: (start, end) of vehicle time
-    drop_first: dict[str, int] = field(default_factory=dict)
-    spoof_system: int | None = 42
-    seed: int = 12
+    """The proxy's faults (module docstring); probabilities are per packet of the vehicle."""
+
+    loss: float = 0.10               #: probability a packet is lost (both directions)
+    duplicate: float = 0.05          #: probability it is sent twice
+    reorder: float = 0.05            #: probability it is held back behind the next
+    corrupt: float = 0.02            #: probability one byte is flipped (the CRC fails)
+    blackout_s: tuple[float, float] | None = None  #: (start, end) of vehicle time [s] with nothing passed
+    drop_first: dict[str, int] = field(default_factory=dict)  #: message type -> how many of its first are dropped
+    spoof_system: int | None = 42    #: the spoofer's system id (None: no spoofer)
+    seed: int = 12                   #: of the per-message draws (module docstring)
 
 
 class FaultyProxy(threading.Thread):

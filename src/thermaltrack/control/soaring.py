@@ -266,31 +266,24 @@ class AutoSoaringParams:
 
 @dataclass(frozen=True)
 class SoaringDecision:
-    """One step's decision for ``M`` aircraft.
+    """One step's decision for ``M`` aircraft, every field ``[M]`` (ENU frame).
 
-    soaring : bool ``[M]``, orbit (True) or follow the route
-    reason : int ``[M]``, a :class:`Reason` code
-    phase : int ``[M]``, a :class:`Phase` code
-    centre_east_m, centre_north_m : orbit centre [m] (the estimate, or the restart point while centring)
-    radius_m : orbit radius [m]
-    restart : bool ``[M]``, restart the filter at (``restart_east_m``, ``restart_north_m``) now
-    centre_east_mps, centre_north_mps : how fast the orbit centre moves [m/s] (the estimate's
-        drift), so an autopilot can follow it between decisions; None without a drift
+    The orbit centre is the estimate's, or the restart point while centring; its velocity
+    (``centre_*_mps``, the estimate's drift, zero while centring on the fixed restart point)
+    lets an autopilot follow it between decisions.
     """
 
-    soaring: NDArray
-    reason: NDArray
-    phase: NDArray
-    centre_east_m: NDArray
-    centre_north_m: NDArray
-    radius_m: NDArray
-    restart: NDArray
-    restart_east_m: NDArray
-    restart_north_m: NDArray
-    #: velocity of the orbit centre ``[M]`` (east, north) [m/s]: the drift the estimate moves with
-    #: (zero while centring on the fixed restart point; None: no drift given)
-    centre_east_mps: NDArray | None = None
-    centre_north_mps: NDArray | None = None
+    soaring: NDArray                 #: bool: orbit (True) or follow the route
+    reason: NDArray                  #: int, a :class:`Reason` code: why
+    phase: NDArray                   #: int, a :class:`Phase` code of the automatic rule
+    centre_east_m: NDArray           #: orbit centre east [m]
+    centre_north_m: NDArray          #: orbit centre north [m]
+    radius_m: NDArray                #: orbit radius [m]
+    restart: NDArray                 #: bool: restart the filter at the restart point now
+    restart_east_m: NDArray          #: where to restart it, east [m] (ahead of the aircraft on entry)
+    restart_north_m: NDArray         #: where to restart it, north [m]
+    centre_east_mps: NDArray | None = None   #: orbit centre's velocity east [m/s] (None: no drift given)
+    centre_north_mps: NDArray | None = None  #: orbit centre's velocity north [m/s] (None: no drift given)
 
 
 @dataclass(frozen=True)

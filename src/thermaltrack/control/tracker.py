@@ -89,40 +89,26 @@ def _from_decision(name: str, doc: str) -> property:
 
 @dataclass(frozen=True)
 class TrackerStep:
-    """One pass of the pipeline for ``M`` aircraft (arrays ``[M]`` unless said).
-
-    time_s, dt_s : sample time and the step the filter took [s]
-    w_hat_mps : the energy rate the filter was given [m/s] (NaN: unusable sample, skipped)
-    state : filter state ``[M, 4]`` (W [m/s], R [m], east [m], north [m]) after this step
-    covariance : ``[M, 4, 4]``
-    soft_reset : the filter's own soft reset (aircraft beyond its reset distance)
-    fresh_start : the filter and the energy low-pass were restarted for a first sample or a gap
-    restarted : the controller restarted the filter at the aircraft (a thermal found)
-    decision : :class:`~thermaltrack.control.soaring.SoaringDecision`
-    estimate : the same estimate by name (:class:`~thermaltrack.estimation.contract.ThermalEstimate`,
-        fields ``[M]``)
-    wind_east_mps, wind_north_mps : the drift the filter was given (ENU [m/s]; 0 where unknown)
-    wind_known : whether the wind source had a wind for this sample
-    wind_source : the tracker's wind source (``WIND_SOURCES``)
-    memory_found : with a memory: the filter's estimate was a thermal found this step
-        (remembered); None without a memory
+    """One pass of the pipeline for ``M`` aircraft (arrays ``[M]`` unless said), each field's
+    meaning beside it; the controller's decision's fields are also read through the step
+    (``soaring``, ``reason``, ``phase``, ``centre_east_m``, ``centre_north_m``, ``radius_m``).
     """
 
-    time_s: NDArray
-    dt_s: NDArray
-    w_hat_mps: NDArray
-    state: NDArray
-    covariance: NDArray
-    soft_reset: NDArray
-    fresh_start: NDArray
-    restarted: NDArray
-    decision: SoaringDecision
-    estimate: ThermalEstimate
-    wind_east_mps: NDArray
-    wind_north_mps: NDArray
-    wind_known: NDArray
-    wind_source: str = "none"
-    memory_found: NDArray | None = None
+    time_s: NDArray                  #: sample time [s]
+    dt_s: NDArray                    #: the step the filter took [s]
+    w_hat_mps: NDArray               #: the energy rate the filter was given [m/s] (NaN: unusable sample, skipped)
+    state: NDArray                   #: filter state ``[M, 4]`` (W [m/s], R [m], east [m], north [m]) after this step
+    covariance: NDArray              #: its covariance ``[M, 4, 4]`` (order W, R, east, north)
+    soft_reset: NDArray              #: bool: the filter's own soft reset (aircraft beyond its reset distance)
+    fresh_start: NDArray             #: bool: filter and energy low-pass restarted (a first sample or a gap)
+    restarted: NDArray               #: bool: the controller restarted the filter at the aircraft (a thermal found)
+    decision: SoaringDecision        #: the controller's decision this step
+    estimate: ThermalEstimate        #: ``state`` and ``covariance`` by name (fields ``[M]``)
+    wind_east_mps: NDArray           #: the drift the filter was given, east [m/s] (0 where unknown)
+    wind_north_mps: NDArray          #: the drift the filter was given, north [m/s] (0 where unknown)
+    wind_known: NDArray              #: bool: the wind source had a wind for this sample
+    wind_source: str = "none"        #: the tracker's wind source (one of ``WIND_SOURCES``)
+    memory_found: NDArray | None = None  #: bool: the estimate was a thermal found this step (None: no memory)
 
     # the controller's decision's fields, read through the step
     soaring = _from_decision("soaring", "soaring on ``[M]``")
@@ -138,34 +124,25 @@ class TrackerStep:
 
 @dataclass(frozen=True, eq=False)
 class TrackerRun:
-    """A whole recorded flight through :meth:`ThermalTracker.run` (one aircraft), per used sample ``[m]``.
+    """A whole recorded flight through :meth:`ThermalTracker.run` (one aircraft), per used
+    sample ``[m]`` (ground frame), each field's meaning beside it."""
 
-    index : telemetry sample index of each filter step
-    time_s, dt_s, w_hat_mps : the step's time, its length and the energy rate [s, s, m/s]
-    state, covariance : the filter after each step, ``[m, 4]`` and ``[m, 4, 4]`` (ground frame)
-    soft_reset, fresh_start : the filter's soft reset; a restart at a gap (``gap_reset_s``)
-    wind_east_mps, wind_north_mps, wind_known : the drift each step was given (0 where unknown)
-    wind_source : the tracker's wind source
-    memory : with a memory (``ThermalTracker(memory=...)``): the
-        :class:`~thermaltrack.estimation.memory.ThermalMemory` after the flight (its events
-        log what it remembered, when); None without one
-    memory_count : remembered thermals after each step ``[m]`` (None without a memory)
-    """
-
-    index: NDArray
-    time_s: NDArray
-    dt_s: NDArray
-    w_hat_mps: NDArray
-    state: NDArray
-    covariance: NDArray
-    soft_reset: NDArray
-    fresh_start: NDArray
-    wind_east_mps: NDArray
-    wind_north_mps: NDArray
-    wind_known: NDArray
-    wind_source: str
+    index: NDArray                   #: telemetry sample index of each filter step
+    time_s: NDArray                  #: the step's sample time [s] ``[m]``
+    dt_s: NDArray                    #: the step's length [s] ``[m]``
+    w_hat_mps: NDArray               #: the energy rate given to the filter [m/s] ``[m]``
+    state: NDArray                   #: the filter after each step ``[m, 4]`` (W, R, east, north)
+    covariance: NDArray              #: its covariance ``[m, 4, 4]``
+    soft_reset: NDArray              #: bool ``[m]``: the filter's soft reset
+    fresh_start: NDArray             #: bool ``[m]``: a restart at a gap (``gap_reset_s``)
+    wind_east_mps: NDArray           #: drift east each step was given [m/s] ``[m]`` (0 where unknown)
+    wind_north_mps: NDArray          #: drift north each step was given [m/s] ``[m]`` (0 where unknown)
+    wind_known: NDArray              #: bool ``[m]``: the wind source had a wind
+    wind_source: str                 #: the tracker's wind source
+    #: with ``ThermalTracker(memory=...)``: the memory after the flight (its events log what
+    #: it remembered, when); None without one
     memory: ThermalMemory | None = None
-    memory_count: NDArray | None = None
+    memory_count: NDArray | None = None  #: remembered thermals after each step ``[m]`` (None: no memory)
 
     @property
     def estimate(self) -> ThermalEstimate:

@@ -71,32 +71,24 @@ REASON_W_HAT, REASON_POSITION, REASON_GATED, REASON_NOT_FINITE, REASON_NOT_PD = 
 class ThermalEstimate:
     """A thermal estimate by name (eq. 3.29); arrays ``[M]`` for a batch, 0-d for one filter.
 
-    Attributes
-    ----------
-    strength_mps : W, the thermal's core updraft [m/s] (as reported: the preset's clamps applied)
-    radius_m : R [m]
-    east_m, north_m : the centre in the local ENU frame [m]
-    covariance : ``[..., 4, 4]`` in the order (W, R, x, y)
-    n_updates, n_skipped, n_soft_resets, n_bad_wind : the estimator's counters (``None``
-        where unknown, e.g. one step of a recorded history)
-    n_rejected, n_dt_capped, n_gated, n_guarded : the hygiene counters (issue 12): samples
-        outside physical bounds, steps capped to ``MAX_DT_S``, samples refused by the
-        innovation gate, updates undone by the guard (``None`` where the estimator has none)
+    Each field's meaning and unit stands beside it. The counters are ``None`` where unknown
+    (e.g. one step of a recorded history) or where the estimator has none; the hygiene
+    counters (issue 12) are the UKF's and the EKF's.
     """
 
-    strength_mps: NDArray
-    radius_m: NDArray
-    east_m: NDArray
-    north_m: NDArray
-    covariance: NDArray
-    n_updates: NDArray | None = None
-    n_skipped: NDArray | None = None
-    n_soft_resets: NDArray | None = None
-    n_bad_wind: NDArray | None = None
-    n_rejected: NDArray | None = None
-    n_dt_capped: NDArray | None = None
-    n_gated: NDArray | None = None
-    n_guarded: NDArray | None = None
+    strength_mps: NDArray            #: W, the core updraft [m/s], as reported (the preset's clamps applied)
+    radius_m: NDArray                #: R, the Gaussian's radius [m] (clamped as W)
+    east_m: NDArray                  #: centre east in the local ENU frame [m]
+    north_m: NDArray                 #: centre north in the local ENU frame [m]
+    covariance: NDArray              #: ``[..., 4, 4]`` in the order (W, R, x, y) [SI units squared]
+    n_updates: NDArray | None = None      #: measurement updates done
+    n_skipped: NDArray | None = None      #: samples with a NaN position or energy rate (state unchanged)
+    n_soft_resets: NDArray | None = None  #: soft resets (aircraft beyond the reset distance)
+    n_bad_wind: NDArray | None = None     #: steps whose wind was not finite or above MAX_WIND_MPS (no drift)
+    n_rejected: NDArray | None = None     #: samples outside physical bounds (hygiene)
+    n_dt_capped: NDArray | None = None    #: steps capped to ``MAX_DT_S`` (hygiene)
+    n_gated: NDArray | None = None        #: samples refused by the innovation gate (hygiene)
+    n_guarded: NDArray | None = None      #: updates undone by the guard: non-finite or not positive definite
 
     def as_array(self) -> NDArray:
         """``[..., 4]`` in the thesis's order (W, R, x, y)."""

@@ -104,25 +104,20 @@ class SeriesCollector:
 
 @dataclass
 class LogStreams:
-    """What a record reader found, before assembly (units and frames of :class:`Telemetry`).
+    """What a record reader found, before assembly (units and frames of :class:`Telemetry`),
+    each stream's columns beside it (None: the log had none)."""
 
-    position : (lat_deg, lon_deg, alt_m); velocity : NED ground velocity [m/s];
-    airspeed : [m/s]; attitude : (roll, pitch, yaw) [rad]; accel : body specific force
-    [m/s^2]; throttle : 0..1; wind : the autopilot's wind estimate (east, north) [m/s].
-    ``utc_anchor`` is (log time [s], UNIX time [s]) of one instant, when the log has it.
-    """
-
-    position: Series | None = None
-    velocity: Series | None = None
-    airspeed: Series | None = None
-    attitude: Series | None = None
-    accel: Series | None = None
-    throttle: Series | None = None
-    wind: Series | None = None
-    utc_anchor: tuple[float, float] | None = None
-    notes: list[str] = field(default_factory=list)
-    skipped: dict[str, int] = field(default_factory=dict)
-    meta: dict[str, object] = field(default_factory=dict)
+    position: Series | None = None   #: (lat_deg, lon_deg, alt_m) [deg, deg, m]
+    velocity: Series | None = None   #: NED ground velocity (Vn, Ve, Vd) [m/s]
+    airspeed: Series | None = None   #: true airspeed [m/s]
+    attitude: Series | None = None   #: (roll, pitch, yaw) [rad]
+    accel: Series | None = None      #: body specific force (x fwd, y right, z down) [m/s^2]
+    throttle: Series | None = None   #: throttle setting 0..1
+    wind: Series | None = None       #: the autopilot's wind estimate (east, north) [m/s]
+    utc_anchor: tuple[float, float] | None = None   #: (log time [s], UNIX time [s]) of one instant
+    notes: list[str] = field(default_factory=list)  #: what the reader noticed, into Flight.notes
+    skipped: dict[str, int] = field(default_factory=dict)  #: records left out, counted by reason (Flight.skipped)
+    meta: dict[str, object] = field(default_factory=dict)  #: what the log says of itself (e.g. the vehicle), into Flight.meta
 
 
 def resample(series: Series | None, t: np.ndarray, max_gap_s: float = MAX_GAP_S) -> np.ndarray | None:

@@ -121,12 +121,12 @@ def preferred_message(stream: str, seen: Iterable[str]) -> str | None:
 
 @dataclass(frozen=True)
 class Reading:
-    """One decoded message: its stream, vehicle time [s], values (see the module table), message name."""
+    """One decoded message (the module table gives each stream's values and units)."""
 
-    stream: str
-    time_s: float
-    values: tuple[float, ...]
-    message: str
+    stream: str                      #: the stream it feeds (``POSITION``, ``GPS``, ``ATTITUDE``, ``AIR``, ``ACCEL``, ``WIND``)
+    time_s: float                    #: vehicle time [s]
+    values: tuple[float, ...]        #: the stream's values, in its units and order
+    message: str                     #: the MAVLink message's name
 
 
 class MavlinkDecoder:

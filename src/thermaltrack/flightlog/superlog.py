@@ -78,26 +78,27 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SuperlogRow:
-    """One superlog row (Appendix A.1 column order); see the module docstring for units."""
+    """One superlog row in Appendix A.1's column order (the number beside each field);
+    the module docstring's table gives each column's meaning."""
 
-    time_s: float
-    soaring_latch: float
-    thermal_lat_deg: float
-    thermal_lon_deg: float
-    strength_mps: float
-    radius_m: float
-    w_hat_mps: float
-    cov_north_m2: float
-    cov_east_m2: float
-    cov_strength_m2ps2: float
-    cov_radius_m2: float
-    cov_trace: float
-    alt_m: float
-    airspeed_mps: float
-    lat_deg: float
-    lon_deg: float
-    wind_east_mps: float | None = None
-    wind_north_mps: float | None = None
+    time_s: float                    #: 1, [s] (UNIX UTC when the source knows its date)
+    soaring_latch: float             #: 2, 1 = soaring enabled, 0 = not
+    thermal_lat_deg: float           #: 3, estimated centre [deg]
+    thermal_lon_deg: float           #: 4, estimated centre [deg]
+    strength_mps: float              #: 5, W [m/s], ``ukf_state(1)``
+    radius_m: float                  #: 6, R [m], ``ukf_state(2)``
+    w_hat_mps: float                 #: 7, observed energy rate [m/s]
+    cov_north_m2: float              #: 8, ``ukf_cov(4)`` [m^2]
+    cov_east_m2: float               #: 9, ``ukf_cov(3)`` [m^2]
+    cov_strength_m2ps2: float        #: 10, ``ukf_cov(1)`` [(m/s)^2]
+    cov_radius_m2: float             #: 11, ``ukf_cov(2)`` [m^2]
+    cov_trace: float                 #: 12, sum of 8-11 (mixed units)
+    alt_m: float                     #: 13, aircraft altitude [m]
+    airspeed_mps: float              #: 14, true airspeed [m/s] (NaN when unknown)
+    lat_deg: float                   #: 15, aircraft [deg]
+    lon_deg: float                   #: 16, aircraft [deg]
+    wind_east_mps: float | None = None   #: 17 (ours), the step's wind east [m/s]
+    wind_north_mps: float | None = None  #: 18 (ours), the step's wind north [m/s]
 
     @classmethod
     def from_filter(

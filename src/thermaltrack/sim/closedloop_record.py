@@ -27,52 +27,39 @@ __all__ = ["ClosedLoopResult"]
 
 @dataclass(frozen=True, eq=False)
 class ClosedLoopResult:
-    """A closed-loop run for ``M`` seeds, sampled at the telemetry instants (``T`` of them).
+    """A closed-loop run for ``M`` seeds, sampled at the telemetry instants (``T`` of them);
+    each field's shape, meaning and unit beside it (ENU frame, heights above ground)."""
 
-    Arrays: ``time_s [T]``; true ``east_m, north_m, height_m, w_air_mps [T, M]``; the filter's
-    input ``w_hat_mps [T, M]`` and output ``estimate [T, M, 4]`` (W, R, east, north) and
-    ``covariance [T, M, 4, 4]``; ``soaring, reason, orbit_radius_m, soft_reset [T, M]``;
-    ``operator_thermal [T, M]`` (0-based thermal the operator has engaged, -1 none);
-    ``thermal_centres_m [T, N, 2]`` (drifted); the telemetry columns ``tel_* [T, M, ...]``;
-    ``landed_s [M]`` (time the aircraft touched the ground, NaN if never); ``phase [T, M]``
-    (:class:`~thermaltrack.control.soaring.Phase`) and ``restarted [T, M]`` (the automatic
-    rule restarted the filter at the aircraft).
-    """
-
-    config: ClosedLoopConfig
-    seeds: tuple[int, ...]
-    time_s: NDArray
-    east_m: NDArray
-    north_m: NDArray
-    height_m: NDArray
-    w_air_mps: NDArray
-    w_hat_mps: NDArray
-    estimate: NDArray
-    covariance: NDArray
-    soaring: NDArray
-    reason: NDArray
-    orbit_radius_m: NDArray
-    soft_reset: NDArray
-    operator_thermal: NDArray
-    thermal_centres_m: NDArray
-    tel_east_m: NDArray
-    tel_north_m: NDArray
-    tel_up_m: NDArray
-    tel_vel_ned_mps: NDArray
-    tel_airspeed_mps: NDArray
-    tel_euler_rad: NDArray
-    tel_accel_body_mps2: NDArray
-    landed_s: NDArray
-    phase: NDArray
-    restarted: NDArray
-    #: the simulated autopilot's wind estimate ``[T, M, 2]`` (east, north) [m/s], NaN until valid
-    tel_wind_mps: NDArray | None = None
-    #: the drift the tracker used ``[T, M, 2]`` [m/s] (``None``: the thesis's tracker, no drift)
-    tracker_wind_mps: NDArray | None = None
-    #: the true horizontal wind at the aircraft ``[T, M, 2]`` [m/s], gusts included
-    true_wind_mps: NDArray | None = None
-    #: lean of the thermal columns at the aircraft's height ``[T, M, 2]`` [m] (None: no shear)
-    lean_m: NDArray | None = None
+    config: ClosedLoopConfig         #: the experiment's configuration
+    seeds: tuple[int, ...]           #: the ``M`` random seeds, one per aircraft
+    time_s: NDArray                  #: telemetry instants ``[T]`` [s]
+    east_m: NDArray                  #: true aircraft position east ``[T, M]`` [m]
+    north_m: NDArray                 #: true aircraft position north ``[T, M]`` [m]
+    height_m: NDArray                #: true height above ground ``[T, M]`` [m]
+    w_air_mps: NDArray               #: true vertical air velocity at the aircraft ``[T, M]`` [m/s]
+    w_hat_mps: NDArray               #: the filter's input, the energy rate ``[T, M]`` [m/s]
+    estimate: NDArray                #: the filter's output ``[T, M, 4]`` (W [m/s], R [m], east [m], north [m])
+    covariance: NDArray              #: its covariance ``[T, M, 4, 4]``
+    soaring: NDArray                 #: bool ``[T, M]``: orbiting the estimate (or centring)
+    reason: NDArray                  #: the controller's :class:`~thermaltrack.control.soaring.Reason` ``[T, M]``
+    orbit_radius_m: NDArray          #: the commanded orbit radius ``[T, M]`` [m]
+    soft_reset: NDArray              #: bool ``[T, M]``: the filter's soft reset
+    operator_thermal: NDArray        #: 0-based thermal the operator has engaged ``[T, M]`` (-1: none)
+    thermal_centres_m: NDArray       #: the thermals' drifted centres ``[T, N, 2]`` (east, north) [m]
+    tel_east_m: NDArray              #: telemetry position east ``[T, M]`` [m] (with sensor noise)
+    tel_north_m: NDArray             #: telemetry position north ``[T, M]`` [m]
+    tel_up_m: NDArray                #: telemetry height above ground ``[T, M]`` [m]
+    tel_vel_ned_mps: NDArray         #: telemetry ground velocity ``[T, M, 3]`` (NED) [m/s]
+    tel_airspeed_mps: NDArray        #: telemetry airspeed ``[T, M]`` [m/s]
+    tel_euler_rad: NDArray           #: telemetry attitude ``[T, M, 3]`` (roll, pitch, yaw) [rad]
+    tel_accel_body_mps2: NDArray     #: telemetry body specific force ``[T, M, 3]`` [m/s^2]
+    landed_s: NDArray                #: time the aircraft touched the ground ``[M]`` [s] (NaN: never)
+    phase: NDArray                   #: the automatic rule's :class:`~thermaltrack.control.soaring.Phase` ``[T, M]``
+    restarted: NDArray               #: bool ``[T, M]``: the automatic rule restarted the filter at the aircraft
+    tel_wind_mps: NDArray | None = None      #: the autopilot's wind estimate ``[T, M, 2]`` [m/s], NaN until valid
+    tracker_wind_mps: NDArray | None = None  #: the drift the tracker used ``[T, M, 2]`` [m/s] (None: no drift)
+    true_wind_mps: NDArray | None = None     #: the true horizontal wind at the aircraft ``[T, M, 2]`` [m/s], gusts too
+    lean_m: NDArray | None = None            #: lean of the columns at the aircraft's height ``[T, M, 2]`` [m] (None: no shear)
 
     @property
     def n_runs(self) -> int:

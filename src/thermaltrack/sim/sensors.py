@@ -73,22 +73,22 @@ PICCOLO_LIKE = SensorNoise()
 
 @dataclass(frozen=True)
 class SensorFrame:
-    """One telemetry instant for a batch of ``M`` aircraft (arrays ``[M]`` or ``[M, 3]``)."""
+    """One telemetry instant for a batch of ``M`` aircraft, the readings with their noise
+    (:class:`SensorNoise`); the wind fields are the simulated autopilot's estimate, NaN
+    until it has one, None without an estimator."""
 
-    time_s: float
-    east_m: NDArray
-    north_m: NDArray
-    up_m: NDArray
-    vel_ned_mps: NDArray
-    airspeed_mps: NDArray
-    euler_rad: NDArray
-    accel_body_mps2: NDArray
-    #: the simulated autopilot's wind estimate (east, north) [m/s], NaN until it has one; None: no estimator
-    wind_east_mps: NDArray | None = None
-    wind_north_mps: NDArray | None = None
-    #: its 1-sigma [m/s] and whether the autopilot would report it (converged)
-    wind_std_mps: NDArray | None = None
-    wind_valid: NDArray | None = None
+    time_s: float                    #: the instant [s]
+    east_m: NDArray                  #: GPS position east ``[M]`` [m] (local ENU)
+    north_m: NDArray                 #: GPS position north ``[M]`` [m]
+    up_m: NDArray                    #: GPS height above ground ``[M]`` [m]
+    vel_ned_mps: NDArray             #: GPS ground velocity ``[M, 3]`` (north, east, down) [m/s]
+    airspeed_mps: NDArray            #: airspeed ``[M]`` [m/s] (never below 0)
+    euler_rad: NDArray               #: attitude ``[M, 3]`` (roll, pitch, yaw) [rad], yaw in 0..2 pi
+    accel_body_mps2: NDArray         #: accelerometer: body specific force ``[M, 3]`` [m/s^2]
+    wind_east_mps: NDArray | None = None   #: the autopilot's wind east ``[M]`` [m/s]
+    wind_north_mps: NDArray | None = None  #: the autopilot's wind north ``[M]`` [m/s]
+    wind_std_mps: NDArray | None = None    #: its 1-sigma ``[M]`` [m/s]
+    wind_valid: NDArray | None = None      #: bool ``[M]``: the autopilot would report it (converged)
 
     def sample(self, i: int) -> TelemetrySample:
         """Aircraft ``i`` as a :class:`TelemetrySample` (lat/lon left NaN: ENU is what the sim knows).
