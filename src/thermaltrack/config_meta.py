@@ -196,6 +196,9 @@ DOCUMENTED: tuple[str, ...] = (
     "thermaltrack.experiments:CompareExperiment",
     "thermaltrack.sim.mission_loop:MissionRunConfig",
     "thermaltrack.control.mission:MissionParams",
+    "thermaltrack.sensing.wind:WindTriangleConfig",
+    "thermaltrack.sensing.wind:CirclingWindConfig",
+    "thermaltrack.sensing.wind:ThermalDriftConfig",
 )
 
 

@@ -67,6 +67,7 @@ from typing import Protocol, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from ..config_meta import check_ranges, param
 from ..constants import MAX_WIND_MPS
 from ..errors import ConfigurationError
 from ..telemetry import Telemetry, TelemetrySample
@@ -140,25 +141,21 @@ def _skip_reason_wind(we: float, wn: float) -> str:
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class WindTriangleConfig:
-    """Noise model of :class:`WindTriangleEstimator`.
+    """Noise model of :class:`WindTriangleEstimator` (a Kalman filter on the wind, per axis)."""
 
-    measurement_sigma_mps : 1-sigma error of one raw triangle per axis [m/s] (GPS velocity,
-        TAS and heading errors together, plus unmodelled sideslip)
-    process_sigma_mps_per_sqrt_s : random-walk rate of the true wind [m/s per sqrt(s)]; larger
-        follows changes faster and averages noise less
-    valid_sigma_mps : the estimate is valid once its sigma is at most this [m/s]
-    max_gap_s : a gap longer than this between used samples restarts the filter [s]
-    """
-
-    measurement_sigma_mps: float = 0.5
-    process_sigma_mps_per_sqrt_s: float = 0.05
-    valid_sigma_mps: float = 0.3
-    max_gap_s: float = 30.0
+    measurement_sigma_mps: float = param(
+        0.5, "1-sigma error of one raw triangle per axis (GPS velocity, TAS and heading errors together, "
+        "plus unmodelled sideslip)", units="m/s", lo=0.0, lo_open=True)
+    process_sigma_mps_per_sqrt_s: float = param(
+        0.05, "random-walk rate of the true wind: larger follows changes faster and averages noise less",
+        units="m/s/sqrt(s)", lo=0.0, lo_open=True)
+    valid_sigma_mps: float = param(0.3, "the estimate is valid once its 1-sigma is at most this", units="m/s",
+                                   lo=0.0, lo_open=True)
+    max_gap_s: float = param(30.0, "a gap longer than this between used samples restarts the filter", units="s",
+                             lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        for k, v in self.__dict__.items():
-            if not (np.isfinite(v) and v > 0):
-                raise ConfigurationError(f"WindTriangleConfig: {k} must be finite and > 0, got {v!r}")
+        check_ranges(self)  # each field's own range, from its metadata (docs/parameters.md)
 
     def steady_state(self, dt_s: float) -> dict:
         """Steady gain, 1-sigma error [m/s] and lag [s] at the sample interval ``dt_s`` [s]."""
@@ -492,32 +489,25 @@ def _median_of_neighbours(x: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class CirclingWindConfig:
-    """Settings of :class:`CirclingWindEstimator`.
+    """Settings of :class:`CirclingWindEstimator` (a circle fitted to each turn's ground velocities)."""
 
-    min_airspeed_mps, max_airspeed_mps : a fit's radius (the airspeed) must lie between [m/s]
-    max_residual_fraction : a fit's rms residual must be at most this fraction of its radius
-    max_turn_s : samples older than this are dropped from the turn being collected [s]
-        (straight flight never completes a turn)
-    n_fits : the estimate is the per-axis median of the last ``n_fits`` kept fits
-    max_age_s : the estimate is valid for this long after the last kept fit [s]
-    min_points : a turn needs at least this many ground velocities
-    """
-
-    min_airspeed_mps: float = 3.0
-    max_airspeed_mps: float = 90.0
-    max_residual_fraction: float = 0.25
-    max_turn_s: float = 90.0
-    n_fits: int = 3
-    max_age_s: float = 600.0
-    min_points: int = 6
+    min_airspeed_mps: float = param(3.0, "a fit's radius (the airspeed) must be at least this", units="m/s",
+                                    lo=0.0, lo_open=True)
+    max_airspeed_mps: float = param(90.0, "a fit's radius (the airspeed) must be at most this", units="m/s",
+                                    lo=0.0, lo_open=True)
+    max_residual_fraction: float = param(0.25, "a fit's rms residual must be at most this fraction of its radius",
+                                         lo=0.0, lo_open=True)
+    max_turn_s: float = param(90.0, "samples older than this are dropped from the turn being collected (straight "
+                              "flight never completes a turn)", units="s", lo=0.0, lo_open=True)
+    n_fits: int = param(3, "the estimate is the per-axis median of the last n_fits kept fits", lo=1, integer=True)
+    max_age_s: float = param(600.0, "the estimate is valid for this long after the last kept fit", units="s",
+                             lo=0.0, lo_open=True)
+    min_points: int = param(6, "a turn needs at least this many ground velocities", lo=4, integer=True)
 
     def __post_init__(self) -> None:
-        if not 0 < self.min_airspeed_mps < self.max_airspeed_mps:
+        check_ranges(self)  # each field's own range, from its metadata (docs/parameters.md)
+        if not self.min_airspeed_mps < self.max_airspeed_mps:
             raise ConfigurationError("CirclingWindConfig: need 0 < min_airspeed_mps < max_airspeed_mps")
-        if not (self.max_residual_fraction > 0 and self.max_turn_s > 0 and self.max_age_s > 0):
-            raise ConfigurationError("CirclingWindConfig: max_residual_fraction, max_turn_s and max_age_s must be > 0")
-        if not (self.n_fits >= 1 and self.min_points >= 4):
-            raise ConfigurationError("CirclingWindConfig: n_fits >= 1 and min_points >= 4")
 
 
 class CirclingWindEstimator:
@@ -636,40 +626,40 @@ class CirclingWindEstimator:
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ThermalDriftConfig:
-    """Settings of :class:`ThermalDriftEstimator`.
+    """Settings of :class:`ThermalDriftEstimator`: the wind triangle refined by the thermal's own drift.
 
-    triangle : the wind triangle's noise model (the prior). Slower than an autopilot's
-        (random walk 0.01 instead of 0.05 m/s per sqrt(s): at 1 Hz a lag of about 50 s and a
-        steady 1-sigma of 0.07 m/s instead of 9.5 s and 0.15 m/s): a thermal drifts with
-        the mean wind, not with the gusts an autopilot's estimate follows
-    circling : the circling fit's settings (the prior without airspeed or attitude)
-    settle_s : tracking time left out of the drift fit after the filter starts on a thermal [s]
-    window_s : the drift is the slope of the filter's centre over this long [s] (about six
-        orbits of the thesis's 50 m circle at 11 m/s, so the orbit's phase averages out and the
-        filter's wander of a few metres makes a slope error of a few cm/s; a shorter window
-        feeds that wander back into the drift: 120 s gave a 0.2 m larger converged error in
-        uniform wind, docs/wind.md)
-    min_span_s : the fit needs at least this much of the window [s]
-    max_correction_mps : a drift further than this from the prior is refused [m/s]
-    significance_mps : the correction ``d = slope - prior`` is shrunk towards zero,
-        ``d (1 - (s / |d|)^2)`` and none when ``|d| <= s`` (a positive-part James-Stein
-        shrinkage): a correction at the level of the slope's own noise is not used, one of
-        several times it nearly wholly [m/s]
+    ``triangle`` is the wind triangle's noise model (the prior), slower than an autopilot's
+    (random walk 0.01 instead of 0.05 m/s per sqrt(s): at 1 Hz a lag of about 50 s and a
+    steady 1-sigma of 0.07 m/s instead of 9.5 s and 0.15 m/s): a thermal drifts with the mean
+    wind, not with the gusts an autopilot's estimate follows. ``circling`` is the circling
+    fit's settings (the prior without airspeed or attitude).
+
+    ``window_s`` is about six orbits of the thesis's 50 m circle at 11 m/s, so the orbit's
+    phase averages out and the filter's wander of a few metres makes a slope error of a few
+    cm/s; a shorter window feeds that wander back into the drift: 120 s gave a 0.2 m larger
+    converged error in uniform wind (docs/wind.md). ``significance_mps`` shrinks the
+    correction ``d = slope - prior`` towards zero, ``d (1 - (s / |d|)^2)`` and none when
+    ``|d| <= s`` (a positive-part James-Stein shrinkage): a correction at the level of the
+    slope's own noise is not used, one of several times it nearly wholly.
     """
 
     triangle: WindTriangleConfig = WindTriangleConfig(process_sigma_mps_per_sqrt_s=0.01)
     circling: CirclingWindConfig = CirclingWindConfig()
-    settle_s: float = 30.0
-    window_s: float = 180.0
-    min_span_s: float = 90.0
-    max_correction_mps: float = 3.0
-    significance_mps: float = 0.1
+    settle_s: float = param(30.0, "tracking time left out of the drift fit after the filter starts on a thermal",
+                            units="s", lo=0.0)
+    window_s: float = param(180.0, "the drift is the slope of the filter's centre over this long", units="s",
+                            lo=0.0, lo_open=True)
+    min_span_s: float = param(90.0, "the fit needs at least this much of the window", units="s", lo=0.0,
+                              lo_open=True)
+    max_correction_mps: float = param(3.0, "a drift further than this from the prior is refused", units="m/s",
+                                      lo=0.0)
+    significance_mps: float = param(0.1, "the slope's noise level s: a correction d is used as d (1 - (s/|d|)^2), "
+                                    "none when |d| <= s", units="m/s", lo=0.0)
 
     def __post_init__(self) -> None:
-        vals = (self.settle_s, self.window_s, self.min_span_s, self.max_correction_mps, self.significance_mps)
-        if not all(math.isfinite(v) and v >= 0 for v in vals) or not 0 < self.min_span_s <= self.window_s:
-            raise ConfigurationError("ThermalDriftConfig: settle_s, window_s, min_span_s, max_correction_mps, "
-                                     "significance_mps must be finite and >= 0, with 0 < min_span_s <= window_s")
+        check_ranges(self)  # each field's own range, from its metadata (docs/parameters.md)
+        if not self.min_span_s <= self.window_s:
+            raise ConfigurationError("ThermalDriftConfig: need min_span_s <= window_s")
 
 
 class ThermalDriftEstimator:
