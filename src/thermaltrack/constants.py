@@ -9,10 +9,15 @@ __all__ = ["MAX_WIND_MPS", "STANDARD_GRAVITY_MPS2", "MAX_W_HAT_MPS", "MAX_POSITI
            "DEFAULT_INNOVATION_GATE", "MIN_PIVOT_RATIO", "MIN_VARIANCE_RATIO",
            "MIN_ALL_UP_MASS_KG", "MAX_ALL_UP_MASS_KG", "MIN_ALTITUDE_M", "MAX_ALTITUDE_M", "MAX_AIRSPEED_MPS",
            "MAX_VELOCITY_MPS", "MAX_ACCEL_MPS2", "MAX_DURATION_S",
-           "MAX_SEEDS"]
+           "MAX_SEEDS", "MEAN_EARTH_RADIUS_M"]
 
 #: standard acceleration of gravity g0 [m/s^2] (CGPM 1901; ISO 80000-3, exact by definition)
 STANDARD_GRAVITY_MPS2 = 9.80665
+
+#: the Earth's mean radius R1 = (2a + b) / 3 of WGS-84 [m] (IUGG; Moritz, Geodetic Reference
+#: System 1980): the sphere of the flat-Earth distances between nearby fixes (the IGC readers'
+#: plausibility checks), where geo.py's ellipsoid (pymap3d) is more than they need
+MEAN_EARTH_RADIUS_M = 6371008.8
 
 #: the largest horizontal wind [m/s] a thermal tracker accepts as a drift: above it (or
 #: non-finite) a wind input is treated as no drift for that step and counted. 60 m/s is

@@ -14,7 +14,7 @@ local ``up_m`` is then the height above home, and the geoid's slope over a fligh
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -22,7 +22,7 @@ import pymap3d
 
 from .errors import InputError
 
-__all__ = ["HomePoint", "geodetic_to_enu", "enu_to_geodetic", "as_home"]
+__all__ = ["HomePoint", "geodetic_to_enu", "enu_to_geodetic", "as_home", "rectangle_area_m2"]
 
 ArrayLike = npt.ArrayLike
 
@@ -91,12 +91,7 @@ def geodetic_to_enu(
     east_m, north_m, up_m : ndarray
         Local tangent-plane coordinates [m]; x east, y north, z up. NaN in gives NaN out.
     """
-    hp = as_home(home)
-    lat = np.asarray(lat_deg, dtype=float)
-    lon = np.asarray(lon_deg, dtype=float)
-    alt = np.asarray(alt_m, dtype=float)
-    e, n, u = pymap3d.geodetic2enu(lat, lon, alt, hp.lat_deg, hp.lon_deg, hp.alt_m, deg=True)
-    return np.asarray(e, dtype=float), np.asarray(n, dtype=float), np.asarray(u, dtype=float)
+    return _about_home(pymap3d.geodetic2enu, (lat_deg, lon_deg, alt_m), home)
 
 
 def enu_to_geodetic(
@@ -119,9 +114,20 @@ def enu_to_geodetic(
     lat_deg, lon_deg, alt_m : ndarray
         Latitude, longitude [deg] and altitude [m] in the datum of ``home.alt_m``.
     """
+    return _about_home(pymap3d.enu2geodetic, (east_m, north_m, up_m), home)
+
+
+def _about_home(transform: Any, coords: tuple[ArrayLike, ArrayLike, ArrayLike],
+                home: HomePoint | tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A pymap3d transform between geodetic and ENU about ``home`` (degrees), float arrays in and out."""
     hp = as_home(home)
-    e = np.asarray(east_m, dtype=float)
-    n = np.asarray(north_m, dtype=float)
-    u = np.asarray(up_m, dtype=float)
-    lat, lon, alt = pymap3d.enu2geodetic(e, n, u, hp.lat_deg, hp.lon_deg, hp.alt_m, deg=True)
-    return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float), np.asarray(alt, dtype=float)
+    a, b, c = (np.asarray(x, dtype=float) for x in coords)
+    out = transform(a, b, c, hp.lat_deg, hp.lon_deg, hp.alt_m, deg=True)
+    return np.asarray(out[0], dtype=float), np.asarray(out[1], dtype=float), np.asarray(out[2], dtype=float)
+
+
+def rectangle_area_m2(bounds_m: tuple[float, float, float, float]) -> float:
+    """The area [m^2] of a local rectangle given as (east_min, east_max, north_min, north_max) [m]
+    (a sky's ``area_m``)."""
+    e0, e1, n0, n1 = bounds_m
+    return float((e1 - e0) * (n1 - n0))

@@ -366,11 +366,8 @@ class Telemetry:
                 raise InputError("no sample with a finite position to take as home", source=source)
             home = HomePoint(float(lat[ok[0]]), float(lon[ok[0]]), float(alt[ok[0]]))
         hp = as_home(home, source=source)
-        e, n, u = geodetic_to_enu(lat, lon, alt, hp)
-        if vel_ned_mps is None:
-            vel_ned_mps = _velocity_from_track(t, e, n, u, source)
-        return cls(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, east_m=e, north_m=n, up_m=u,
-                   vel_ned_mps=vel_ned_mps, source=source, home=hp, **optional)
+        return cls._in_both_frames(t, (lat, lon, alt), geodetic_to_enu(lat, lon, alt, hp), hp, vel_ned_mps, source,
+                                   optional)
 
     @classmethod
     def from_enu(
@@ -396,7 +393,15 @@ class Telemetry:
         n = _as_column("north_m", north_m, t.shape[0], source)
         u = _as_column("up_m", up_m, t.shape[0], source)
         hp = as_home(home, source=source)
-        lat, lon, alt = enu_to_geodetic(e, n, u, hp)
+        return cls._in_both_frames(t, enu_to_geodetic(e, n, u, hp), (e, n, u), hp, vel_ned_mps, source, optional)
+
+    @classmethod
+    def _in_both_frames(cls, t: np.ndarray, geodetic: tuple[np.ndarray, ...], enu: tuple[np.ndarray, ...],
+                        hp: HomePoint, vel_ned_mps: npt.ArrayLike | None, source: str,
+                        optional: dict[str, Any]) -> Telemetry:
+        """The record from its positions in both frames (``from_geodetic``, ``from_enu``); the
+        velocity estimated from the ENU track when it is not given."""
+        (lat, lon, alt), (e, n, u) = geodetic, enu
         if vel_ned_mps is None:
             vel_ned_mps = _velocity_from_track(t, e, n, u, source)
         return cls(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, east_m=e, north_m=n, up_m=u,

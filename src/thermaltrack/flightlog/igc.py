@@ -46,7 +46,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ..constants import MAX_AIRSPEED_MPS, MAX_WIND_MPS
+from ..constants import MAX_AIRSPEED_MPS, MAX_WIND_MPS, MEAN_EARTH_RADIUS_M
 from ..errors import InputError, MissingExtraError
 from ..telemetry import Telemetry
 from ._files import open_log_file
@@ -423,11 +423,10 @@ def _hfdte_date(lines: list[str], source: str) -> _dt.date | None:
 
 def _flat_distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
     """Equirectangular distance [m]; plenty for a plausibility check between fixes."""
-    r = 6371008.8
     dlon = (lon2 - lon1 + 180.0) % 360.0 - 180.0  # across the antimeridian: 179.99 to -179.99 is 0.02 deg
     x = math.radians(dlon) * math.cos(math.radians(0.5 * (lat1 + lat2)))
     y = math.radians(lat2 - lat1)
-    return r * math.hypot(x, y)
+    return MEAN_EARTH_RADIUS_M * math.hypot(x, y)
 
 
 def _k_record_wind(k_lines: list[tuple[int, str, int, float | None]], k_ext: list[dict], t0_abs: float,

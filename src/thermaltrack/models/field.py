@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigurationError
+from ..geo import rectangle_area_m2
 from .allen import allen_mean_radius, allen_updraft
 from .wind import WindProfile, thermal_offset_m
 
@@ -124,8 +125,7 @@ class ThermalField:
 
     @property
     def area_m2(self) -> float:
-        e0, e1, n0, n1 = self.area_m
-        return float((e1 - e0) * (n1 - n0))
+        return rectangle_area_m2(self.area_m)
 
     @property
     def leans(self) -> bool:

@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigurationError
+from ..geo import rectangle_area_m2
 from .allen import allen_mean_radius, allen_profile, allen_updraft
 
 __all__ = ["SkyParams", "LivelySky", "life_factor"]
@@ -103,8 +104,7 @@ class SkyParams:
 
     @property
     def area_m2(self) -> float:
-        e0, e1, n0, n1 = self.area_m
-        return float((e1 - e0) * (n1 - n0))
+        return rectangle_area_m2(self.area_m)
 
     @property
     def n_alive_mean(self) -> float:
