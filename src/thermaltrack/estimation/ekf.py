@@ -21,18 +21,16 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ConfigurationError
-from ..models.filter_models import FilterModel, get_filter_model
-from ..presets import TABLE_4_1, ThermalFilterPreset, get_preset
+from ..models.filter_models import FilterModel
+from ..presets import TABLE_4_1, ThermalFilterPreset
 from .contract import (REASON_GATED, REASON_NOT_FINITE, FilterHistory, ThermalEstimate, UpdateInfo, drift_centre,
                        sanitize_wind)
 from .thermal_step import (
+    BatchedThermalFilter,
     _is_zero,
-    _reported,
     finish_step,
     gate_inputs,
     input_reasons,
-    per_filter,
     prepare_step,
     run_by_steps,
     step_info,
@@ -73,7 +71,7 @@ def ekf_step(
     return finish_step(ok, reset, x, P, x_new, P_new, z_hat, nu, S, preset, P_pred=Pp)
 
 
-class ThermalEKF:
+class ThermalEKF(BatchedThermalFilter):
     """Streaming EKF thermal tracker, one filter or ``batch=M`` independent filters.
 
     Parameters
@@ -92,12 +90,7 @@ class ThermalEKF:
         model: FilterModel | str = "wharington",
         batch: int | None = None,
     ) -> None:
-        self.preset = get_preset(preset)
-        self.model = get_filter_model(model)
-        if batch is not None and (int(batch) != batch or batch < 1):
-            raise ConfigurationError(f"batch must be a positive integer or None, got {batch!r}")
-        self.batch = None if batch is None else int(batch)
-        m = 1 if batch is None else self.batch
+        m = self._configure(preset, model, batch)
         self._x = np.full((m, 4), np.nan)
         self._P = np.broadcast_to(self.preset.initial_covariance_matrix, (m, 4, 4)).copy()
         self._initialized = np.zeros(m, dtype=bool)
@@ -114,21 +107,6 @@ class ThermalEKF:
     @property
     def _m(self) -> int:
         return self._x.shape[0]
-
-    def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
-        return per_filter(value, name, self._m, self.batch is None)
-
-    def _out(self, arr: NDArray) -> NDArray:
-        return arr[0] if self.batch is None else arr
-
-    @property
-    def state(self) -> NDArray:
-        """Reported estimate ``[..., 4]``: W [m/s], R [m], east [m], north [m] (clamped)."""
-        return self._out(_reported(self._x, self.preset))
-
-    @property
-    def covariance(self) -> NDArray:
-        return self._out(self._P.copy())
 
     @property
     def estimate(self) -> ThermalEstimate:

@@ -15,8 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..constants import MAX_DT_S, MAX_POSITION_M, MAX_W_HAT_MPS, MIN_PIVOT_RATIO, MIN_VARIANCE_RATIO
-from ..models.filter_models import FilterModel
-from ..presets import ThermalFilterPreset
+from ..errors import ConfigurationError
+from ..models.filter_models import FilterModel, get_filter_model
+from ..presets import ThermalFilterPreset, get_preset
 from .contract import (
     REASON_GATED,
     REASON_NOT_FINITE,
@@ -34,7 +35,7 @@ from .ukf import ukf_predict, ukf_update
 
 __all__ = ["thermal_step_reference", "validate_dt", "gate_inputs", "covariance_ok", "update_decision",
            "input_reasons", "prepare_step", "finish_step", "step_info", "sequence_inputs", "sequence_winds", "run_by_steps",
-           "per_filter"]
+           "per_filter", "BatchedThermalFilter"]
 
 
 def validate_dt(dt_s: ArrayLike) -> NDArray:
@@ -311,6 +312,47 @@ def per_filter(value: ArrayLike, name: str, m: int, single: bool) -> NDArray:
     if arr.shape != (m,):
         raise ValueError(f"{name} must be a scalar or an array of shape ({m},), got shape {arr.shape}")
     return np.ascontiguousarray(arr)
+
+
+class BatchedThermalFilter:
+    """What the thermal UKF and EKF share around their arrays: one filter (``batch is None``,
+    results ``[4]``) or a batch of ``M`` (``[M, 4]``), stored ``[M, ...]`` alike. A subclass
+    gives ``batch``, ``preset``, ``_m`` (M), ``_x`` (the unclamped mean ``[M, 4]``) and
+    ``_P`` (``[M, 4, 4]``)."""
+
+    batch: int | None
+    preset: ThermalFilterPreset
+    model: FilterModel
+    _m: int
+    _x: NDArray
+    _P: NDArray
+
+    def _configure(self, preset: ThermalFilterPreset | str, model: FilterModel | str, batch: int | None) -> int:
+        """Set ``preset``, ``model`` and ``batch`` from the constructor's arguments (names
+        looked up, the batch checked); returns the number of filters M."""
+        self.preset = get_preset(preset)
+        self.model = get_filter_model(model)
+        if batch is not None and (int(batch) != batch or batch < 1):
+            raise ConfigurationError(f"batch must be a positive integer or None, got {batch!r}")
+        self.batch = None if batch is None else int(batch)
+        return 1 if batch is None else self.batch
+
+    def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
+        return per_filter(value, name, self._m, self.batch is None)
+
+    def _out(self, arr: NDArray) -> NDArray:
+        return arr[0] if self.batch is None else arr
+
+    @property
+    def state(self) -> NDArray:
+        """Reported estimate ``[..., 4]``: W [m/s], R [m], east [m], north [m] (clamped).
+        Kept for old callers; new code reads ``estimate``."""
+        return self._out(_reported(self._x, self.preset))
+
+    @property
+    def covariance(self) -> NDArray:
+        """State covariance ``[..., 4, 4]``."""
+        return self._out(self._P.copy())
 
 
 def sequence_winds(wind_east_mps: ArrayLike, wind_north_mps: ArrayLike, T: int) -> tuple[NDArray, NDArray, bool]:

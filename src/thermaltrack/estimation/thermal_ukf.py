@@ -18,8 +18,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..constants import MAX_DT_S, MAX_POSITION_M, MAX_W_HAT_MPS
 from ..errors import ConfigurationError
-from ..models.filter_models import FilterModel, get_filter_model
-from ..presets import TABLE_4_1, ThermalFilterPreset, get_preset
+from ..models.filter_models import FilterModel
+from ..presets import TABLE_4_1, ThermalFilterPreset
 from .contract import (
     REASON_GATED,
     REASON_NOT_FINITE,
@@ -30,9 +30,10 @@ from .contract import (
     sanitize_wind,
 )
 from .sigma_points import MerweScaledSigmaPoints
-# the step's rules (thermal_step.py); finish_step, prepare_step and run_by_steps are
+# the step's rules (thermal_step.py); finish_step, prepare_step, run_by_steps and per_filter are
 # re-exported for the modules that import them from here
 from .thermal_step import (  # noqa: F401
+    BatchedThermalFilter,
     _is_zero,
     _reported,
     _wind_at,
@@ -179,7 +180,7 @@ class _NumbaStore:
             self.S[:, col] = d["counts"].get(name, 0)  # a filter saved before the counter existed: 0
 
 
-class ThermalUKF:
+class ThermalUKF(BatchedThermalFilter):
     """Streaming thermal tracker, one filter or a batch of independent filters.
 
     Parameters
@@ -221,14 +222,9 @@ class ThermalUKF:
         batch: int | None = None,
         backend: str = "auto",
     ) -> None:
-        self.preset = get_preset(preset)
-        self.model = get_filter_model(model)
-        if batch is not None and (int(batch) != batch or batch < 1):
-            raise ConfigurationError(f"batch must be a positive integer or None, got {batch!r}")
-        self.batch = None if batch is None else int(batch)
+        m = self._configure(preset, model, batch)
         self.points = MerweScaledSigmaPoints(4, self.preset.alpha, self.preset.beta, self.preset.kappa)
         self.backend, self.backend_reason = _choose_backend(backend, self.model)
-        m = 1 if batch is None else self.batch
         self._stream = None
         self._fast_update = None
         self._gated = None  # n_rejected, n_dt_capped (counted before the kernels)
@@ -320,29 +316,12 @@ class ThermalUKF:
         """The covariance ``[M, 4, 4]`` (a view)."""
         return self._store.P
 
-    def _per_filter(self, value: ArrayLike, name: str) -> NDArray:
-        return per_filter(value, name, self._m, self.batch is None)
-
-    def _out(self, arr: NDArray) -> NDArray:
-        return arr[0] if self.batch is None else arr
-
-    # -- public state -------------------------------------------------------------------
-    @property
-    def state(self) -> NDArray:
-        """Reported estimate ``[..., 4]``: W [m/s], R [m], east [m], north [m] (clamped).
-        Kept for old callers; new code reads :attr:`estimate`."""
-        return self._out(_reported(self._x, self.preset))
-
+    # -- public state (``state``, ``covariance``: BatchedThermalFilter) -------------------
     @property
     def estimate(self) -> ThermalEstimate:
         """The reported estimate by name (clamped), its covariance and the counters."""
         c = dict(self._store.counts, n_rejected=self.n_rejected, n_dt_capped=self.n_dt_capped)
         return ThermalEstimate.from_array(self.state, self.covariance, **{k: self._out(v) for k, v in c.items()})
-
-    @property
-    def covariance(self) -> NDArray:
-        """State covariance ``[..., 4, 4]``."""
-        return self._out(self._P.copy())
 
     @property
     def initialized(self) -> NDArray | bool:
