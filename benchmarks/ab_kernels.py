@@ -17,10 +17,11 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+
+from _ab import machine_record, save_json  # noqa: E402  (this folder, first on the path of a script)
 
 ROUND = r'''
 import json, os, sys, time
@@ -101,13 +102,7 @@ def main(argv=None) -> int:
         mid = len(ratios) // 2
         med = ratios[mid] if len(ratios) % 2 else 0.5 * (ratios[mid - 1] + ratios[mid])
         summary[k] = {"a_min": min(a), "b_min": min(b), "ratio_b_over_a_median": med, "ratios": ratios}
-    doc = {"a": args.a, "b": args.b, "rounds": rounds, "summary": summary, "cpu_count": os.cpu_count(),
-           "load_average_at_start": list(load0), "load_average_at_end": list(os.getloadavg()),
-           "date": time.strftime("%Y-%m-%d %H:%M")}
-    out = Path(args.out)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, out)
+    save_json(args.out, {"a": args.a, "b": args.b, "rounds": rounds, "summary": summary, **machine_record(load0)})
     print(json.dumps(summary, indent=1))
     return 0
 

@@ -22,6 +22,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
+from _ab import machine_record, save_json  # noqa: E402  (this folder, first on the path of a script)
 from thermaltrack import ThermalUKF, presets  # noqa: E402
 from thermaltrack.estimation import kernels  # noqa: E402
 
@@ -66,13 +67,8 @@ def main(argv=None) -> int:
            "dispatcher_us_median": float(np.median(b)), "dispatcher_us_min": float(b.min()),
            "paired_difference_us_median": float(np.median(d)),
            "paired_difference_us_quartiles": [float(np.quantile(d, 0.25)), float(np.quantile(d, 0.75))],
-           "windows": args.windows, "calls_per_window": len(samples), "cpu_count": os.cpu_count(),
-           "load_average_at_start": list(load0), "load_average_at_end": list(os.getloadavg()),
-           "date": time.strftime("%Y-%m-%d %H:%M")}
-    out = Path(args.out)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(res, indent=1) + "\n")
-    os.replace(tmp, out)
+           "windows": args.windows, "calls_per_window": len(samples), **machine_record(load0)}
+    save_json(args.out, res)
     print(json.dumps(res, indent=1))
     return 0
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from thermaltrack.cli.mission import build_config
 from thermaltrack.fileio import write_atomic
-from thermaltrack.report.mission_figures import clean_json, memory_error_bins
+from thermaltrack.report.io import to_jsonable
+from thermaltrack.report.mission_figures import memory_error_bins
 from thermaltrack.sim.mission_loop import run_mission
 
 SWEEP_MPS = (0.25, 0.5, 0.75, 1.0, 1.5)
@@ -225,7 +226,7 @@ def main(argv=None) -> int:
         d = part_report(out)
     else:
         d = part_runs(a.part, a.seeds, a.duration)
-    write_atomic(out / f"{a.part}.json", json.dumps(clean_json(d), indent=1, allow_nan=False))
+    write_atomic(out / f"{a.part}.json", json.dumps(to_jsonable(d), indent=1, allow_nan=False))
     print(f"written {out / (a.part + '.json')}")
     return 0
 

@@ -17,7 +17,23 @@ from typing import Any
 
 from ..config_meta import Param, params
 
-__all__ = ["add_options", "from_args", "option_type", "generated_field"]
+__all__ = ["add_options", "from_args", "option_type", "generated_field", "add_output_options", "add_command"]
+
+
+def add_command(subparsers: Any, name: str, help: str, module_doc: str | None) -> argparse.ArgumentParser:
+    """The subcommand ``name``'s parser: ``help`` in the command list, and as its ``--help``
+    description the second paragraph of its module's docstring (the first is the summary line)."""
+    return subparsers.add_parser(name, help=help, description=module_doc.split("\n\n")[1] if module_doc else None)
+
+
+def add_output_options(parser: Any, default_out: str, *, progress: bool = True) -> None:
+    """``--out DIR`` (the command's output folder, checked writable) and, for a command with a
+    progress bar, ``--quiet``: the same two options, words and checks in every experiment command."""
+    from . import _validate as V
+
+    parser.add_argument("--out", type=V.out_dir, default=default_out, help=f"output directory (default {default_out})")
+    if progress:
+        parser.add_argument("--quiet", action="store_true", help="no progress bar (it shows only on a terminal)")
 
 
 def option_type(p: Param):

@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from . import _validate as V
+from ._options import add_command, add_output_options
 
 __all__ = ["register", "run"]
 
@@ -18,13 +19,13 @@ DEFAULT_OUT = "out/aircraft"
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("aircraft", help="simulated aircraft: list, measure a JSBSim polar, energy-rate budget",
-                              description=__doc__.split("\n\n")[1] if __doc__ else None)
+    p = add_command(subparsers, "aircraft",
+                    "simulated aircraft: list, measure a JSBSim polar, energy-rate budget", __doc__)
     p.add_argument("action", choices=["list", "polar", "budget"])
     p.add_argument("--aircraft", nargs="+", default=None,
                    help="aircraft names (polar: JSBSim models, default minisgs; budget: default point-mass minisgs sgs126)")
     p.add_argument("--seed", type=V.seed, default=0, help="noise seed of the budget's flights (default 0)")
-    p.add_argument("--out", type=V.out_dir, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
+    add_output_options(p, DEFAULT_OUT, progress=False)
     p.add_argument("--dpi", type=V.dpi, default=100, help="figure resolution (default 100)")
     p.set_defaults(func=run)
 

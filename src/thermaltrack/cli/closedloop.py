@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 
 from . import _validate as V
-from ._options import add_options, from_args
+from ._options import add_command, add_options, add_output_options, from_args
 from ..errors import ConfigurationError
 
 __all__ = ["register", "run", "add_arguments", "run_experiment", "demo_blocks", "format_rows", "wind_profile",
@@ -56,14 +56,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "closedloop",
-        help="closed-loop soaring experiment (thesis section 4.4, Tables 4.3-4.4)",
-        description=__doc__.split("\n\n")[1] if __doc__ else None,
-    )
+    p = add_command(subparsers, "closedloop",
+                    "closed-loop soaring experiment (thesis section 4.4, Tables 4.3-4.4)", __doc__)
     add_arguments(p)
-    p.add_argument("--out", type=V.out_dir, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
-    p.add_argument("--quiet", action="store_true", help="no progress bar (it shows only on a terminal)")
+    add_output_options(p, DEFAULT_OUT)
     p.set_defaults(func=run)
 
 

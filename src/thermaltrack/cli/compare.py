@@ -9,8 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from . import _validate as V
-from ._options import add_options, from_args
+from ._options import add_command, add_options, add_output_options, from_args
 
 __all__ = ["register", "run", "run_experiment"]
 
@@ -20,14 +19,10 @@ DEFAULT_OUT = "out/compare"
 def register(subparsers) -> None:
     from ..experiments import CompareExperiment
 
-    p = subparsers.add_parser(
-        "compare",
-        help="UKF vs EKF vs batch least squares on identical samples (thesis section 4.2)",
-        description=__doc__.split("\n\n")[1] if __doc__ else None,
-    )
-    p.add_argument("--out", type=V.out_dir, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
+    p = add_command(subparsers, "compare",
+                    "UKF vs EKF vs batch least squares on identical samples (thesis section 4.2)", __doc__)
     add_options(p, CompareExperiment)
-    p.add_argument("--quiet", action="store_true", help="no progress bar (it shows only on a terminal)")
+    add_output_options(p, DEFAULT_OUT)
     p.set_defaults(func=run)
 
 

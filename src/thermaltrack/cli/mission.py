@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 
 from . import _validate as V
-from ._options import add_options, from_args
+from ._options import add_command, add_options, add_output_options, from_args
 from ..errors import ConfigurationError
 
 __all__ = ["register", "run", "build_config"]
@@ -33,8 +33,8 @@ def register(subparsers) -> None:
     from ..control.mission import MissionParams
     from ..sim.mission_loop import CROSS_COUNTRY_SKY, ENDURANCE_SKY, MissionRunConfig
 
-    p = subparsers.add_parser("mission", help="many thermals: a cross-country task or endurance with a thermal memory",
-                              description=__doc__.split("\n\n")[1] if __doc__ else None)
+    p = add_command(subparsers, "mission",
+                    "many thermals: a cross-country task or endurance with a thermal memory", __doc__)
     g = p.add_mutually_exclusive_group()
     g.add_argument("--task", default=None, metavar="FILE",
                    help='a task: a JSON file {"waypoints_m": [[east, north], ...], "finish_radius_m": 250} or '
@@ -59,8 +59,7 @@ def register(subparsers) -> None:
                    help=f"uniform wind east,north [m/s] carrying the thermals (default {end.wind_mps[0]:g},"
                         f"{end.wind_mps[1]:g}; a negative east as --wind=-3,0)")
     p.add_argument("--dpi", type=V.dpi, default=90, help="figure resolution (default 90)")
-    p.add_argument("--out", type=V.out_dir, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
-    p.add_argument("--quiet", action="store_true", help="no progress bar (it shows only on a terminal)")
+    add_output_options(p, DEFAULT_OUT)
     p.set_defaults(func=run)
 
 

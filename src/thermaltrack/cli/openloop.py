@@ -9,8 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from . import _validate as V
-from ._options import add_options, from_args
+from ._options import add_command, add_options, add_output_options, from_args
 
 __all__ = ["register", "run", "add_arguments", "experiment", "run_experiment"]
 
@@ -29,14 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "openloop",
-        help="open-loop tracking experiment (thesis section 4.1, Table 4.2)",
-        description=__doc__.split("\n\n")[1] if __doc__ else None,
-    )
+    p = add_command(subparsers, "openloop", "open-loop tracking experiment (thesis section 4.1, Table 4.2)", __doc__)
     add_arguments(p)
-    p.add_argument("--out", type=V.out_dir, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
-    p.add_argument("--quiet", action="store_true", help="no progress bar (it shows only on a terminal)")
+    add_output_options(p, DEFAULT_OUT)
     p.set_defaults(func=run)
 
 

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from . import _validate as V
-from ._options import add_options, from_args
+from ._options import add_command, add_options, add_output_options, from_args
 from ..errors import ConfigurationError
 
 __all__ = ["register", "run", "experiment_config"]
@@ -27,8 +27,8 @@ DEFAULT_OUT = "out/wind"
 def register(subparsers) -> None:
     from ..sim.wind_experiment import WindExperimentConfig
 
-    p = subparsers.add_parser("wind", help="closed loop in wind: no drift vs autopilot wind vs estimated wind (docs/wind.md)",
-                              description=__doc__.split("\n\n")[1] if __doc__ else None)
+    p = add_command(subparsers, "wind",
+                    "closed loop in wind: no drift vs autopilot wind vs estimated wind (docs/wind.md)", __doc__)
     add_options(p, WindExperimentConfig, exclude=("duration_s",))
     p.add_argument("--seed", type=V.seed, default=0, help="first seed (default 0)")
     p.add_argument("--seeds", type=V.count(), default=len(WindExperimentConfig().seeds), help="seeds per arm")
@@ -38,7 +38,7 @@ def register(subparsers) -> None:
                    help="write each batch's rows there as it finishes and reuse those already there (resume a "
                         "long run) (default: none)")
     p.add_argument("--dpi", type=V.dpi, default=90, help="figure resolution (default 90)")
-    p.add_argument("--out", type=V.out_dir, default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
+    add_output_options(p, DEFAULT_OUT, progress=False)
     p.set_defaults(func=run)
 
 

@@ -54,11 +54,19 @@ def _route_closed(r: ClosedLoopResult) -> np.ndarray:
     return np.vstack([wp, wp[:1]])
 
 
-def _frame(ax, r: ClosedLoopResult) -> None:
+def _plan_view():
+    """A plan view's figure and axes (Figures 4.7, 4.8, 4.13), 7.5 x 6 in."""
+    return _plt().subplots(figsize=(7.5, 6.0))
+
+
+def _frame(ax, title: str, legend_fontsize: float) -> None:
+    """A plan view's frame: local-frame axes at equal scale, the legend and the title."""
     ax.set_xlabel("local east coordinate, m")
     ax.set_ylabel("local north coordinate, m")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=legend_fontsize)
+    ax.set_title(title)
 
 
 def plot_energy_rate_track(r: ClosedLoopResult, i: int = 0):
@@ -66,7 +74,7 @@ def plot_energy_rate_track(r: ClosedLoopResult, i: int = 0):
     plt = _plt()
     from matplotlib.collections import LineCollection
 
-    fig, ax = plt.subplots(figsize=(7.5, 6.0))
+    fig, ax = _plan_view()
     e, n, w = r.east_m[:, i], r.north_m[:, i], r.w_hat_mps[:, i]
     pts = np.stack([e, n], axis=-1)
     segs = np.stack([pts[:-1], pts[1:]], axis=1)
@@ -80,16 +88,13 @@ def plot_energy_rate_track(r: ClosedLoopResult, i: int = 0):
     ax.plot(c0[:, 0], c0[:, 1], "k^", ms=9, mfc="none", label="Thermal Locations")
     ax.autoscale()
     fig.colorbar(lc, ax=ax, label="Energy Rate, m/s")
-    _frame(ax, r)
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(f"Energy rate history, closed loop ({r.config.filter_model} filter)")
+    _frame(ax, f"Energy rate history, closed loop ({r.config.filter_model} filter)", 8)
     return fig
 
 
 def plot_overview(r: ClosedLoopResult, i: int = 0):
     """Figures 4.8 / 4.13: route, flown track (soaring on/off), estimates while soaring, thermals."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.5, 6.0))
+    fig, ax = _plan_view()
     route = _route_closed(r)
     ax.plot(route[:, 0], route[:, 1], "k--", lw=0.9, label="Nominal Flight Path")
     on = r.soaring[:, i]
@@ -104,9 +109,7 @@ def plot_overview(r: ClosedLoopResult, i: int = 0):
         ax.plot(c[:, k, 0], c[:, k, 1], "-", color="k", lw=0.5)
         ax.annotate(f"T{k + 1}", c[0, k], textcoords="offset points", xytext=(6, 6), fontsize=9)
     ax.plot(c[0, :, 0], c[0, :, 1], "k^", ms=9, mfc="none", label="Actual Thermal Locations")
-    _frame(ax, r)
-    ax.legend(loc="upper left", fontsize=7)
-    ax.set_title(f"Overview of closed-loop simulation, {r.config.filter_model} filter")
+    _frame(ax, f"Overview of closed-loop simulation, {r.config.filter_model} filter", 7)
     return fig
 
 

@@ -32,32 +32,36 @@ def _pyplot():
     return plt
 
 
+def _axes(ax, figsize: tuple[float, float]):
+    """``ax``, or the axes of a new figure of ``figsize`` [in] when it is None."""
+    return _pyplot().subplots(figsize=figsize)[1] if ax is None else ax
+
+
+def _per_sample(ax, ylabel: str, n_samples: int):
+    """Figures 4.4 and 4.5's frame: sample number along x, a log grid, the legend; the figure."""
+    ax.set_xlabel("sample number")
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(0, n_samples)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    return ax.figure
+
+
 def plot_time_per_iteration(result: CompareResult, ax=None):
     """Figure 4.4: processing time per iteration [s] against sample number, log scale."""
-    plt = _pyplot()
-    fig = None
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    ax = _axes(ax, (7.5, 4.5))
     k = np.arange(result.ukf_time_s.size)
     fit = np.isfinite(result.batch_time_s)
     ax.semilogy(k[fit], result.batch_time_s[fit], ".", ms=3, color=_STYLE["batch"][1], label="Batch Processing (per fit)")
     ax.semilogy(k, result.ukf_time_s, ".", ms=1.5, color=_STYLE["ukf"][1], label=f"Thermal UKF ({result.ukf_backend})")
     ax.semilogy(k, result.ekf_time_s, ".", ms=1.5, color=_STYLE["ekf"][1], label="EKF")
     ax.axhline(result.path.dt_s, color="k", ls="--", lw=1, label=f"realtime threshold ({result.path.dt_s:g} s)")
-    ax.set_xlabel("sample number")
-    ax.set_ylabel("processing time per iteration, s")
-    ax.set_xlim(0, k.size)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    return fig or ax.figure
+    return _per_sample(ax, "processing time per iteration, s", k.size)
 
 
 def plot_mse(result: CompareResult, ax=None):
     """Figure 4.5: mean squared position error [m^2] over samples (mean over seeds)."""
-    plt = _pyplot()
-    fig = None
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    ax = _axes(ax, (7.5, 4.5))
     k = np.arange(result.ukf_mse_m2.size)
     for key, mse, n in (("batch", result.batch_mse_m2, result.batch_state.shape[1]),
                         ("ukf", result.ukf_mse_m2, result.ukf_state.shape[1]),
@@ -68,20 +72,12 @@ def plot_mse(result: CompareResult, ax=None):
         if a > 0:
             ax.axvline(a, color="0.6", lw=0.8, ls=":")
             ax.text(a, ax.get_ylim()[1], f" {name}", va="top", fontsize=7, color="0.4")
-    ax.set_xlabel("sample number")
-    ax.set_ylabel("MSE error, m$^2$")
-    ax.set_xlim(0, k.size)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    return fig or ax.figure
+    return _per_sample(ax, "MSE error, m$^2$", k.size)
 
 
 def plot_position_estimates(result: CompareResult, ax=None, member: int = 0):
     """Figure 4.6: position estimates of the three estimators (one seed) and the path."""
-    plt = _pyplot()
-    fig = None
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(8.5, 4.5))
+    ax = _axes(ax, (8.5, 4.5))
     ax.plot(result.path.east_m, result.path.north_m, color="0.6", lw=1, label="Aircraft Position")
     for key, st in (("batch", result.batch_state), ("ukf", result.ukf_state), ("ekf", result.ekf_state)):
         label, color = _STYLE[key]
@@ -96,7 +92,7 @@ def plot_position_estimates(result: CompareResult, ax=None, member: int = 0):
     ax.set_ylim(min(result.path.north_m.min(), THERMAL_NORTH_M) - 2 * pad, max(result.path.north_m.max(), THERMAL_NORTH_M) + 2 * pad)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
-    return fig or ax.figure
+    return ax.figure
 
 
 def _history_csv(result: CompareResult) -> str:

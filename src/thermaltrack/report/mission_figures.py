@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from ..fileio import write_atomic
+from .io import to_jsonable
 
-__all__ = ["write_mission_report", "memory_error_bins", "clean_json"]
+__all__ = ["write_mission_report", "memory_error_bins"]
 
 
 def memory_error_bins(err: np.ndarray, edges_s=(0, 60, 120, 300, 600, 900, 1200, 1800, 3600)) -> list[dict]:
@@ -112,23 +113,6 @@ def write_mission_report(result, out_dir, *, dpi: int = 90) -> dict:
     fig.savefig(out / "memory_error.png", dpi=dpi)
     plt.close(fig)
 
-    summary = clean_json(summary)
+    summary = to_jsonable(summary)
     write_atomic(out / "summary.json", json.dumps(summary, indent=1, allow_nan=False))
     return summary
-
-
-def clean_json(o):
-    """``o`` with numpy scalars as Python numbers and NaN/inf as None (strict JSON)."""
-    if isinstance(o, dict):
-        return {str(k): clean_json(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [clean_json(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return clean_json(o.tolist())
-    if isinstance(o, (bool, np.bool_)):
-        return bool(o)
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (float, np.floating)):
-        return float(o) if np.isfinite(o) else None
-    return o
