@@ -232,6 +232,14 @@ class Flight:
             if m.get_type() in ("COMMAND_INT", "COMMAND_LONG"):
                 self.rx(_ack(m.command))
 
+    def engage_in_guided(self):
+        """Switch on from the command line; the vehicle acks the commands and reports GUIDED."""
+        self.c.request_engage(True)
+        self.fix(1)
+        self.ack_all()
+        self.mode = GUIDED_MODE
+        self.rx(_heartbeat(GUIDED_MODE))
+
 
 def test_cli_engage_then_disengage_restores_mode_and_mission_item():
     f = Flight()
@@ -258,11 +266,7 @@ def test_cli_engage_then_disengage_restores_mode_and_mission_item():
 def test_pilot_mode_change_releases_without_restoring():
     f = Flight()
     f.fix(10)
-    f.c.request_engage(True)
-    f.fix(1)
-    f.ack_all()
-    f.mode = GUIDED_MODE
-    f.rx(_heartbeat(GUIDED_MODE))
+    f.engage_in_guided()
     f.fix(5)
     f.ack_all()
     f.mode = 11
@@ -282,11 +286,7 @@ def test_pilot_mode_change_releases_without_restoring():
 def test_link_loss_holds_then_recovers_on_the_fake_clock():
     f = Flight(heartbeat_timeout_s=3.0)
     f.fix(10)
-    f.c.request_engage(True)
-    f.fix(1)
-    f.ack_all()
-    f.mode = GUIDED_MODE
-    f.rx(_heartbeat(GUIDED_MODE))
+    f.engage_in_guided()
     f.heartbeats = False
     f.clock.t += 2.9
     f.c.check_link()
@@ -315,11 +315,7 @@ def test_gap_resets_the_filter_and_min_altitude_disengages():
     assert f.c.n_gap_resets == 1
     x = f.c.estimate
     assert math.hypot(x[2] - f.c.last_sample.east_m, x[3] - f.c.last_sample.north_m) < 5.0
-    f.c.request_engage(True)
-    f.fix(1)
-    f.ack_all()
-    f.mode = GUIDED_MODE
-    f.rx(_heartbeat(GUIDED_MODE))
+    f.engage_in_guided()
     assert f.c.engaged
     f.fix(15, height=250.0)  # sank below the minimum altitude
     assert not f.c.engaged

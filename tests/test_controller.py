@@ -197,17 +197,17 @@ def test_batch_members_independent():
     assert list(d.soaring) == [True, False]
 
 
-def test_bad_configuration():
-    with pytest.raises(ConfigurationError, match="hysteresis"):
-        AutoSoaringParams(trigger_climb_mps=0.5, exit_climb_mps=0.5)
-    with pytest.raises(ConfigurationError):
-        AutoSoaringParams(trigger_tau_s=0.0)
-    with pytest.raises(ConfigurationError):
-        AutoSoaringParams(centring_radius_m=0.0)
-    with pytest.raises(ConfigurationError):
-        OrbitParams(min_orbit_radius_m=0.0)
-    with pytest.raises(ConfigurationError):
-        OrbitParams(min_orbit_radius_m=50.0, max_orbit_radius_m=40.0)
+@pytest.mark.parametrize("cls, changes, match", [
+    (AutoSoaringParams, {"trigger_climb_mps": 0.5, "exit_climb_mps": 0.5}, "hysteresis"),
+    (AutoSoaringParams, {"trigger_tau_s": 0.0}, "trigger_tau_s"),
+    (AutoSoaringParams, {"centring_radius_m": 0.0}, "centring_radius_m"),
+    (OrbitParams, {"min_orbit_radius_m": 0.0}, "min_orbit_radius_m"),
+    (OrbitParams, {"min_orbit_radius_m": 50.0, "max_orbit_radius_m": 40.0}, "max_orbit_radius_m"),
+], ids=["hysteresis", "tau", "centring-radius", "min-radius", "max-below-min"])
+def test_bad_configuration(cls, changes, match):
+    """Each bad value is refused with a one-line error naming it."""
+    with pytest.raises(ConfigurationError, match=match):
+        cls(**changes)
 
 
 # ---- the area: the drift would carry the orbit out ------------------------------------------
