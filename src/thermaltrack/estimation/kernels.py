@@ -245,6 +245,10 @@ _SHIFTER = 6755399441055744.0  # 1.5 * 2^52: (v + S) - S rounds v to an integer
 _C = tuple(1.0 / math.factorial(k) for k in range(14))
 _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = _C[2:]
 
+# Two LLVM instructions numba does not expose, each an intrinsic (here _bits_as_f64 and _fma,
+# below _as_pointer for the streaming entry): what they share is numba's protocol of an
+# intrinsic (a typer that checks the argument types and returns the signature and a codegen),
+# not a computation; one instruction each, nothing to share between them.
 if _numba is not None:
     from llvmlite import ir as _ir
     from numba.core import types as _nbtypes
@@ -1082,6 +1086,14 @@ def _chunk(p, S, lo, nl, e, n, z, dt, we, wn, windy, keep, out_state, out_cov, o
 
 @_jit(error_model="numpy")
 def _run_serial(p, S, e, n, z, dt, we, wn, windy, keep, out_state, out_cov, out_innov, out_reset, out_skip):
+    """The chunks of ``LANES`` filters one after the other (:func:`_chunk`).
+
+    Why two drivers of four lines (this and :func:`_run_parallel`, which differ in
+    ``parallel=True`` and ``prange``) rather than one function compiled twice: numba's
+    on-disk cache keys a compiled function by its signature, bytecode and closure values,
+    not by its compile options, so one Python function compiled with and without
+    ``parallel=True`` would share cache entries (and a closure factory would need a dummy
+    value to tell them apart)."""
     M = S.shape[0]
     for c in range((M + LANES - 1) // LANES):
         lo = c * LANES
@@ -1091,6 +1103,8 @@ def _run_serial(p, S, e, n, z, dt, we, wn, windy, keep, out_state, out_cov, out_
 
 @_jit(parallel=True, error_model="numpy")
 def _run_parallel(p, S, e, n, z, dt, we, wn, windy, keep, out_state, out_cov, out_innov, out_reset, out_skip):
+    """:func:`_run_serial` with the chunks in parallel threads (``prange``; each chunk owns
+    its rows, so the threads share nothing they write)."""
     M = S.shape[0]
     for c in _prange((M + LANES - 1) // LANES):
         lo = c * LANES
