@@ -2,8 +2,9 @@
 
 Synthetic IGC flights (tests/_synthetic_igc.py) for every glider class: the simulator
 flies two thermals drifting with the wind, the pilot centring them; the file is read
-back and analysed. Then, on the real flights: centres inside the circled area, no
-thermal below the climb threshold, every circling climb > 0.5 m/s still found.
+back and analysed. Then, on the real flights: centres inside the circled area on every
+flight (the issue's 95 %), no thermal below the climb threshold, every circling climb
+> 0.5 m/s still found.
 
 Tolerances: the issue's targets (median centre error <= 15 m for sailplanes and hang
 gliders, <= 10 m for paragliders); the ellipse is the 95 % one, and over the 20
@@ -158,10 +159,14 @@ def test_real_flights_centres_inside_the_circles_and_every_climb_kept():
         off = a.offline
         thr = off.climb_config.min_mean_climb_mps
         assert all(th.mean_climb_mps >= thr for th in off.thermals)
-        inside = [math.hypot(th.east_m - th.circle_east_m, th.north_m - th.circle_north_m) <= th.circle_radius_m
+        # 1 um: the float rounding of a centre bounded to the circles' edge, moved by the drift
+        inside = [math.hypot(th.east_m - th.circle_east_m, th.north_m - th.circle_north_m) <= th.circle_radius_m + 1e-6
                   for th in off.thermals]
-        # measured: 3/3, 7/8 (napret), 31/31, 20/20 (docs/flights.md); 85 % per flight, 95 % overall
-        assert np.mean(inside) >= 0.85, (name, inside)
+        # the issue's criterion, per flight: >= 95 % (measured 3/3, 8/8, 31/31, 20/20; napret's first
+        # thermal is "bounded by the circles", docs/flights.md; before the bound 7/8)
+        assert np.mean(inside) >= 0.95, (name, inside)
+        # a centre outside the circles is one the data place there, flagged so
+        assert all(ok or th.centre_status == "outside the circles" for ok, th in zip(inside, off.thermals))
         inside_all += inside
         tel = a.flight.telemetry
         climbs = [c for c in detect_circling(tel.time_s, tel.east_m, tel.north_m, a.flight.climb_alt_m)

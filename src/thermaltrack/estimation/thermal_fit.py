@@ -32,6 +32,23 @@ of the heading, and the position on the circle is the heading turned by 90 deg).
 that term as a nuisance parameter was tried and gave worse centres on the synthetic
 flights (docs/flights.md); the circles' prior is what keeps such a centre honest.
 
+**Bounded by the circles.** The pilot circles round the core: the prior above is that
+Gaussian truncated to the circled area (``centre_bound_factor`` circle radii about the
+centroid, the area docs/flights.md measures "inside the circles" by). Where the loops are
+small against the thermal, the lift seen on them fixes the direction of its gradient and
+``d / R^2`` (``d`` the distance to the core: on a steady circle ``W exp(-|p-c|^2/R^2)`` is
+``A exp(-2 (p-o).(o-c) / R^2)``), not ``d`` itself: the likelihood runs nearly flat along
+that direction beyond the loops and the Gaussian prior's tail alone decides how far out
+the optimum lies. With the truncated prior the optimum is the untruncated one when that
+lies inside the area, else the best point on its edge (the posterior restricted to the
+edge: W, R and the angle; on the edge the Gaussian prior is a constant). That point is
+kept only while the data do not exclude the area: ``-2 ln`` of the posterior ratio of
+the edge point to the untruncated optimum at most ``chi2_1dof(bound_probability)``
+(3.84); beyond it the prior is contradicted and the data's optimum is reported, flagged
+"outside the circles". The covariance is the Laplace one at the reported point, not
+shrunk by the truncation (conservative: a bounded centre's ellipse still reaches out to
+where the data's optimum lay).
+
 The centre's covariance adds the logger's own position error (``position_sd_m``, per
 axis): the GNSS error is correlated over tens of seconds and does not average out over a
 climb, and the circles' centroid carries it.
@@ -41,7 +58,8 @@ What the data did not determine is said, never reported as measured:
 * ``at_bound``: the optimum sits on a bound of W or R (the number is the bound);
 * ``determined``: the posterior standard deviation is below half the prior's; else the
   likelihood is flat in that direction (a pilot centred in a wide thermal sees the same
-  lift all round the circle: W and R trade off, only ``W exp(-r^2/R^2)`` is measured).
+  lift all round the circle: W and R trade off, only ``W exp(-r^2/R^2)`` is measured);
+* ``centre_status``: ``fitted``, ``bounded by the circles`` or ``outside the circles`` (above).
 """
 from __future__ import annotations
 
@@ -53,12 +71,28 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..models.filter_models import FilterModel, get_filter_model
 
-__all__ = ["ThermalFit", "ThermalFitConfig", "fit_thermal", "ellipse_axes", "chi2_2dof"]
+__all__ = ["ThermalFit", "ThermalFitConfig", "fit_thermal", "ellipse_axes", "chi2_2dof", "chi2_1dof",
+           "CENTRE_FITTED", "CENTRE_BOUNDED", "CENTRE_OUTSIDE"]
+
+#: the centre's status: the optimum lies inside the circled area
+CENTRE_FITTED = "fitted"
+#: the unbounded optimum lay outside the circled area, the data do not exclude the area
+#: (likelihood ratio below the 95 % quantile): the centre is the best point of the area
+CENTRE_BOUNDED = "bounded by the circles"
+#: the data exclude the circled area at 95 %: the unbounded optimum is reported
+CENTRE_OUTSIDE = "outside the circles"
 
 
 def chi2_2dof(probability: float) -> float:
     """Quantile of the chi-square distribution with 2 degrees of freedom: -2 ln(1 - p)."""
     return -2.0 * math.log1p(-probability)
+
+
+def chi2_1dof(probability: float) -> float:
+    """Quantile of the chi-square distribution with 1 degree of freedom (``scipy.stats.chi2.ppf(p, 1)``)."""
+    from statistics import NormalDist
+
+    return NormalDist().inv_cdf(0.5 + 0.5 * probability) ** 2
 
 
 def ellipse_axes(cov_2x2: ArrayLike, probability: float = 0.95) -> tuple[float, float, float]:
@@ -84,6 +118,11 @@ class ThermalFitConfig:
     strength_prior_sd_mps, radius_prior_sd_m : the wide priors' standard deviations
     determined_ratio : posterior sd / prior sd below this = determined by the data
     position_sd_m : the logger's position error added to the centre's covariance [m]
+    centre_bound_factor : the circled area's radius, in circle radii (the measure of "the
+        centre inside the circles", docs/flights.md); the centre's prior is the Gaussian
+        above truncated to it (module docstring, "Bounded by the circles"); None: no bound
+    bound_probability : the circled area is kept unless the data exclude it at this level
+        (likelihood ratio against the unbounded optimum above ``chi2_1dof``)
     """
 
     centre_sd_factor: float = 0.5
@@ -95,6 +134,8 @@ class ThermalFitConfig:
     radius_prior_sd_m: float = 150.0
     determined_ratio: float = 0.5
     max_iter: int = 40
+    centre_bound_factor: float | None = 1.0
+    bound_probability: float = 0.95
 
 
 @dataclass(frozen=True)
@@ -113,6 +154,14 @@ class ThermalFit:
     prior_mean: NDArray
     prior_sd: NDArray
     converged: bool
+    centre_status: str = CENTRE_FITTED   #: CENTRE_FITTED, CENTRE_BOUNDED or CENTRE_OUTSIDE
+    unbounded_centre_m: NDArray | None = None  #: the optimum without the circled area's bound [east, north]
+    bound_cost: float = 0.0              #: -2 ln(posterior ratio) of the bounded to the unbounded optimum
+
+    @property
+    def centre_bounded(self) -> bool:
+        """The centre is the circled area's best point, not the (outside) optimum of the data."""
+        return self.centre_status == CENTRE_BOUNDED
 
     @property
     def strength_measured(self) -> bool:
@@ -132,7 +181,7 @@ class ThermalFit:
 _STEP_TOL = np.array([1e-3, 0.1, 0.1, 0.1])
 
 
-def _solve_map(h, jac, e, n, z, start, mu0, info0, sigma, lo, hi, max_iter):
+def _solve_map(h, jac, e, n, z, start, mu0, info0, sigma, lo, hi, max_iter, step_tol=_STEP_TOL):
     """Levenberg-Marquardt on the MAP cost from ``start``; returns (theta, cost, converged)."""
     theta = np.clip(np.asarray(start, float).copy(), lo, hi)
 
@@ -165,12 +214,39 @@ def _solve_map(h, jac, e, n, z, start, mu0, info0, sigma, lo, hi, max_iter):
         if not step_ok:
             converged = True                          # no descent left: a (local) optimum
             break
-        small = np.all(np.abs(cand - theta) <= _STEP_TOL) or c0 - c1 <= 1e-6 * c0
+        small = np.all(np.abs(cand - theta) <= step_tol) or c0 - c1 <= 1e-6 * c0
         theta, c0, lam = cand, c1, max(lam / 10.0, 1e-9)
         if small:
             converged = True
             break
     return theta, c0, converged
+
+
+def _solve_bounded(h, jac, e, n, z, theta, mu0, info0, sigma, lo, hi, max_iter, centre_m, bound_m):
+    """The MAP on the circled area's edge ``|c - centre_m| = bound_m`` (the truncated prior's
+    optimum when the unbounded one lies outside, the cost being convex along the way there):
+    W, R and the angle of the centre about ``centre_m``, from the unbounded optimum's angle.
+    On that circle the centre's Gaussian prior is a constant, so only W and R keep theirs."""
+    o = np.asarray(centre_m, float)
+    a0 = math.atan2(theta[3] - o[1], theta[2] - o[0])
+
+    def full(p):
+        return np.array([p[0], p[1], o[0] + bound_m * math.cos(p[2]), o[1] + bound_m * math.sin(p[2])])
+
+    def h3(p, e_, n_):
+        return h(full(p), e_, n_)
+
+    def jac3(p, e_, n_):
+        J = jac(full(p), e_, n_)
+        return np.column_stack([J[:, 0], J[:, 1], J[:, 2:] @ np.array([-bound_m * math.sin(p[2]),
+                                                                      bound_m * math.cos(p[2])])])
+
+    info3 = np.diag([info0[0, 0], info0[1, 1], 0.0])
+    p, _, converged = _solve_map(h3, jac3, e, n, z, np.array([theta[0], theta[1], a0]),
+                                 np.array([mu0[0], mu0[1], a0]), info3, sigma,
+                                 np.array([lo[0], lo[1], -np.inf]), np.array([hi[0], hi[1], np.inf]), max_iter,
+                                 step_tol=np.array([_STEP_TOL[0], _STEP_TOL[1], _STEP_TOL[2] / bound_m]))
+    return full(p), converged
 
 
 def _autocorrelation_time(res: NDArray, max_lag: int = 200) -> float:
@@ -238,6 +314,24 @@ def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, 
         rms = float(np.sqrt(np.mean(res**2)))
         n_eff = z.size / _autocorrelation_time(res)
         sigma = max(rms, 0.05) * math.sqrt(z.size / max(n_eff, 1.0))
+    status, unbounded, bound_cost = CENTRE_FITTED, theta[2:].copy(), 0.0
+    if config.centre_bound_factor is not None:
+        bound_m = config.centre_bound_factor * float(circle_radius_m)
+        if math.hypot(theta[2] - mu0[2], theta[3] - mu0[3]) > bound_m:
+            def post(th):   # -2 ln posterior + const
+                r = (h(th, e, n) - z) / sigma
+                d = th - mu0
+                return float(r @ r + d @ info0 @ d)
+
+            tb, conv_b = _solve_bounded(h, jac, e, n, z, theta, mu0, info0, sigma, lo, hi, config.max_iter,
+                                        mu0[2:], bound_m)
+            bound_cost = max(post(tb) - post(theta), 0.0)
+            if bound_cost <= chi2_1dof(config.bound_probability):
+                theta, converged, status = tb, conv_b, CENTRE_BOUNDED
+            else:
+                status = CENTRE_OUTSIDE
+    # the Laplace covariance at the reported point, not truncated to the circled area: when
+    # the centre is bounded the ellipse still reaches beyond the circles, where the data's optimum lay
     J = jac(theta, e, n) / sigma
     cov = np.linalg.inv(J.T @ J + info0)
     cov = 0.5 * (cov + cov.T)
@@ -252,4 +346,5 @@ def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, 
         strength_at_bound=w_bound, radius_at_bound=r_bound,
         strength_determined=bool(sd[0] < config.determined_ratio * prior_sd[0]),
         radius_determined=bool(sd[1] < config.determined_ratio * prior_sd[1]),
-        prior_mean=mu0, prior_sd=prior_sd, converged=converged)
+        prior_mean=mu0, prior_sd=prior_sd, converged=converged, centre_status=status,
+        unbounded_centre_m=unbounded, bound_cost=float(bound_cost))

@@ -12,8 +12,9 @@ flight the whole log is known, and this module uses it:
    it as well as before.
 4. **One fit per thermal** (:mod:`thermaltrack.estimation.thermal_fit`): W, R and the
    centre from all the climb's samples at once, started from the smoothed filter
-   estimate, with the circles' centroid as the centre's prior (sd one circle radius),
-   its covariance, and flags where the data did not determine W or R.
+   estimate, with the circles' centroid as the centre's prior (sd half a circle radius,
+   truncated to the circled area unless the data exclude it), its covariance, and flags
+   where the data did not determine W or R or the centre was bounded by the circles.
 
 Centres are in the air-mass frame (a thermal drifts with the wind); on the ground the
 centre at time ``t`` is ``c_air + D(t)``, ``D`` the wind's displacement since the first
@@ -100,6 +101,12 @@ class OfflineThermal(ThermalSpan):
         """(semi-major, semi-minor [m], azimuth [deg]) of the ELLIPSE_PROBABILITY ellipse."""
         ve, vn, c = self.centre_cov_m2
         return ellipse_axes(np.array([[ve, c], [c, vn]]), ELLIPSE_PROBABILITY)
+
+    @property
+    def centre_status(self) -> str:
+        """"fitted", "bounded by the circles" (the data's optimum lay outside the circled area,
+        which they do not exclude: the centre is the area's best point) or "outside the circles"."""
+        return self.fit.centre_status
 
     @property
     def strength_measured(self) -> bool:

@@ -24,7 +24,9 @@ A number the data did not determine is never written as if measured: W and R car
 status (``measured``, ``at bound`` -- the filter's clamp or the fit's bound --, ``not
 determined`` -- a flat likelihood); unless ``measured`` the number is left empty in the
 CSV, ``null`` in GeoJSON/JSON, and KML/CUP descriptions say "not determined" or "at
-bound". The thermals written are the trusted ones of :mod:`thermaltrack.flightlog.offline`
+bound". A trusted thermal's centre has a status too (``centre_status``: ``fitted``, or
+``bounded by the circles`` when the data's optimum lay outside the circled area and the
+centre written is the area's best point; KML/CUP descriptions say so). The thermals written are the trusted ones of :mod:`thermaltrack.flightlog.offline`
 when given (``offline=``), else the filter's records with their clamps flagged.
 
 Every file is written atomically (temporary file in the same directory, then rename).
@@ -57,7 +59,7 @@ CSV_COLUMNS = (
     "height_gain_m", "base_m", "top_m", "base_lat", "base_lon", "top_lat", "top_lon", "strength_sd_mps",
     "radius_sd_m", "centre_sigma_m", "mean_w_hat_mps", "drift_east_mps", "drift_north_mps", "start_s", "end_s",
     "strength_status", "radius_status", "ellipse_major_m", "ellipse_minor_m", "ellipse_azimuth_deg",
-    "ellipse_probability", "flight", "turns", "circle_radius_m", "wind_source",
+    "ellipse_probability", "flight", "turns", "circle_radius_m", "wind_source", "centre_status",
 )
 
 MEASURED, AT_BOUND, NOT_DETERMINED = "measured", "at bound", "not determined"
@@ -114,6 +116,7 @@ def _row(th: ThermalRecord, preset=None, wind_source: str | None = None) -> dict
         "ellipse_azimuth_deg": round(az, 1), "ellipse_probability": p, "flight": getattr(th, "flight", None),
         "turns": None if turns is None else round(turns, 2), "circle_radius_m": None if cr is None else round(cr, 1),
         "wind_source": getattr(th, "wind_source", wind_source),  # where the drift's wind came from
+        "centre_status": getattr(th, "centre_status", None),     # a trusted thermal's: fitted / bounded by the circles
     } | ({} if ws == MEASURED else {"strength_mps": None, "strength_sd_mps": None}) \
       | ({} if rs == MEASURED else {"radius_m": None, "radius_sd_m": None})
 
@@ -161,7 +164,9 @@ def _wr_text(th, preset) -> str:
     w = f"W {th.strength_mps:.1f} m/s" if ws == MEASURED else f"W {ws}"
     r = f"R {th.radius_m:.0f} m" if rs == MEASURED else f"R {rs}"
     a, b, _, p = _ellipse(th)
-    return f"{w}, {r}, centre within {a:.0f} x {b:.0f} m ({p:.0%})"
+    cs = getattr(th, "centre_status", None)
+    bound = f" ({cs})" if cs not in (None, "fitted") else ""
+    return f"{w}, {r}, centre{bound} within {a:.0f} x {b:.0f} m ({p:.0%})"
 
 
 def _kml_when(epoch_s: np.ndarray) -> list[str]:

@@ -3,7 +3,8 @@
 One panel per thermal, in the frame drifting with the air (where the circles of a
 thermal carried by the wind stack up), centred on the circles' centroid: the track of
 the climb coloured by energy rate, the circles' centroid (x) and one circle radius
-about it (dotted: "the circled area"), the reported centre (+) with its 95 % ellipse,
+about it (dotted: "the circled area"), the reported centre (+) with its 95 % ellipse (and, when it is bounded by the
+circles, the data's own optimum outside them: a small magenta x),
 and the forward filter's centre at the end of the climb (grey o) for comparison.
 """
 from __future__ import annotations
@@ -57,6 +58,9 @@ def plot_thermals(analysis, path: str | os.PathLike[str], *, max_panels: int = 1
         pts = vecs @ (np.sqrt(np.maximum(vals, 0.0))[:, None] * np.stack([np.cos(a), np.sin(a)])) * k
         ax.plot(fe + pts[0], fn + pts[1], "m-", lw=1.2)
         ax.plot(fe, fn, "m+", ms=12, mew=2)
+        ub = getattr(th.fit, "unbounded_centre_m", None)
+        if th.fit.centre_status != "fitted" and ub is not None:   # the data's optimum, outside the circles
+            ax.plot(ub[0] - ce, ub[1] - cn, "x", color="m", ms=6, mew=1)
         ax.plot(th.filtered_east_m - dm[0] - ce, th.filtered_north_m - dm[1] - cn, "o", mfc="none", mec="0.4", ms=7)
         lim = max(2.2 * r, float(np.max(np.abs(np.concatenate([ea[m] - ce, na[m] - cn])))) * 1.1,
                   abs(fe) + ellipse_axes([[ve, c], [c, vn]])[0])
@@ -66,7 +70,8 @@ def plot_thermals(analysis, path: str | os.PathLike[str], *, max_panels: int = 1
         ax.tick_params(labelsize=6)
         ws = f"W {th.strength_mps:.1f}" if th.strength_measured else f"W {th.strength_status}"
         rs = f"R {th.radius_m:.0f} m" if th.radius_measured else f"R {th.radius_status}"
-        ax.set_title(f"T{th.index}: {th.mean_climb_mps:.1f} m/s, {th.turns:.0f} turns\n{ws}, {rs}", fontsize=7)
+        cs = "" if th.fit.centre_status == "fitted" else f"\ncentre {th.fit.centre_status} (data's optimum x)"
+        ax.set_title(f"T{th.index}: {th.mean_climb_mps:.1f} m/s, {th.turns:.0f} turns\n{ws}, {rs}{cs}", fontsize=7)
     for ax in list(axes.flat)[len(ths):]:
         ax.axis("off")
     if sc is not None:
