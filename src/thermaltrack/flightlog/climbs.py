@@ -230,13 +230,13 @@ def _split_cores(t, ea, na, hd, a, b, config) -> list[tuple[int, int]]:
     radii = []
     for s0, s1 in turns:
         sl = slice(s0, s1 + 1)
-        ce, cn = float(np.mean(ea[sl])), float(np.mean(na[sl]))
-        r = float(np.median(np.hypot(ea[sl] - ce, na[sl] - cn)))
+        ce, cn = float(ea[sl].mean()), float(na[sl].mean())
+        r = _median(np.hypot(ea[sl] - ce, na[sl] - cn))
         full = _turned(hd, s0, s1) >= 1.5 * np.pi
         if acc_w and full:
-            me = np.average(acc_e, weights=acc_w)
-            mn = np.average(acc_n, weights=acc_w)
-            lim = max(config.core_jump_factor * float(np.median(radii)), config.min_core_jump_m)
+            me = _average(acc_e, acc_w)
+            mn = _average(acc_n, acc_w)
+            lim = max(config.core_jump_factor * _median(np.array(radii)), config.min_core_jump_m)
             if np.hypot(ce - me, cn - mn) > lim:
                 pieces.append((p0, s0))
                 p0 = s0
@@ -248,3 +248,23 @@ def _split_cores(t, ea, na, hd, a, b, config) -> list[tuple[int, int]]:
             radii.append(r)
     pieces.append((p0, b))
     return pieces
+
+
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of a 1-D array, the same value (the middle one, or the mean of the two
+    middle ones; NaN when there is a NaN), without its per-call overhead: called per turn,
+    np.median was a third of the climbs' time (docs/maps.md)."""
+    n = x.size
+    if n == 0:
+        return float("nan")
+    s = np.sort(x)
+    if np.isnan(s[-1]):
+        return float("nan")
+    m = n // 2
+    return float(s[m]) if n % 2 else float((s[m - 1] + s[m]) / 2.0)
+
+
+def _average(a: list[float], w: list[float]) -> float:
+    """``np.average(a, weights=w)``: sum(a * w) / sum(w), the same operations."""
+    wa = np.asarray(w, float)
+    return float(np.multiply(np.asarray(a, float), wa).sum() / wa.sum())

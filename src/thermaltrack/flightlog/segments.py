@@ -93,8 +93,10 @@ def on_ground(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLi
            (np.abs(vz) < config.max_vertical_speed_mps)
     ground = np.zeros(t.size, bool)
     ref = h[0]
-    for k in range(t.size):
-        if slow[k] and h[k] <= ref + config.max_height_above_ground_m:
+    # the reference height moves only at ground fixes, which are slow ones: the slow fixes
+    # alone, in order (not a Python loop over every fix of the flight)
+    for k in np.flatnonzero(slow).tolist():
+        if h[k] <= ref + config.max_height_above_ground_m:
             ground[k] = True
             ref = h[k]
     return ground
