@@ -40,11 +40,15 @@ def _outcome(reader, path):
 
 
 def _compare(path) -> None:
-    ref, fast = _outcome(read_igc, path), _outcome(read_igc_fast, path)
-    if isinstance(ref, str) or isinstance(fast, str):
-        assert ref == fast
-    else:
-        _same(ref, fast)
+    """read_igc against read_igc_fast with each column decoder (numpy, and the compiled one
+    thermaltrack map uses)."""
+    ref = _outcome(read_igc, path)
+    for decoder in ("numpy", "compiled"):
+        fast = _outcome(lambda p: read_igc_fast(p, decoder=decoder), path)
+        if isinstance(ref, str) or isinstance(fast, str):
+            assert ref == fast, decoder
+        else:
+            _same(ref, fast)
 
 
 @pytest.mark.flightdata
@@ -189,5 +193,8 @@ def test_the_column_decoder_is_used(tmp_path, monkeypatch):
     calls = []
     orig = LowLevelReader.decode_B_record
     monkeypatch.setattr(LowLevelReader, "decode_B_record", staticmethod(lambda line: calls.append(1) or orig(line)))
-    fl = read_igc_fast(tmp_path / truth.flights[0].path)
-    assert len(fl.telemetry) > 100 and calls == []
+    for decoder in ("numpy", "compiled"):
+        fl = read_igc_fast(tmp_path / truth.flights[0].path, decoder=decoder)
+        assert len(fl.telemetry) > 100 and calls == []
+    with pytest.raises(ValueError, match="decoder must be"):
+        read_igc_fast(tmp_path / truth.flights[0].path, decoder="fortran")

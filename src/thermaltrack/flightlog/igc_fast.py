@@ -53,14 +53,19 @@ _ODD_SEPARATORS = (b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e", b"\x85")
 _SKIP_KEYS = ("malformed B record", "time not increasing", "invalid fix (V)", "position jump", "no altitude")
 
 
-def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_ext: list[dict]) -> dict[str, np.ndarray]:
+def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_ext: list[dict], *,
+                     decoder: str = "numpy") -> dict[str, np.ndarray]:
     """Decode the B lines ``data[starts[i]:ends[i]]`` (``data`` the file's bytes as uint8) column-wise.
 
     Returns arrays ``tod`` (s of day), ``lat``, ``lon``, ``valid`` (bool: A), ``palt``,
     ``galt``, ``tas``, ``ias``, ``enl``, ``mop`` (NaN when absent) and ``bad`` (the line
     does not decode: aerofiles raises, or validity not A/V), in the lines' order.
     Lines the column decoder cannot vouch for go through aerofiles (module docstring).
+    ``decoder``: ``"numpy"`` (digit matrices) or ``"compiled"`` (:mod:`.igc_fast_kernel`,
+    the same decisions and arithmetic line by line; numpy when numba is missing).
     """
+    if decoder not in ("numpy", "compiled"):
+        raise ValueError(f"decoder must be numpy or compiled, got {decoder!r}")
     n = starts.size
     ext = {e["extension_type"]: e["bytes"] for e in b_ext}
     ext_bytes = {k: b[1] - b[0] + 1 for k, b in ext.items()}
@@ -70,6 +75,9 @@ def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_e
     out["valid"] = np.zeros(n, bool)
     out["bad"] = np.zeros(n, bool)
     if n == 0:
+        return out
+    if decoder == "compiled" and _decode_compiled(data, starts, ends, need, used, ext, ext_bytes, out):
+        _reference_lines(data, starts, ends, out.pop("simple"), b_ext, ext_bytes, out)
         return out
     lens = ends - starts
     # the first `need` bytes of every B line (past a short line's end: masked out below). The
@@ -118,10 +126,38 @@ def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_e
         v = ext_val[k].astype(float)
         out[k.lower()] = v / 10.0 ** max(ext_bytes[k] - 3, 0) * _KMH if k in ("TAS", "IAS") else v
     out["bad"] = simple & bad
+    _reference_lines(data, starts, ends, simple, b_ext, ext_bytes, out)
+    return out
+
+
+def _decode_compiled(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, need: int, used: list[str],
+                     ext: dict[str, tuple[int, int]], ext_bytes: dict[str, int], out: dict[str, np.ndarray]) -> bool:
+    """The column pass compiled (:mod:`.igc_fast_kernel`) into ``out`` (its ``simple`` too);
+    False without numba."""
+    from . import igc_fast_kernel as kern
+
+    if not kern.NUMBA_AVAILABLE:
+        return False
+    n = starts.size
+    out["simple"] = np.zeros(n, bool)
+    cols = np.array([(ext[k][0] - 1, ext[k][1]) for k in used], np.int64).reshape(-1, 2)
+    div = np.array([10.0 ** max(ext_bytes[k] - 3, 0) for k in used])
+    is_speed = np.array([k in ("TAS", "IAS") for k in used], bool)
+    ext_out = np.full((len(used), n), np.nan)
+    kern.decode_columns(data, starts.astype(np.int64), ends.astype(np.int64), need, cols, div, is_speed, _KMH,
+                        bool(used), out["tod"], out["lat"], out["lon"], out["valid"], out["palt"], out["galt"],
+                        ext_out, out["bad"], out["simple"])
+    for j, k in enumerate(used):
+        out[k.lower()] = ext_out[j]
+    return True
+
+
+def _reference_lines(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, simple: np.ndarray, b_ext: list[dict],
+                     ext_bytes: dict[str, int], out: dict[str, np.ndarray]) -> None:
+    """The lines the column pass did not vouch for, through aerofiles (module docstring)."""
     raw = data.tobytes() if not simple.all() else b""
     for i in np.flatnonzero(~simple):
         _decode_one_reference(raw[starts[i]:ends[i]], b_ext, ext_bytes, out, int(i))
-    return out
 
 
 def _decode_one_reference(raw: bytes, b_ext: list[dict], ext_bytes: dict[str, int], out: dict[str, np.ndarray],
@@ -213,11 +249,12 @@ def _accept(tod: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt_check: np.nda
     return idx, t_abs_all[idx], day_after
 
 
-def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, data: bytes | None = None) -> Flight:
+def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, data: bytes | None = None,
+                  decoder: str = "numpy") -> Flight:
     """Read an IGC file as :func:`.igc.read_igc` does (same Flight), with the column decoder.
 
-    ``data``: the file's bytes when already read (an archive member); ``path`` then only
-    names the source in errors and in the telemetry.
+    ``data``: the file's bytes when already read (an archive member; ``path`` names the source).
+    ``decoder``: ``"numpy"`` or ``"compiled"`` (numba; ``map``'s), :func:`decode_b_records`.
     """
     try:
         from aerofiles.igc.reader import Reader
@@ -266,7 +303,7 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     n_b = b_idx.size
     if n_b == 0:
         raise InputError("not an IGC flight: no B (fix) records", source=source)
-    rec = decode_b_records(arr, starts[b_idx], ends[b_idx], b_ext)
+    rec = decode_b_records(arr, starts[b_idx], ends[b_idx], b_ext, decoder=decoder)
     skipped = dict.fromkeys(_SKIP_KEYS, 0)
     first_bad: dict[str, int] = {}
     lineno = b_idx + 1

@@ -86,7 +86,7 @@ def _load(name: str, data: bytes):
     from ..flightlog.load import load_flight
 
     if looks_like_igc(data[:4096]):
-        return read_igc_fast(name, data=data)
+        return read_igc_fast(name, data=data, decoder="compiled")   # the workers load numba anyway
     suffix = os.path.splitext(name)[1] or ".log"
     with tempfile.TemporaryDirectory() as d:   # the binary readers take a path
         p = os.path.join(d, "flight" + suffix)

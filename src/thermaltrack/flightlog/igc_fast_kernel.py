@@ -1,0 +1,114 @@
+"""The IGC B-record column decoder compiled (numba): :func:`.igc_fast.decode_b_records`'s
+numpy column pass, one line at a time in machine code, with the same arithmetic.
+
+Why: the numpy pass builds digit matrices of every line's first 35+ bytes (three copies,
+int16 and int64); at about 0.7 us per fix it was most of the reader's time in
+``thermaltrack map`` (docs/maps.md). This kernel reads each byte once. It decides
+exactly what the numpy pass decides (which lines are *simple*, i.e. plain digits in every
+field, N/S, E/W, printable, long enough; which of those are out of range) and computes the
+fields with the same floating-point operations in the same order, so the results are the
+same bits (tested against the numpy pass on every IGC file of the shared flight data, the
+synthetic archives and the corrupted files of tests/test_maps_igc_fast.py). Lines that are
+not simple go through aerofiles afterwards, as with the numpy pass.
+
+Used by the archive path (``read_igc_fast(..., decoder="compiled")`` from
+:mod:`thermaltrack.maps.flights`, whose workers load numba anyway); ``thermaltrack track``
+keeps the numpy pass and its start without numba.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba as _numba
+
+    NUMBA_AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised only without the 'fast' extra
+    _numba = None
+    NUMBA_AVAILABLE = False
+
+__all__ = ["NUMBA_AVAILABLE", "decode_columns"]
+
+
+def _jit(f):
+    if _numba is None:  # pragma: no cover
+        return f
+    return _numba.njit(cache=True, nogil=True)(f)
+
+
+@_jit
+def _field(data, p, a, b, size):
+    """Place value of the digit columns ``a..b-1`` of the line at ``p`` (-1: a non-digit)."""
+    v = 0
+    for c in range(a, b):
+        q = p + c
+        if q > size - 1:
+            q = size - 1
+        d = np.int64(data[q]) - 48
+        if d < 0 or d > 9:
+            return -1
+        v = v * 10 + d
+    return v
+
+
+@_jit
+def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, check_blank,
+                   tod, lat, lon, valid, palt, galt, ext_out, bad, simple):
+    """Fill the output columns for every line (the numpy pass's rules, module docstring).
+
+    ``ext_cols [k, 2]``: the used extensions' 0-based column ranges ``[a, b)``; ``ext_div``,
+    ``ext_kmh`` [k]: each one's divisor and whether it is a speed (km/h -> m/s by ``kmh``);
+    ``check_blank``: extensions are used (aerofiles strips the extension string: a blank at
+    column 35 shifts it, so such a line is not simple). ``ext_out [k, n]``.
+    """
+    size = data.size
+    n = starts.size
+    for i in range(n):
+        p = starts[i]
+        ok = ends[i] - p >= need
+        for c in range(need):
+            q = p + c
+            if q > size - 1:
+                q = size - 1
+            x = data[q]
+            if x < 32 or x > 126:
+                ok = False
+        q14 = min(p + 14, size - 1)
+        q23 = min(p + 23, size - 1)
+        q24 = min(p + 24, size - 1)
+        ns, ew, val = data[q14], data[q23], data[q24]
+        neg_p = data[min(p + 25, size - 1)] == 45     # '-': int() takes a sign
+        neg_g = data[min(p + 30, size - 1)] == 45
+        hh = _field(data, p, 1, 3, size)
+        mi = _field(data, p, 3, 5, size)
+        ss = _field(data, p, 5, 7, size)
+        lat_d = _field(data, p, 7, 9, size)
+        lat_m = _field(data, p, 9, 14, size)
+        lon_d = _field(data, p, 15, 18, size)
+        lon_m = _field(data, p, 18, 23, size)
+        pa = _field(data, p, 26 if neg_p else 25, 30, size)
+        ga = _field(data, p, 31 if neg_g else 30, 35, size)
+        digits = min(hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga) >= 0
+        for k in range(ext_cols.shape[0]):
+            v = _field(data, p, ext_cols[k, 0], ext_cols[k, 1], size)
+            if v < 0:
+                digits = False
+            else:
+                fv = float(v)
+                ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
+        s = ok and digits and (ns == 78 or ns == 83) and (ew == 69 or ew == 87)
+        if check_blank and data[min(p + 35, size - 1)] == 32:
+            s = False
+        simple[i] = s
+        valid[i] = val == 65
+        if not s:
+            continue
+        la = float(lat_d) + (float(lat_m) / 1000.0) / 60.0
+        lo = float(lon_d) + (float(lon_m) / 1000.0) / 60.0
+        fh, fm, fs = float(hh), float(mi), float(ss)
+        bad[i] = hh > 23 or mi > 59 or ss > 59 or la > 90.0 or lo > 180.0 or (val != 65 and val != 86)
+        tod[i] = fh * 3600 + fm * 60 + fs
+        lat[i] = -la if ns == 83 else la
+        lon[i] = -lo if ew == 87 else lo
+        palt[i] = -float(pa) if neg_p else float(pa)
+        galt[i] = -float(ga) if neg_g else float(ga)
