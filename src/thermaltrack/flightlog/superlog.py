@@ -285,9 +285,12 @@ def format_superlog_table(table: Any) -> str:
                          f"got shape {a.shape}")
     if a.shape[1] == len(SUPERLOG_COLUMNS):
         a = np.hstack([a, np.full((len(a), 2), np.nan)])
-    lines = [",".join(SUPERLOG_ALL_COLUMNS)]
-    lines.extend(",".join(map(repr, r)) for r in a.tolist())
-    return "\n".join(lines) + "\n"
+    head = ",".join(SUPERLOG_ALL_COLUMNS) + "\n"
+    if not len(a):
+        return head
+    # the nested list's repr is every float's repr in one C loop: the same text as
+    # ",".join(map(repr, row)) per row, a third of the time (docs/flights.md, "Speed")
+    return head + repr(a.tolist())[2:-2].replace("], [", "\n").replace(", ", ",") + "\n"
 
 
 def write_superlog(path: str | os.PathLike[str], rows: Iterable[SuperlogRow | Sequence[float]] | np.ndarray) -> Path:

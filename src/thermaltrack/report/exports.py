@@ -34,7 +34,8 @@ Every file is written atomically (temporary file in the same directory, then ren
 from __future__ import annotations
 
 import csv
-import datetime as _dt
+import functools
+import html
 import io
 import json
 import math
@@ -42,11 +43,13 @@ import os
 from pathlib import Path
 
 import numpy as np
-from xml.sax.saxutils import escape
 
 from ..flightlog.superlog import write_superlog
 from ..flightlog.tracking import ThermalRecord, TrackResult
 from .io import write_atomic, write_json
+
+#: XML text escaping (&, <, >): xml.sax.saxutils.escape's, without its import of urllib.request (http, ssl: 20 ms)
+escape = functools.partial(html.escape, quote=False)
 
 __all__ = ["CSV_COLUMNS", "thermals_csv", "thermals_geojson", "thermals_kml", "thermals_cup", "write_exports",
            "CUP_STYLE_THERMAL"]
@@ -174,8 +177,9 @@ def _kml_when(epoch_s: np.ndarray) -> list[str]:
     t = np.asarray(epoch_s, dtype=float)
     ms = np.round(t * 1000.0).astype(np.int64)
     spec = "seconds" if np.all(ms % 1000 == 0) else "milliseconds"
-    base = _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
-    return [(base + _dt.timedelta(milliseconds=int(m))).isoformat(timespec=spec).replace("+00:00", "Z") for m in ms]
+    # numpy's datetime64 text is datetime.isoformat's for these specs, a whole flight at once
+    text = np.datetime_as_string(ms.astype("datetime64[ms]"), unit="s" if spec == "seconds" else "ms")
+    return [w + "Z" for w in text.tolist()]
 
 
 def thermals_kml(thermals: list[ThermalRecord], *, track: tuple | None = None, name: str = "thermals",
@@ -219,7 +223,7 @@ def thermals_kml(thermals: list[ThermalRecord], *, track: tuple | None = None, n
             if t.shape != lat.shape:
                 raise ValueError(f"track_epoch_s has {t.shape[0]} times for {lat.shape[0]} fixes")
             ok &= np.isfinite(t)
-            whens = "".join(f"<when>{w}</when>" for w in _kml_when(t[ok]))
+            whens = "".join(["<when>" + "</when><when>".join(_kml_when(t[ok])) + "</when>"] if ok.any() else [])
             coords = "".join(f"<gx:coord>{lo:.6f} {la:.6f} {al:.1f}</gx:coord>"
                              for la, lo, al in zip(lat[ok], lon[ok], alt[ok]))
             out.append("<Placemark><name>flight</name><styleUrl>#track</styleUrl><gx:Track><altitudeMode>absolute"

@@ -8,16 +8,22 @@
   of the track averaged over 60 s, so circles add no distance), where thermals stand as
   near-vertical columns (Figures 5.2, 5.4);
 * ``track_summary.json``: the numbers behind them.
+
+Speed (issue 18: ``track`` with figures under 1 s): the figures are plain
+``matplotlib.figure.Figure`` objects rendered by Agg (no pyplot, no figure manager) with
+fixed margins, so each PNG is drawn once (``bbox_inches="tight"`` draws it twice: once
+to measure, once to save); the same content. Measured in docs/flights.md ("Speed").
 """
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
 import numpy as np
 
 from ..flightlog.tracking import TrackResult
-from .io import save_figure, write_json
+from .io import write_atomic, write_json
 
 __all__ = ["plot_track", "ellipse_points", "course_distance_m"]
 
@@ -59,10 +65,6 @@ def ellipse_points(cov2: tuple[float, float, float], n_sigma: float = 2.0, n: in
 def plot_track(result: TrackResult, out_dir: str | os.PathLike[str], *, w_hat_mps: np.ndarray | None = None,
                thermals: list | None = None) -> dict[str, Path]:
     """The figures and summary; ``thermals`` (default the filter's records) are the ones drawn."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tel = result.flight.telemetry
@@ -77,18 +79,38 @@ def plot_track(result: TrackResult, out_dir: str | os.PathLike[str], *, w_hat_mp
     }
 
 
+def _figure(size_in: tuple[float, float], margins: dict[str, float]):
+    """A figure and its axes, Agg-rendered, without pyplot; ``margins`` as subplots_adjust's."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size_in)
+    fig.subplots_adjust(**margins)
+    return fig, fig.add_subplot()
+
+
+def _save(fig, path: Path) -> Path:
+    """The PNG at 100 dpi, written atomically, drawn once (module docstring)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return write_atomic(path, buf.getvalue())
+
+
+#: margins of the altitude figures (9 x 4 in): room for the axis labels and the title
+_WIDE = {"left": 0.08, "right": 0.98, "bottom": 0.14, "top": 0.91}
+
+
 def _plot_track_energy(result: TrackResult, w: np.ndarray, thermals: list, path: Path) -> Path:
     """The ground track coloured by energy rate, the centres and their 2-sigma ellipses."""
-    import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
 
     tel = result.flight.telemetry
-    fig, ax = plt.subplots(figsize=(8, 7))
     e, n = tel.east_m / 1000.0, tel.north_m / 1000.0
+    fig, ax = _figure((8, 7), {"left": 0.09, "right": 0.99, "bottom": 0.07, "top": 0.92})
     seg = np.stack([np.column_stack([e[:-1], n[:-1]]), np.column_stack([e[1:], n[1:]])], axis=1)
     wc = 0.5 * (w[:-1] + w[1:])
     lim = max(1.0, float(np.nanpercentile(np.abs(wc), 98))) if np.any(np.isfinite(wc)) else 1.0
-    lc = LineCollection(seg, cmap="RdYlBu_r", norm=plt.Normalize(-lim, lim), linewidths=1.2)
+    lc = LineCollection(seg, cmap="RdYlBu_r", norm=Normalize(-lim, lim), linewidths=1.2)
     lc.set_array(np.where(np.isfinite(wc), wc, 0.0))
     ax.add_collection(lc)
     fig.colorbar(lc, ax=ax, label="energy rate w_hat [m/s]")
@@ -98,23 +120,22 @@ def _plot_track_energy(result: TrackResult, w: np.ndarray, thermals: list, path:
         ax.plot(th.east_m / 1000.0, th.north_m / 1000.0, "k+", ms=8)
         ax.annotate(f"T{th.index}", (th.east_m / 1000.0, th.north_m / 1000.0), fontsize=7, xytext=(3, 3),
                     textcoords="offset points")
-    ax.set_xlim(np.nanmin(e) - 0.5, np.nanmax(e) + 0.5)
-    ax.set_ylim(np.nanmin(n) - 0.5, np.nanmax(n) + 0.5)
-    ax.set_aspect("equal")
+    ax.update_datalim([(np.nanmin(e) - 0.5, np.nanmin(n) - 0.5), (np.nanmax(e) + 0.5, np.nanmax(n) + 0.5)])
+    ax.margins(0.0)
+    ax.autoscale_view()
+    ax.set_aspect("equal", adjustable="datalim")  # equal scale by the data's range: the axes fill their box
     ax.set_xlabel("east [km]")
     ax.set_ylabel("north [km]")
     ax.set_title(f"{Path(tel.source).name}\ntrack by energy rate; thermal centres (+) with 2-sigma ellipses")
     ax.grid(True, alpha=0.3)
-    return save_figure(fig, path)
+    return _save(fig, path)
 
 
 def _plot_altitude_time(result: TrackResult, thermals: list, path: Path) -> Path:
     """Altitude over time, thermals shaded (Figures 5.1, 5.3)."""
-    import matplotlib.pyplot as plt
-
     fl = result.flight
     tel = fl.telemetry
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _figure((9, 4), _WIDE)
     ax.plot(tel.time_s / 3600.0, tel.alt_m, "b-", lw=0.8, label="altitude")
     for k, th in enumerate(thermals):
         ax.axvspan(th.start_s / 3600.0, th.end_s / 3600.0, color="orange", alpha=0.35, lw=0,
@@ -124,16 +145,14 @@ def _plot_altitude_time(result: TrackResult, thermals: list, path: Path) -> Path
     ax.set_title(f"{Path(tel.source).name}: altitude trace")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    return save_figure(fig, path)
+    return _save(fig, path)
 
 
 def _plot_altitude_distance(result: TrackResult, thermals: list, dist_m: np.ndarray, path: Path) -> Path:
     """Altitude over distance along the course, thermals as columns (Figures 5.2, 5.4)."""
-    import matplotlib.pyplot as plt
-
     tel = result.flight.telemetry
     dist = dist_m / 1000.0
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _figure((9, 4), _WIDE)
     ax.plot(dist, tel.alt_m, "b-", lw=0.8)
     for th in thermals:
         m = (tel.time_s >= th.start_s) & (tel.time_s <= th.end_s)
@@ -142,7 +161,7 @@ def _plot_altitude_distance(result: TrackResult, thermals: list, dist_m: np.ndar
     ax.set_ylabel("altitude [m]")
     ax.set_title(f"{Path(tel.source).name}: altitude over distance flown (thermals in orange)")
     ax.grid(True, alpha=0.3)
-    return save_figure(fig, path)
+    return _save(fig, path)
 
 
 def _summary(result: TrackResult, thermals: list, dist_m: np.ndarray) -> dict:
