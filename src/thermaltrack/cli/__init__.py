@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Callable, Iterator
 from typing import NoReturn
@@ -186,7 +187,16 @@ def _unavailable(err: MissingExtraError):
     return run
 
 
+#: OpenBLAS's threads for a command run: one (unless the caller set it). The commands' linear
+#: algebra is 4 x 4 and 2 x 2 matrices, where BLAS threads only cost their start: numpy's
+#: import takes about half the CPU time with one (docs/flights.md, "Speed")
+BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1"}
+
+
 def main(argv: list[str] | None = None) -> int:
+    if "numpy" not in sys.modules:  # it reads them when it is imported
+        for key, value in BLAS_THREADS.items():
+            os.environ.setdefault(key, value)
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
