@@ -48,7 +48,11 @@ def _load() -> float:
 
 def reader_rows(files: list[Path], runs: int = 3) -> list[dict]:
     """Both IGC readers on the same files in the same run, interleaved (best of ``runs``; CPU and wall)."""
-    fns = (("aerofiles (flightlog.igc.read_igc)", read_igc), ("vectorised (flightlog.igc_fast.read_igc_fast)", read_igc_fast))
+    fns = (("aerofiles (flightlog.igc.read_igc)", read_igc), ("vectorised (flightlog.igc_fast.read_igc_fast)", read_igc_fast),
+           ("vectorised, compiled column pass (read_igc_fast(decoder='compiled'), map's)",
+            lambda p: read_igc_fast(p, decoder="compiled")))
+    for _, fn in fns[1:]:
+        fn(files[0])   # numba's kernels loaded before the timing
     best = {name: (np.inf, np.inf) for name, _ in fns}
     n = {}
     load0 = _load()
@@ -64,7 +68,8 @@ def reader_rows(files: list[Path], runs: int = 3) -> list[dict]:
                      "cpu_seconds": cpu, "us_per_fix": wall / n[name] * 1e6, "cpu_us_per_fix": cpu / n[name] * 1e6,
                      "fixes_per_s": n[name] / wall, "fixes_per_cpu_s": n[name] / cpu, "load_start": load0,
                      "load_end": _load()})
-    rows[1]["speedup_vs_aerofiles_cpu"] = rows[0]["cpu_seconds"] / rows[1]["cpu_seconds"]
+    for r in rows[1:]:
+        r["speedup_vs_aerofiles_cpu"] = rows[0]["cpu_seconds"] / r["cpu_seconds"]
     return rows
 
 

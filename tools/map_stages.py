@@ -1,6 +1,6 @@
 """Where a flight's time goes in ``thermaltrack map``'s per-flight pipeline: CPU per stage.
 
-    OPENBLAS_NUM_THREADS=1 nice -n 10 python tools/map_stages.py --flights 30 --out out/map_stages
+    OPENBLAS_NUM_THREADS=1 nice -n 10 python tools/map_stages.py --flights 50 --repeat 3 --out out/map_stages
 
 Generates a synthetic archive of ``--flights`` flights (in a temporary folder, deleted after;
 never committed), runs :func:`thermaltrack.maps.flights.process_bytes` on every flight once
@@ -62,6 +62,7 @@ def main(argv=None) -> int:
     ap.add_argument("--flights", type=int, default=30)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="out/map_stages")
+    ap.add_argument("--repeat", type=int, default=1, help="timed passes per mode; the one with the least CPU is kept")
     args = ap.parse_args(argv)
     from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
 
@@ -70,7 +71,7 @@ def main(argv=None) -> int:
         _wrap(acc, modname, fname)
     import thermaltrack.maps.flights as mf
 
-    result = {"flights": args.flights, "seed": args.seed, "load_average_at_start": list(os.getloadavg()),
+    result = {"flights": args.flights, "seed": args.seed, "repeat": args.repeat, "load_average_at_start": list(os.getloadavg()),
               "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "runs": {}}
     with tempfile.TemporaryDirectory() as d:
         generate_archive(d, ArchiveConfig(n_flights=args.flights, n_hotspots=20, seed=args.seed,
@@ -80,10 +81,17 @@ def main(argv=None) -> int:
             cfg = mf.FlightWorkConfig(trusted=trusted)
             for name, raw in data:   # kernels compiled or loaded, modules imported
                 mf.process_bytes(name, raw, cfg)
+            best = None
+            for _ in range(max(args.repeat, 1)):
+                acc.clear()
+                c0 = time.process_time()
+                n = sum(mf.process_bytes(name, raw, cfg).n_fixes for name, raw in data)
+                total = time.process_time() - c0
+                if best is None or total < best[1]:
+                    best = (dict(acc), total)
             acc.clear()
-            c0 = time.process_time()
-            n = sum(mf.process_bytes(name, raw, cfg).n_fixes for name, raw in data)
-            total = time.process_time() - c0
+            acc.update(best[0])
+            total = best[1]
             inner = {"flight_segments", "find_climbs", "urts_smooth", "fit_thermal", "_near_spans", "_cut_records"}
             acc["rest"] = total - sum(v for k, v in acc.items() if k not in inner)
             stages = {k: {"cpu_s": v, "share": v / total, "cpu_us_per_fix": v / n * 1e6}

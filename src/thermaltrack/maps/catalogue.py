@@ -170,8 +170,9 @@ class Catalogue:
         """Every committed flight row, failures included (a pyarrow Table)."""
         return self._read("flights", flight_schema())
 
-    def failures(self):
+    def failures(self, flights=None):
+        """The failed flights' rows (of ``flights``, the flights table already read, or read now)."""
         import pyarrow.compute as pc
 
-        f = self.flights()
+        f = self.flights() if flights is None else flights
         return f.filter(pc.equal(f["status"], "failed"))

@@ -313,7 +313,7 @@ def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None 
         "kml": write_kml(out / "cells.kml", cells),
         "cup": write_cup(out / "hotspots.cup", cells, n_best=cfg.n_best),
     }
-    fails = cat.failures().select(["flight_id", "source", "error"]).to_pylist()
+    fails = cat.failures(flights).select(["flight_id", "source", "error"]).to_pylist()
     tmp = out / ".failures.csv.tmp"
     import csv
 

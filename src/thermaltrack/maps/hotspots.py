@@ -109,9 +109,12 @@ def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> li
     f_pass = np.repeat(np.array(ok_fl, np.int64), lens)
     c_pass = parent_cells(flat, cfg.resolution).view(np.int64)
     f_th = np.array([index.get(f, -1) for f in fid_t], np.int64)
-    pairs = np.unique(np.column_stack([np.concatenate([f_pass, f_th]),
-                                       np.concatenate([c_pass, cells_t.view(np.int64)])]), axis=0)
-    pc, pn = np.unique(pairs[:, 1], return_counts=True)
+    # distinct (flight, cell) pairs as one integer key each: the cells numbered densely first
+    # (np.unique over rows sorts far slower than over one integer column)
+    pc, c_of = np.unique(np.concatenate([c_pass, cells_t.view(np.int64)]), return_inverse=True)
+    f_all = np.concatenate([f_pass, f_th]) + 1                      # -1 (not in the flights table) -> 0
+    keys = np.unique(c_of.astype(np.int64) * (len(fids) + 1) + f_all)
+    pn = np.bincount(keys // (len(fids) + 1), minlength=pc.size)
     passes = dict(zip(pc.view(np.uint64).tolist(), pn.tolist()))
     if cells_t.size == 0:
         return []
@@ -123,8 +126,11 @@ def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> li
     bg = float(np.median(counts))
     count_of = dict(zip(uniq.tolist(), counts.tolist()))
     out = []
+    # each cell's thermals as one slice of the thermals sorted by cell (stable: their order kept)
+    order = np.argsort(inv, kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(counts)])
     for j, c in enumerate(uniq.tolist()):
-        sel = inv == j
+        sel = order[bounds[j]:bounds[j + 1]]
         n = int(counts[j])
         n_fl = len(set(fid_t[sel]))
         npass = max(passes.get(c, 0), n_fl)
