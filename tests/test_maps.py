@@ -217,6 +217,10 @@ def test_automatic_batch_size_aims_at_16_tasks_per_worker_within_8_to_64(archive
     assert r.batch_size == 8 and json.loads((tmp_path / "out" / "summary.json").read_text())["batch_size"] == 8
     assert 0 < r.first_commit_s <= r.last_commit_s < r.elapsed_s and r.outputs_s > 0
     assert main(["map", str(arch), "--out", str(tmp_path / "cli"), "--batch-size", "-1", "--quiet"]) == 2
+    # the last batches shrink (at most the inputs left over 4 batches a worker, at least 8)
+    from thermaltrack.maps.engine import tail_batch_size
+
+    assert [tail_batch_size(63, left, 2) for left in (2000, 504, 400, 100, 60, 3)] == [63, 63, 50, 13, 8, 8]
 
 
 def test_demo_maps_section(tmp_path):

@@ -135,7 +135,11 @@ def main(argv=None) -> int:
     gen_s = time.time() - t0
     out = root / f"out_{args.flights}"
     shutil.rmtree(out, ignore_errors=True)
-    cfg = MapConfig()
+    from thermaltrack.maps.engine import auto_batch_size
+
+    # fixed-size batches (the automatic size, without the small last ones), so that the
+    # committed batches count the flights done in the trace
+    cfg = MapConfig(batch_size=auto_batch_size(args.flights, 2))
     with Sampler() as s:
         r = run_map([arch], out, cfg, workers=2, on_batch=lambda k, client: setattr(s, "batches", k))
     res = {"n_flights": args.flights, "fixes": r.n_fixes, "processed": r.n_processed, "failed": r.n_failed,

@@ -41,8 +41,8 @@ from .flights import FlightOutcome, FlightWorkConfig, process_bytes
 from .hotspots import CellStats, HotspotConfig, compute_cells
 from .inputs import InputItem, expand_inputs, flight_id
 
-__all__ = ["MapConfig", "MapRun", "run_map", "process_batch", "write_outputs", "auto_batch_size", "DASK_LOG_LENGTH",
-           "WORKER_ENV"]
+__all__ = ["MapConfig", "MapRun", "run_map", "process_batch", "write_outputs", "auto_batch_size", "tail_batch_size",
+           "DASK_LOG_LENGTH", "WORKER_ENV"]
 
 #: messages each Dask stream keeps for debugging in the cluster the engine starts (module docstring)
 DASK_LOG_LENGTH = 8
@@ -54,6 +54,8 @@ WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THRE
 #: for half a batch on average: 1/32 of the run), and its bounds [flights]
 BATCHES_PER_WORKER = 16
 BATCH_SIZE_BOUNDS = (8, 64)
+#: towards the end, a batch is at most the inputs left over this many batches per worker
+TAIL_BATCHES_PER_WORKER = 4
 
 
 def auto_batch_size(n_inputs: int, n_workers: int) -> int:
@@ -94,7 +96,7 @@ class MapRun:
     n_fixes: int = 0                #: fixes of the processed flights
     elapsed_s: float = 0.0
     pipeline_s: float = 0.0         #: the workers' time inside the per-flight pipeline
-    batch_size: int = 0             #: flights per task used
+    batch_size: int = 0             #: flights per task used (automatic: the first, largest batch)
     first_commit_s: float = 0.0     #: from the start to the first committed batch (cluster start, warm-up)
     first_commit_fixes: int = 0     #: fixes of the first committed batch
     last_commit_s: float = 0.0      #: from the start to the last committed batch
@@ -113,11 +115,23 @@ def process_batch(batch: list[tuple[str, bytes | str]], cfg: FlightWorkConfig) -
     return out, time.perf_counter() - t0
 
 
-def _batches(items: list[InputItem], cat: Catalogue, run: MapRun, size: int,
+def tail_batch_size(size: int, remaining: int, n_workers: int) -> int:
+    """The next automatic batch when ``remaining`` inputs are left: ``size``, but no more than
+    ``remaining / (TAIL_BATCHES_PER_WORKER * workers)`` (at least the smallest automatic
+    batch): the last batches are small, so no worker idles long while another finishes
+    (guided self-scheduling, Polychronopoulos and Kuck 1987)."""
+    return int(min(size, max(-(-remaining // (TAIL_BATCHES_PER_WORKER * max(n_workers, 1))), BATCH_SIZE_BOUNDS[0])))
+
+
+def _batches(items: list[InputItem], cat: Catalogue, run: MapRun, size: int | Callable[[int], int],
              on_skip: Callable[[], None]) -> Iterator[list[tuple[str, bytes | str]]]:
+    """Batches of (name, bytes) of the inputs not yet done; ``size`` a number of flights or,
+    given the inputs left, the next batch's."""
     seen: set[str] = set()
     batch: list[tuple[str, bytes | str]] = []
-    for item in items:
+    size_of = size if callable(size) else (lambda _remaining: size)
+    limit = size_of(len(items))
+    for k, item in enumerate(items):
         try:
             data = item.read_bytes()
         except ThermaltrackError as exc:   # an unreadable input is a failure row, not the end
@@ -134,9 +148,10 @@ def _batches(items: list[InputItem], cat: Catalogue, run: MapRun, size: int,
             continue
         seen.add(fid)
         batch.append((item.name, data))
-        if len(batch) >= size:
+        if len(batch) >= limit:
             yield batch
             batch = []
+            limit = size_of(len(items) - k - 1)
     if batch:
         yield batch
 
@@ -183,7 +198,8 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
 
     def batches(n_workers: int) -> Iterator[list[tuple[str, bytes | str]]]:
         run.batch_size = cfg.batch_size or auto_batch_size(len(todo), n_workers)
-        return _batches(todo, cat, run, run.batch_size, lambda: prog.update(1))
+        size = run.batch_size if cfg.batch_size else (lambda left: tail_batch_size(run.batch_size, left, n_workers))
+        return _batches(todo, cat, run, size, lambda: prog.update(1))
 
     k = 0
 
