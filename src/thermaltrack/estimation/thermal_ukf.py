@@ -29,6 +29,7 @@ from .contract import (
     drift_centre,
     sanitize_wind,
 )
+from . import kernel_aot
 from .sigma_points import MerweScaledSigmaPoints
 # the step's rules (thermal_step.py); finish_step, prepare_step, run_by_steps and per_filter are
 # re-exported for the modules that import them from here
@@ -66,6 +67,12 @@ def _choose_backend(backend: str, model: FilterModel) -> tuple[str, str]:
         raise ConfigurationError(f"backend must be 'auto', 'numba' or 'numpy', got {backend!r}")
     if backend == "numpy":
         return "numpy", "requested"
+    from .kernel_layout import supports_model
+
+    if supports_model(model) and kernel_aot.load() is not None:
+        # built ahead of time from these kernels (kernel_aot.py): numba is installed, and
+        # a whole-flight run of one filter needs no numba import
+        return "numba", "compiled kernels (thermaltrack.estimation.kernels; one filter's run built ahead of time)"
     from . import kernels
 
     if not kernels.NUMBA_AVAILABLE:
@@ -121,9 +128,9 @@ class _NumbaStore:
 
     def __init__(self, m: int, preset: ThermalFilterPreset, model: FilterModel, points: MerweScaledSigmaPoints,
                  single: bool) -> None:  # fmt: skip
-        from . import kernels
+        from . import kernel_layout
 
-        self.k = k = kernels
+        self.k = k = kernel_layout  # the layouts only: numba is imported when a kernel runs
         self.params = k.pack_params(preset, model, points)
         self.S = k.new_state(m, self.params)
         self.addr = None
@@ -231,18 +238,23 @@ class ThermalUKF(BatchedThermalFilter):
         self._input_reason = None  # the last step's input rejections (contract.REASONS codes)
         if self.backend == "numba":
             self._store = _NumbaStore(m, self.preset, self.model, self.points, single=self.batch is None)
-            self._kernels = self._store.k
             self._params, self._S = self._store.params, self._store.S
             if self.batch is None:
-                self._stream = self._kernels.stream_entry()
                 self._stream_wind = None  # compiled on the first step in wind
                 self._addr = self._store.addr
-                self._rep = self._S[0, self._kernels.REP : self._kernels.REP + 4]
+                self._rep = self._S[0, self._store.k.REP : self._store.k.REP + 4]
                 self._fast_update = self._streaming_update()
                 if type(self).update is ThermalUKF.update:
                     self.update = self._fast_update  # skips the method below: one call fewer
         else:
             self._store = _NumpyStore(m, self.preset)
+
+    @property
+    def _kernels(self):
+        """The compiled kernels module, imported (numba with it) when a kernel first runs."""
+        from . import kernels
+
+        return kernels
 
     def _streaming_update(self):
         """:meth:`update` for one compiled filter as a plain function bound to this filter's
@@ -250,8 +262,17 @@ class ThermalUKF(BatchedThermalFilter):
         binding and three attribute lookups a call (3-8 % of a call here, in four paired
         runs of 30 windows). The one place the fast path is written: :meth:`update`
         calls it too (a subclass that overrides ``update`` keeps its own)."""
-        stream, addr, copy, fast = self._stream, self._addr, self._rep.copy, _FAST_SCALARS
+        addr, copy, fast = self._addr, self._rep.copy, _FAST_SCALARS
         owner = weakref.ref(self)  # no reference cycle: the filter is freed as before
+
+        def stream(*args):  # the first call makes the entry (a filter that only runs whole
+            nonlocal stream  # sequences, as thermaltrack track's, never loads numba for it)
+            from . import kernels
+
+            stream = kernels.stream_entry()
+            if (f := owner()) is not None:
+                f._stream = stream
+            return stream(*args)
 
         def general(east_m, north_m, w_hat_mps, dt_s):
             f = owner()
@@ -425,7 +446,7 @@ class ThermalUKF(BatchedThermalFilter):
             we = self._per_filter(wind_east_mps, "wind_east_mps")
             wn = self._per_filter(wind_north_mps, "wind_north_mps")
         if self.backend == "numba":
-            if windy and self._stream is not None:  # one filter: the streaming entry with the wind
+            if windy and self.batch is None:  # one filter: the streaming entry with the wind
                 if self._stream_wind is None:
                     self._stream_wind = self._kernels.stream_entry(wind=True)
                 self._stream_wind(self._addr, float(e[0]), float(n[0]), float(z[0]), float(dt[0]),
@@ -541,7 +562,11 @@ class ThermalUKF(BatchedThermalFilter):
         wind = {}
         if windy:
             wind = {"wind_east_mps": per_step(we, "wind_east_mps"), "wind_north_mps": per_step(wn, "wind_north_mps")}
-        out = self._kernels.run_filters(self._params, self._S, e, n, z, dt, keep="all", **wind)
+        aot = kernel_aot.load() if m == 1 else None
+        if aot is not None:  # the same loop built ahead of time: no numba start (kernel_aot.py)
+            out = kernel_aot.run_one(aot, self._params, self._S, e, n, z, dt, **wind)
+        else:
+            out = self._kernels.run_filters(self._params, self._S, e, n, z, dt, keep="all", **wind)
         if self.batch is None:
             out = {key: val[:, 0] for key, val in out.items()}
         return FilterHistory(out["state"], out["covariance"], out["innovation_mps"], out["soft_reset"], out["skipped"])
