@@ -69,3 +69,20 @@ def test_the_package_names_load_when_used():
     assert set(thermaltrack.__all__) <= set(dir(thermaltrack))
     with pytest.raises(AttributeError):
         thermaltrack.no_such_name  # noqa: B018
+
+
+def test_a_reader_that_goes_away_is_not_a_traceback(tmp_path):
+    # `thermaltrack track DIR --json | head -1`: six flights' documents (about 18 kB each)
+    # overfill the pipe, so writes after the reader has gone fail (EPIPE) every time
+    from _flightdata import flight_file
+
+    for k in range(6):
+        (tmp_path / f"f{k}.igc").write_bytes(flight_file("xcsoar_0asljd01.igc").read_bytes())  # copies: not one file
+    p = subprocess.Popen([sys.executable, "-m", "thermaltrack", "track", str(tmp_path), "--json", "--no-figures",
+                          "--quiet", "--out", str(tmp_path / "out")], env=dict(os.environ, PYTHONPATH=SRC),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert p.stdout.readline().startswith(b"{")
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait() == 0
+    assert "Traceback" not in err and "BrokenPipe" not in err, err

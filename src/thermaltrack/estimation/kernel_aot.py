@@ -179,8 +179,12 @@ def build(verbose: bool = False) -> Path:
             raise RuntimeError(f"this numba has no ahead-of-time compiler (numba.pycc): {exc}") from None
         from . import kernels
 
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=path.parent, prefix=".aot-") as tmp:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp_dir = tempfile.TemporaryDirectory(dir=path.parent, prefix=".aot-")
+        except OSError as exc:  # an installed package's folder we may not write
+            raise RuntimeError(f"cannot write the build into {path.parent} ({exc.strerror})") from None
+        with tmp_dir as tmp:
             cc = CC(MODULE_NAME)
             cc.output_dir = tmp
             cc.output_file = path.name
