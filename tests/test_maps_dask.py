@@ -115,3 +115,31 @@ def test_dask_keeps_a_few_messages_not_every_batch(archive, tmp_path):
     import dask
 
     assert dask.config.get("distributed.admin.low-level-log-length") == 1000   # the caller's setting is back
+
+
+_FRESH = """
+import json, sys
+from thermaltrack.maps.engine import MapConfig, run_map
+r = run_map([sys.argv[1]], sys.argv[2], MapConfig(trusted=False), workers=1)
+import dask
+print(json.dumps({"processed": r.n_processed, "cleanup": dask.config.get("distributed.scheduler.events-cleanup-delay")}))
+"""
+
+
+def test_a_fresh_process_keeps_dasks_configuration_while_the_cluster_closes(archive, tmp_path):
+    # distributed not imported before run_map (as in `thermaltrack map`): its configuration
+    # must survive the engine's dask.config.set while the cluster closes in the background
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    d, truth, _ = archive
+    src = Path(__file__).resolve().parents[1] / "src"
+    env = {**os.environ, "PYTHONPATH": str(src) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    p = subprocess.run([sys.executable, "-c", _FRESH, str(d), str(tmp_path / "out")], capture_output=True, text=True,
+                       env=env, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "KeyError" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-2000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["processed"] == len(truth.flights) and out["cleanup"]

@@ -247,7 +247,11 @@ def _run_dask(batches: Callable[[int], Iterator], wcfg: FlightWorkConfig, cfg: M
     """The batches on a Dask cluster; returns the (started) thread that closes the client and
     the cluster the engine started, for the caller to join."""
     import dask
+    import distributed  # noqa: F401 - before dask.config.set (below)
 
+    # distributed registers its configuration's defaults when imported; imported inside the
+    # `with`, they would be an insertion that the block's exit removes whole ("distributed"
+    # gone from dask's configuration while the cluster closes in the background: KeyError)
     # every BatchedSend, scheduler log and worker stimulus log made from here on keeps this
     # many messages, not 1000 batches' bytes (module docstring); LocalCluster's nannies pass
     # the configuration to the worker processes they start
