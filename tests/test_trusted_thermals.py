@@ -181,3 +181,32 @@ def test_real_flights_centres_inside_the_circles_and_every_climb_kept():
             assert th.strength_status != "measured" or 0.2 < th.strength_mps < 12.0
             assert th.radius_status != "measured" or 10.0 < th.radius_m < 1000.0
     assert np.mean(inside_all) >= 0.95
+
+
+@pytest.mark.flightdata
+def test_a_centre_bounded_by_the_circles_says_so_in_every_export(tmp_path):
+    """napret's first thermal: the fit without the bound stops 1.27 circle radii out, where the
+    data cannot tell it from the loops' edge (docs/flights.md, "Bounded by the circles"); the
+    centre written is on the edge and every export says it is bounded."""
+    import csv
+    import json
+
+    from thermaltrack.report.exports import write_exports
+
+    a = analyse_flight(load_flight(flight_file("igc_lib_napret.igc")))
+    th = a.offline.thermals[0]
+    assert th.centre_status == "bounded by the circles" and 0.0 <= th.fit.bound_cost <= 3.84
+    d = math.hypot(th.east_m - th.circle_east_m, th.north_m - th.circle_north_m)
+    assert d == pytest.approx(th.circle_radius_m, abs=1e-6)
+    ub = th.fit.unbounded_centre_m - th.fit.state[2:]
+    assert np.hypot(*ub) > 1.0                                  # the bound moved it
+    assert float(ub @ np.linalg.solve(np.asarray(th.fit.centre_cov_m2), ub)) <= chi2_2dof(0.95)  # the ellipse still holds it
+    paths = write_exports(a.result, tmp_path, offline=a.offline)
+    rows = list(csv.DictReader(paths["csv"].open()))
+    assert rows[0]["centre_status"] == "bounded by the circles"
+    assert {r["centre_status"] for r in rows[1:]} == {"fitted"}
+    feats = [f for f in json.loads(paths["geojson"].read_text())["features"] if f["properties"].get("kind") == "thermal"]
+    assert feats[0]["properties"]["centre_status"] == "bounded by the circles"
+    assert "centre (bounded by the circles) within" in paths["kml"].read_text()
+    assert "centre (bounded by the circles) within" in paths["cup"].read_bytes().decode("utf-8", "replace")
+    assert json.loads(paths["json"].read_text())["thermals"][0]["centre_status"] == "bounded by the circles"

@@ -371,7 +371,7 @@ def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, 
     unbounded, status, bound_cost = theta[2:].copy(), CENTRE_FITTED, 0.0
     if config.centre_bound_factor is not None:
         bound_m = config.centre_bound_factor * float(circle_radius_m)
-        if math.hypot(theta[2] - mu0[2], theta[3] - mu0[3]) > bound_m:
+        if bound_m > 0.0 and math.hypot(theta[2] - mu0[2], theta[3] - mu0[3]) > bound_m:
             tb, cov_b, conv_b, status, bound_cost = _bound_to_circles(mdl, e, n, z, theta, mu0, info0, sigma, lo, hi,
                                                                       config, bound_m)
             if status == CENTRE_BOUNDED:
