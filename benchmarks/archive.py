@@ -315,7 +315,7 @@ def markdown(res: dict) -> str:
             note.append(f"{r['speedup_vs_1_worker']:.2f}x one worker end to end, {r['steady_speedup_vs_1_worker']:.2f}x "
                         f"between the first and last batch (cores obtained {r['cores_obtained_vs_1_worker']:.2f}x)")
         if "first_commit_s" in r:
-            note.append(f"first batch in at {r['first_commit_s']:.1f} s, last at {r['last_commit_s']:.1f} s, outputs "
+            note.append(f"first batch in at {r['first_commit_s']:.1f} s, last at {r['last_commit_s']:.1f} s, outputs and close "
                         f"{r['outputs_s']:.1f} s, {r['batch_size']} flights a task; steady {r['steady_fixes_per_s']:,.0f} fixes/s")
         if "pipeline_fixes_per_s_per_core" in r:
             note.append(f"{r['pipeline_fixes_per_s_per_core']:,.0f} fixes/s per core inside the pipeline")

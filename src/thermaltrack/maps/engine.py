@@ -100,7 +100,8 @@ class MapRun:
     first_commit_s: float = 0.0     #: from the start to the first committed batch (cluster start, warm-up)
     first_commit_fixes: int = 0     #: fixes of the first committed batch
     last_commit_s: float = 0.0      #: from the start to the last committed batch
-    outputs_s: float = 0.0          #: the cells, the hotspots and the output files from the whole catalogue
+    outputs_s: float = 0.0          #: the cells, hotspots and output files from the whole catalogue, and the
+    #: wait for the cluster's close that runs beside them (what the run takes after its last batch)
     n_workers: int = 0
     executor: str = "in-process"
     n_cells: int = 0
