@@ -100,7 +100,8 @@ class MapRun:
     first_commit_s: float = 0.0     #: from the start to the first committed batch (cluster start, warm-up)
     first_commit_fixes: int = 0     #: fixes of the first committed batch
     last_commit_s: float = 0.0      #: from the start to the last committed batch
-    outputs_s: float = 0.0          #: the cells, the hotspots and the output files from the whole catalogue
+    outputs_s: float = 0.0          #: the cells, hotspots and output files from the whole catalogue, and the
+    #: wait for the cluster's close that runs beside them (what the run takes after its last batch)
     n_workers: int = 0
     executor: str = "in-process"
     n_cells: int = 0
@@ -247,7 +248,11 @@ def _run_dask(batches: Callable[[int], Iterator], wcfg: FlightWorkConfig, cfg: M
     """The batches on a Dask cluster; returns the (started) thread that closes the client and
     the cluster the engine started, for the caller to join."""
     import dask
+    import distributed  # noqa: F401 - before dask.config.set (below)
 
+    # distributed registers its configuration's defaults when imported; imported inside the
+    # `with`, they would be an insertion that the block's exit removes whole ("distributed"
+    # gone from dask's configuration while the cluster closes in the background: KeyError)
     # every BatchedSend, scheduler log and worker stimulus log made from here on keeps this
     # many messages, not 1000 batches' bytes (module docstring); LocalCluster's nannies pass
     # the configuration to the worker processes they start
