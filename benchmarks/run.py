@@ -15,7 +15,8 @@ markdown table (us per update, updates per second, ratio to filterpy).
 CLI start included), with and without figures, on the real flights, beside the peer
 that can be installed here: igc_lib is not on PyPI, so the peer is aerofiles' IGC parser
 plus the plain circling detector igc_lib's rule is (``flightlog.circling``), also in a
-new process. Writes ``benchmarks/track_results.json``.
+new process. The package's bytecode is compiled first (what ``pip install`` does), so a
+process does not compile our modules again. Writes ``benchmarks/track_results.json``.
 """
 from __future__ import annotations
 
@@ -356,10 +357,15 @@ def bench_track(runs: int) -> list[dict]:
     """Wall-clock seconds of whole processes, best and median of ``runs``, and their CPU
     seconds (user + system of the child: what the machine's load does not inflate much,
     on a machine shared with other work)."""
+    import compileall
     import resource
     import subprocess
     import tempfile
 
+    # the package's bytecode, as `pip install` writes it for a user: without it (a source
+    # tree run with PYTHONDONTWRITEBYTECODE=1, as on the shared machine) every process
+    # compiles the ~130 modules it imports again (0.08 CPU s of `track`; docs/flights.md, "Speed")
+    compileall.compile_dir(str(HERE.parent / "src" / "thermaltrack"), quiet=1)
     data = HERE.parent.parent / "shared" / "flightdata"
     py = sys.executable
     env = dict(os.environ, PYTHONPATH=str(HERE.parent / "src"), MPLBACKEND="Agg")
@@ -426,7 +432,8 @@ def main(argv=None) -> int:
         rows = bench_track(args.runs)
         res = {"meta": {"cpu": cpu_model(), "cpu_count": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
                         "load_average_at_start": load0, "load_average_at_end": list(os.getloadavg()),
-                        "runs": args.runs, "one_filter_built_ahead_of_time": _aot_built()}, "rows": rows}
+                        "runs": args.runs, "one_filter_built_ahead_of_time": _aot_built(),
+                        "package_bytecode_compiled": True}, "rows": rows}
         out = HERE / "track_results.json"
         tmp = out.with_name(f".{out.name}.tmp")
         tmp.write_text(json.dumps(res, indent=2) + "\n")

@@ -53,17 +53,19 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConfigurationError
 from ..estimation.contract import ThermalEstimate
-from ..estimation.memory import MemoryParams, ThermalMemory
 from ..estimation.thermal_ukf import ThermalUKF
 from ..presets import ThermalFilterPreset, get_preset
 from ..sensing.energy_rate import ENERGY_RATE_DEFAULT, EnergyRate, EnergyRateConfig
 from ..telemetry import Telemetry, TelemetrySample
+if TYPE_CHECKING:  # imported in ThermalTracker.__init__ when a memory is given
+    from ..estimation.memory import MemoryParams, ThermalMemory
 from .soaring import (
     AreaParams,
     AutoSoaring,
@@ -250,6 +252,8 @@ class ThermalTracker:
         #: samples per aircraft whose wind the source did not know (no drift then)
         self.n_wind_unknown = np.zeros(m, dtype=np.int64)
         #: the thermal memory (:mod:`thermaltrack.estimation.memory`), or None
+        if memory is not None:  # the memory module only when one is asked for (track runs without)
+            from ..estimation.memory import MemoryParams, ThermalMemory
         if memory is None or isinstance(memory, ThermalMemory):
             self.memory = memory
         elif isinstance(memory, MemoryParams):

@@ -26,6 +26,7 @@ instead of thousands of lines.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import io
 import os
 from collections.abc import Iterator
@@ -33,17 +34,16 @@ from typing import Any
 
 from ..errors import InputError, MissingExtraError
 from ._files import read_log_bytes
-from .dataflash import read_dataflash_streams
 from .flight import Flight
-from .log_streams import assemble_flight
-from .tlog import read_tlog_streams
 
 __all__ = ["read_mavlink", "looks_like_dataflash", "looks_like_tlog"]
 
-# per format: pymavlink's options for opening it, and its record reader
+# per format: pymavlink's options for opening it, and its record reader (module, function):
+# imported when a log of that kind is read, so sniffing an IGC file (load.py) does not pay
+# for the DataFlash/tlog readers (issue 18, speed)
 _READERS = {
-    "dataflash": ({"zero_time_base": False}, read_dataflash_streams),
-    "tlog": ({}, read_tlog_streams),
+    "dataflash": ({"zero_time_base": False}, ".dataflash", "read_dataflash_streams"),
+    "tlog": ({}, ".tlog", "read_tlog_streams"),
 }
 
 
@@ -152,7 +152,8 @@ def read_mavlink(path: str | os.PathLike[str]) -> Flight:
         kind = "tlog"
     else:
         raise InputError("not a DataFlash .bin or MAVLink .tlog (no log header)", source=source, where="byte 0")
-    options, reader = _READERS[kind]
+    options, module, func = _READERS[kind]
+    reader = getattr(importlib.import_module(module, __package__), func)
     diag = _Diagnostics()
     stuck: list[str] = []
     try:
@@ -171,6 +172,8 @@ def read_mavlink(path: str | os.PathLike[str]) -> Flight:
         if n_msgs == 0:
             why = f"; {stuck[0]}" if stuck else ""
             raise InputError(f"no MAVLink messages could be decoded ({n_bad} bad data blocks{why})", source=source)
+        from .log_streams import assemble_flight
+
         return assemble_flight(streams, kind=kind, source=source)
     except InputError:
         raise

@@ -26,7 +26,6 @@ from __future__ import annotations
 import html
 import json
 import os
-import shutil
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -62,11 +61,23 @@ def _copy_assets(dest: Path) -> None:
     dest.mkdir(parents=True, exist_ok=True)
     src = vendor_dir()
     for a, b in ASSETS.items():
-        shutil.copyfile(src / a, dest / b)
-    world = (src / "countries-50m.json").read_text(encoding="utf-8")
-    tmp = dest / ".world-50m.js.tmp"
-    tmp.write_text("window.THERMALTRACK_WORLD = " + world + ";\n", encoding="utf-8")
-    os.replace(tmp, dest / "world-50m.js")
+        _put_bytes(dest / b, (src / a).read_bytes())
+    # the world file as bytes (it is UTF-8 with LF line ends: the same bytes as the text round trip)
+    world = (src / "countries-50m.json").read_bytes()
+    _put_bytes(dest / "world-50m.js", b"window.THERMALTRACK_WORLD = " + world + b";\n")
+
+
+def _put_bytes(target: Path, data: bytes) -> None:
+    """Write ``data`` atomically, unless ``target`` already holds exactly those bytes (a
+    re-run into the same directory: reading 1 MB is cheaper than writing it)."""
+    try:
+        if target.stat().st_size == len(data) and target.read_bytes() == data:
+            return
+    except OSError:
+        pass
+    tmp = target.with_name(f".{target.name}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, target)
 
 
 _PAGE = """<!DOCTYPE html>
