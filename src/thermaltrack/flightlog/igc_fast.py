@@ -27,11 +27,11 @@ through aerofiles' ``Reader`` as in :mod:`.igc`; the errors are the same
 """
 from __future__ import annotations
 
-import io
 import os
 
 import numpy as np
 
+from ..constants import MEAN_EARTH_RADIUS_M
 from ..errors import InputError, MissingExtraError
 from ._files import read_log_bytes
 from .flight import Flight
@@ -40,6 +40,7 @@ from .igc import (
     MAX_VERTICAL_SPEED_MPS,
     _binary_fraction,
     _hfdte_date,
+    _parse_header,
     finish_flight,
     read_igc,
 )
@@ -47,7 +48,6 @@ from .igc import (
 __all__ = ["read_igc_fast", "decode_b_records"]
 
 _KMH = 1.0 / 3.6
-_R_EARTH_M = 6371008.8
 #: line separators str.splitlines() knows beyond \n, \r\n, \r (latin-1): such files take the reference path
 _ODD_SEPARATORS = (b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e", b"\x85")
 _SKIP_KEYS = ("malformed B record", "time not increasing", "invalid fix (V)", "position jump", "no altitude")
@@ -225,7 +225,7 @@ def _accept(tod: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt_check: np.nda
         dlon = (lon[j:] - prev_lon + 180.0) % 360.0 - 180.0   # across the antimeridian (igc._flat_distance_m)
         x = np.radians(dlon) * np.cos(np.radians(0.5 * (prev_lat + lat[j:])))
         y = np.radians(lat[j:] - prev_lat)
-        dist = _R_EARTH_M * np.hypot(x, y)
+        dist = MEAN_EARTH_RADIUS_M * np.hypot(x, y)
         with np.errstate(invalid="ignore"):
             jump = (dist > MAX_GROUND_SPEED_MPS * dtt) | (np.abs(alt_check[j:] - prev_alt) > MAX_VERTICAL_SPEED_MPS * dtt + 20.0)
         if last is None:
@@ -283,17 +283,7 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     # same line numbers and errors)
     first_b = int(b_idx[0]) if b_idx.size else len(starts)
     utc_date = _hfdte_date([ln for i, ln in other if i < first_b], source)
-    try:
-        parsed = Reader().read(io.StringIO("\n".join(ln for _, ln in other) + "\n"))
-    except Exception as exc:  # aerofiles raises bare exceptions on some malformed headers
-        raise InputError(f"cannot parse the IGC header ({type(exc).__name__}: {exc})", source=source) from exc
-    header = parsed["header"][1] or {}
-    b_ext = parsed["fix_record_extensions"][1] or []
-    k_ext = parsed["k_record_extensions"][1] or []
-    notes: list[str] = []
-    if parsed["fix_record_extensions"][0]:
-        notes.append("I record could not be decoded: B-record extensions (TAS, ENL...) ignored")
-        b_ext = []
+    header, b_ext, k_ext, notes = _parse_header([ln for _, ln in other], source, Reader)  # read_igc's, the same errors
     if utc_date is None:
         if require_date:
             raise InputError("no UTC date header (HFDTE record): fix times cannot be placed in UTC",

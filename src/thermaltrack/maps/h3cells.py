@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..constants import MEAN_EARTH_RADIUS_M
+
 __all__ = ["DEFAULT_PASS_RESOLUTION", "track_cells", "points_to_cells", "parent_cells", "cell_resolution",
            "edge_length_m"]
 
 #: resolution at which the catalogue stores the cells a flight flew through (H3 res 8:
 #: 0.74 km^2 hexagons, 0.53 km edge); maps are built at this resolution or coarser
 DEFAULT_PASS_RESOLUTION = 8
-_R_EARTH_M = 6371008.8
 
 
 def edge_length_m(res: int) -> float:
@@ -47,7 +48,7 @@ def track_cells(lat_deg: np.ndarray, lon_deg: np.ndarray, res: int) -> list[int]
         return []
     x = np.radians(np.diff(lon)) * np.cos(np.radians(0.5 * (lat[1:] + lat[:-1])))
     y = np.radians(np.diff(lat))
-    s = np.concatenate([[0.0], np.cumsum(_R_EARTH_M * np.hypot(x, y))])
+    s = np.concatenate([[0.0], np.cumsum(MEAN_EARTH_RADIUS_M * np.hypot(x, y))])
     spacing = edge_length_m(res) / 2.0
     # first fix of every spacing-long stretch of track, plus the last fix
     k = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], spacing)), [lat.size - 1]]))
