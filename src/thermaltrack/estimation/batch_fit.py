@@ -40,29 +40,22 @@ __all__ = ["BatchFitConfig", "BatchThermalFit", "SECTION_4_2"]
 
 @dataclass(frozen=True)
 class BatchFitConfig:
-    """How the batch fit samples and fits.
+    """How the batch fit samples and fits (section 4.2), each setting's meaning beside it.
 
-    Attributes
-    ----------
-    queue_size : samples kept (section 4.2: 90, i.e. 45 s at 2 Hz)
-    decimation : keep every n-th incoming sample (20 Hz -> 2 Hz: 10)
-    min_samples : samples needed before the first fit (4 parameters; 6 by default)
-    strength_bounds_mps, radius_bounds_m : bounds of W and R in the fit when the preset has
-        no clamps. Without bounds a queue that does not pin the thermal down lets the fit
-        run off to W -> infinity with the centre far away, where exp(-d/R^2) is tiny;
-        ALOFT's fit is bounded the same way.
-    centre_margin_m : the centre is bounded to the box around the queued samples widened
-        by this margin: a thermal is looked for where it was measured
-    max_nfev : function evaluations per fit (least_squares)
+    The bounds of W and R hold when the preset has no clamps: without them a queue that does
+    not pin the thermal down lets the fit run off to W -> infinity with the centre far away,
+    where exp(-d/R^2) is tiny; ALOFT's fit is bounded the same way. The centre is looked for
+    where the thermal was measured: in the box around the queued samples widened by
+    ``centre_margin_m``.
     """
 
-    queue_size: int = 90
-    decimation: int = 10
-    min_samples: int = 6
-    strength_bounds_mps: tuple[float, float] = (0.0, 10.0)
-    radius_bounds_m: tuple[float, float] = (10.0, 1000.0)
-    centre_margin_m: float = 300.0
-    max_nfev: int = 100
+    queue_size: int = 90             #: samples kept (section 4.2: 90, i.e. 45 s at 2 Hz)
+    decimation: int = 10             #: keep every n-th incoming sample (20 Hz -> 2 Hz: 10)
+    min_samples: int = 6             #: samples needed before the first fit (4 parameters)
+    strength_bounds_mps: tuple[float, float] = (0.0, 10.0)  #: W's bounds in the fit [m/s]
+    radius_bounds_m: tuple[float, float] = (10.0, 1000.0)   #: R's bounds in the fit [m]
+    centre_margin_m: float = 300.0   #: the centre's box: the samples' box widened by this [m]
+    max_nfev: int = 100              #: function evaluations per fit (least_squares)
 
     def __post_init__(self) -> None:
         if self.queue_size < 4 or self.decimation < 1 or not 4 <= self.min_samples <= self.queue_size:

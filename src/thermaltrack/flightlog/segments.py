@@ -31,13 +31,15 @@ __all__ = ["SegmentConfig", "FlightSegment", "flight_segments", "on_ground"]
 
 @dataclass(frozen=True)
 class SegmentConfig:
-    window_s: float = 20.0
-    max_ground_speed_mps: float = 3.0
-    max_vertical_speed_mps: float = 0.5
-    max_height_above_ground_m: float = 100.0
-    min_ground_s: float = 60.0
-    min_flight_s: float = 60.0
-    min_height_change_m: float = 30.0
+    """The thresholds of the ground test and of a flight (module docstring says why each)."""
+
+    window_s: float = 20.0                    #: the centred median window of the speeds [s]
+    max_ground_speed_mps: float = 3.0         #: on the ground: median ground speed below this [m/s]
+    max_vertical_speed_mps: float = 0.5       #: and median |vertical speed| below this [m/s]
+    max_height_above_ground_m: float = 100.0  #: and at most this above where it last stood [m]
+    min_ground_s: float = 60.0                #: a shorter ground stretch does not split a flight [s]
+    min_flight_s: float = 60.0                #: a flight lasts at least this [s]
+    min_height_change_m: float = 30.0         #: and gains or loses at least this [m]
 
 
 @dataclass(frozen=True)

@@ -67,18 +67,20 @@ GLIDER_CLASSES: tuple[GliderClass, ...] = (
 
 @dataclass(frozen=True)
 class ArchiveConfig:
-    n_flights: int = 200
-    n_hotspots: int = 20
-    n_days: int = 20
-    seed: int = 0
+    """What a synthetic archive holds (module docstring)."""
+
+    n_flights: int = 200                #: flights written, each an IGC file
+    n_hotspots: int = 20                #: persistent trigger points on the ground
+    n_days: int = 20                    #: days, each with its own wind and thermal strength
+    seed: int = 0                       #: of the one generator everything is drawn from, in order
     centre: tuple[float, float, float] = (47.0, 11.0, 600.0)   #: lat, lon [deg], field elevation [m MSL]
     area_radius_m: float = 20000.0      #: hotspots lie within this radius of the centre
     min_spacing_m: float = 6000.0       #: between hotspots (several H3 cells at resolution 7)
-    n_airfields: int = 3
-    hotspots_per_flight: tuple[int, int] = (4, 8)
+    n_airfields: int = 3                #: take-off places, within 0.2-0.6 of the area radius
+    hotspots_per_flight: tuple[int, int] = (4, 8)   #: (fewest, most) hotspots a tour visits
     random_thermals: tuple[int, int] = (0, 2)   #: per flight, thermals away from any hotspot
-    trigger_jitter_m: float = 250.0
-    tow_height_m: float = 600.0
+    trigger_jitter_m: float = 250.0     #: 1-sigma of a trigger's move from day to day [m]
+    tow_height_m: float = 600.0         #: height of the release from the straight tow [m]
     classes: tuple[GliderClass, ...] = GLIDER_CLASSES
     start_date: _dt.date = _dt.date(2024, 5, 1)
     pilot_names: bool = True            #: write HFPLT pilot names / HFGID registrations (privacy tests)
