@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _flightdata import FLIGHTDATA, IGC_FLIGHTS  # noqa: E402
-from _synthetic_igc import GLIDER_CLASSES, HOME, Thermal, fly, write_igc  # noqa: E402
+from _synthetic_igc import GLIDER_CLASSES, HOME, two_thermal_flight, write_igc  # noqa: E402
 
 from thermaltrack.estimation.thermal_fit import (CENTRE_BOUNDED, CENTRE_OUTSIDE, ThermalFitConfig,  # noqa: E402
                                                  chi2_1dof, chi2_2dof)
@@ -46,14 +46,7 @@ def _plan(ac, off_fraction: float, direction):
     """The flight of tests/test_trusted_thermals.py for this class, the pilot circling off the core."""
     r = ac.orbit_radius_m
     o1, o2 = ((off_fraction * r * d[0], off_fraction * r * d[1]) for d in direction)
-    if ac.orbit_radius_m < 50.0:        # paragliders
-        return fly(ac, (Thermal(1500.0, 0.0, 300.0, o1), Thermal(5000.0, 0.0, 300.0, o2)), wind_mps=(3.0, 1.0),
-                   model="wharington", strength_mps=2.5, radius_m=80.0, duration_s=1300.0, start_height_m=800.0)
-    if ac.orbit_radius_m < 60.0:        # the hang glider
-        return fly(ac, (Thermal(2000.0, 0.0, 300.0, o1), Thermal(6500.0, 0.0, 300.0, o2)), wind_mps=(-3.0, 2.0),
-                   model="allen", duration_s=1300.0, start_height_m=900.0)
-    return fly(ac, (Thermal(4000.0, 0.0, 300.0, o1), Thermal(14000.0, 0.0, 300.0, o2)), wind_mps=(4.0, -2.0),
-               model="allen", duration_s=1400.0)
+    return two_thermal_flight(ac, o1, o2)
 
 
 def synthetic(tmp: Path) -> list[dict]:

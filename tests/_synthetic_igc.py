@@ -162,6 +162,22 @@ def fly(aircraft: Aircraft, thermals: tuple[Thermal, ...], *, wind_mps=(4.0, -2.
                  circ, tuple(thermals), tuple(wind_mps))
 
 
+def two_thermal_flight(ac: Aircraft, offset1_m: tuple[float, float] = (0.0, 0.0),
+                       offset2_m: tuple[float, float] = (0.0, 0.0)) -> Truth:
+    """The two-thermal flight of issue 18's checks for a glider class (by its circle radius:
+    paraglider, hang glider, sailplane), the pilot circling ``offset*_m`` (east, north) [m]
+    off each core: tests/test_trusted_thermals.py and experiments/trusted_thermals.py."""
+    o1, o2 = offset1_m, offset2_m
+    if ac.orbit_radius_m < 50.0:        # paragliders
+        return fly(ac, (Thermal(1500.0, 0.0, 300.0, o1), Thermal(5000.0, 0.0, 300.0, o2)), wind_mps=(3.0, 1.0),
+                   model="wharington", strength_mps=2.5, radius_m=80.0, duration_s=1300.0, start_height_m=800.0)
+    if ac.orbit_radius_m < 60.0:        # the hang glider
+        return fly(ac, (Thermal(2000.0, 0.0, 300.0, o1), Thermal(6500.0, 0.0, 300.0, o2)), wind_mps=(-3.0, 2.0),
+                   model="allen", duration_s=1300.0, start_height_m=900.0)
+    return fly(ac, (Thermal(4000.0, 0.0, 300.0, o1), Thermal(14000.0, 0.0, 300.0, o2)), wind_mps=(4.0, -2.0),
+               model="allen", duration_s=1400.0)
+
+
 def _ar1(rng, n, dt_s, sigma, tau_s):
     a = math.exp(-dt_s / tau_s)
     x = np.empty(n)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from _flightdata import IGC_FLIGHTS, flight_file
-from _synthetic_igc import GLIDER_CLASSES, HOME, Thermal, fly, write_igc
+from _synthetic_igc import GLIDER_CLASSES, HOME, two_thermal_flight, write_igc
 from thermaltrack.estimation.thermal_fit import chi2_2dof
 from thermaltrack.flightlog.circling import detect_circling
 from thermaltrack.flightlog.load import load_flight
@@ -34,45 +34,32 @@ def _truth_flight(ac, offset_fraction: float = 0.0):
     """Two thermals; the pilot circles ``offset_fraction`` circle radii off each core (east
     of the first, south of the second)."""
     off = offset_fraction * ac.orbit_radius_m
-    o1, o2 = (off, 0.0), (0.0, -off)
-    if ac.orbit_radius_m < 50.0:        # paragliders: the synthetic tests' paraglider flight
-        return fly(ac, (Thermal(1500.0, 0.0, 300.0, o1), Thermal(5000.0, 0.0, 300.0, o2)), wind_mps=(3.0, 1.0),
-                   model="wharington", strength_mps=2.5, radius_m=80.0, duration_s=1300.0, start_height_m=800.0)
-    if ac.orbit_radius_m < 60.0:        # the hang glider
-        return fly(ac, (Thermal(2000.0, 0.0, 300.0, o1), Thermal(6500.0, 0.0, 300.0, o2)), wind_mps=(-3.0, 2.0),
-                   model="allen", duration_s=1300.0, start_height_m=900.0)
-    return fly(ac, (Thermal(4000.0, 0.0, 300.0, o1), Thermal(14000.0, 0.0, 300.0, o2)), wind_mps=(4.0, -2.0),
-               model="allen", duration_s=1400.0)
+    return two_thermal_flight(ac, (off, 0.0), (0.0, -off))
+
+
+def _analysed(tmp, offset_fraction: float) -> dict:
+    """Per class and fix interval: (truth, analysis, shift of the file's ENU origin in HOME's frame)."""
+    out = {}
+    for name, ac in GLIDER_CLASSES.items():
+        truth = _truth_flight(ac, offset_fraction)
+        for fix_s in (1, 4):
+            fl = load_flight(write_igc(tmp / f"{name}_{fix_s}.igc", truth, fix_s=fix_s, seed=fix_s))
+            lat, lon, _ = enu_to_geodetic(0.0, 0.0, 0.0, fl.telemetry.home)
+            sx, sy, _ = geodetic_to_enu(lat, lon, 0.0, HOME)
+            out[name, fix_s] = (truth, analyse_flight(fl), (float(sx), float(sy)))
+    return out
 
 
 @pytest.fixture(scope="module")
 def synthetic_results(tmp_path_factory):
     """Per class and fix interval: (truth, analysis, shift of the file's ENU origin in HOME's frame)."""
-    out = {}
-    tmp = tmp_path_factory.mktemp("trust")
-    for name, ac in GLIDER_CLASSES.items():
-        truth = _truth_flight(ac)
-        for fix_s in (1, 4):
-            fl = load_flight(write_igc(tmp / f"{name}_{fix_s}.igc", truth, fix_s=fix_s, seed=fix_s))
-            lat, lon, _ = enu_to_geodetic(0.0, 0.0, 0.0, fl.telemetry.home)
-            sx, sy, _ = geodetic_to_enu(lat, lon, 0.0, HOME)
-            out[name, fix_s] = (truth, analyse_flight(fl), (float(sx), float(sy)))
-    return out
+    return _analysed(tmp_path_factory.mktemp("trust"), 0.0)
 
 
 @pytest.fixture(scope="module")
 def offset_results(tmp_path_factory):
     """The same flights with the pilot circling half a circle radius off each core."""
-    out = {}
-    tmp = tmp_path_factory.mktemp("trust_offset")
-    for name, ac in GLIDER_CLASSES.items():
-        truth = _truth_flight(ac, 0.5)
-        for fix_s in (1, 4):
-            fl = load_flight(write_igc(tmp / f"{name}_{fix_s}.igc", truth, fix_s=fix_s, seed=fix_s))
-            lat, lon, _ = enu_to_geodetic(0.0, 0.0, 0.0, fl.telemetry.home)
-            sx, sy, _ = geodetic_to_enu(lat, lon, 0.0, HOME)
-            out[name, fix_s] = (truth, analyse_flight(fl), (float(sx), float(sy)))
-    return out
+    return _analysed(tmp_path_factory.mktemp("trust_offset"), 0.5)
 
 
 def _per_thermal(truth, a, shift):
