@@ -14,9 +14,13 @@ $(BIN)/python:
 	$(BIN)/python tools/heartbeat.py "make: still upgrading pip" $(BIN)/python -m pip install --quiet --upgrade pip
 
 # One stamp per extra, rebuilt when pyproject.toml changes.
+# Then the kernels a single recorded flight runs, compiled ahead of time so that
+# `thermaltrack track` starts without numba (estimation/kernel_aot.py; a no-op when built,
+# and where it cannot be built, no C compiler, the JIT stays the path: hence the -).
 $(VENV)/.stamp-%: pyproject.toml | $(BIN)/python
 	@echo "make: installing thermaltrack[$*] and its dependencies into $(VENV) (the first time: minutes)"
 	$(BIN)/python tools/heartbeat.py "make: still installing thermaltrack[$*]" $(BIN)/python -m pip install --quiet -e ".[$*]"
+	-$(BIN)/python tools/heartbeat.py "make: still compiling the kernels" $(BIN)/python -m thermaltrack.estimation.kernel_aot
 	@touch $@
 
 venv: $(VENV)/.stamp-all
@@ -28,7 +32,8 @@ test: $(VENV)/.stamp-test
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 -q
 
 # the one-filter kernel built ahead of time first (estimation/kernel_aot.py; the JIT stays
-# the path when it cannot be built), then the filter and map rows, then `thermaltrack track`
+# the path when it cannot be built; after a change to the kernels the stamp is not
+# rebuilt, so again here), then the filter and map rows, then `thermaltrack track`
 bench: $(VENV)/.stamp-bench
 	-$(BIN)/python -m thermaltrack.estimation.kernel_aot
 	$(BIN)/python benchmarks/run.py --archive

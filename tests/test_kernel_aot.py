@@ -22,7 +22,10 @@ SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 @pytest.fixture(scope="module")
 def aot():
-    kernel_aot.build()  # a no-op once built for these sources (about 30 s the first time)
+    try:
+        kernel_aot.build()  # a no-op once built for these sources (about 30 s the first time)
+    except RuntimeError as exc:  # no C compiler, or a numba without numba.pycc: the JIT stays the path
+        pytest.skip(f"the kernels cannot be compiled ahead of time here: {exc}")
     kernel_aot._loaded = False
     module = kernel_aot.load()
     assert module is not None
