@@ -1,6 +1,8 @@
 """``thermaltrack live --mission FILE`` end to end over UDP on loopback (the simulated vehicle,
-time accelerated, as tests/test_live_e2e.py): the companion flies with the thermal memory and
-the mission layer above the automatic rule, through the same commander and safety.
+time accelerated and in lockstep, as tests/test_live_e2e.py, so durations and timeouts are
+vehicle seconds and a loaded machine slows the run without changing it): the companion flies
+with the thermal memory and the mission layer above the automatic rule, through the same
+commander and safety.
 
 Physics as tests/test_live_e2e.py's module docstring: the project's default Allen thermal
 gives 2.0-2.5 m/s at the 50-60 m orbit, the SBXC sinks 0.49 m/s there, so the expected climb
@@ -15,7 +17,7 @@ import pytest
 
 pytest.importorskip("pymavlink")
 
-from _live_helpers import LOOPBACK, THERMAL_M, analyse, free_udp_port, live_argv, orbit_commands, vehicle_argv  # noqa: E402
+from _live_helpers import LOOPBACK, THERMAL_M, WALL_BOUND_S, analyse, free_udp_port, live_argv, orbit_commands, vehicle_argv  # noqa: E402
 
 from thermaltrack.cli.live import build_config  # noqa: E402
 from thermaltrack.cli import build_parser  # noqa: E402
@@ -26,14 +28,19 @@ def test_live_mission_takes_the_thermal_remembers_it_and_restores(procs, tmp_pat
     mission = tmp_path / "mission.json"
     mission.write_text(json.dumps({"maccready_mps": 0.5, "low_height_m": 100.0}))  # no waypoints: endurance
     port = free_udp_port()
-    summary, superlog = tmp_path / "vehicle.json", tmp_path / "superlog.csv"
-    procs.start("vehicle", vehicle_argv(f"udpin:{LOOPBACK}:{port}", summary, 300.0))
-    procs.start("live", live_argv(f"udpout:{LOOPBACK}:{port}", superlog, 12.0, "--mission", str(mission)))
-    assert procs.wait("live", 40.0) == 0, procs.text("live")
-    assert procs.wait("vehicle", 40.0) == 0, procs.text("vehicle")
+    summary, superlog, lock = tmp_path / "vehicle.json", tmp_path / "superlog.csv", tmp_path / "clock"
+    # the companion stops after 240 vehicle seconds (12 wall seconds at 20x before the lockstep:
+    # a loaded machine could cut that flight short); the vehicle flies 300, so the restore at
+    # the companion's stop reaches a vehicle still flying
+    procs.start("vehicle", vehicle_argv(f"udpin:{LOOPBACK}:{port}", summary, 300.0, lockstep=lock))
+    procs.start("live", live_argv(f"udpout:{LOOPBACK}:{port}", superlog, 240.0, "--mission", str(mission),
+                                  lockstep=lock))
+    assert procs.wait("live", WALL_BOUND_S) == 0, procs.text("live")
+    assert procs.wait("vehicle", WALL_BOUND_S) == 0, procs.text("vehicle")
     log = procs.text("live")
     a = analyse(summary, superlog)
     s = a["summary"]
+    assert s["lockstep"] is not None and s["lockstep"]["stalls"] == 0, s["lockstep"]
     assert "mission: endurance, MacCready 0.5 m/s" in log, log[-2000:]
     # the rule found the thermal, the mission layer judged it worth the setting and took it
     assert "mission: TAKE_THERMAL (expected climb +" in log, log[-2000:]
