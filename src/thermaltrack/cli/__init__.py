@@ -76,6 +76,11 @@ class _SubParsers:
         kwargs["formatter_class"] = HelpFormatter  # one look for every command
         return self._action.add_parser(name, **kwargs)
 
+    def discard(self, name: str) -> None:
+        """Forget command ``name``'s parser (one its ``register`` left half made)."""
+        self._action._name_parser_map.pop(name, None)
+        self._action._choices_actions[:] = [a for a in self._action._choices_actions if a.dest != name]
+
 
 class _LazyParsers(dict):
     """The subparsers' name -> parser map (argparse's ``_name_parser_map`` and ``choices``)
@@ -123,6 +128,9 @@ class _LazySubParsers:
         self._parsers[name] = parser
         return parser
 
+    def discard(self, name: str) -> None:
+        """Nothing to forget: the stand-in's ``add_parser`` replaces the half-made parser."""
+
 
 def _command_module(name: str):
     """The module of command ``name`` (a module name of SUBCOMMANDS), or the
@@ -135,10 +143,35 @@ def _command_module(name: str):
         return MissingExtraError(exc.name, f"thermaltrack {name.replace('_', '-')}")
 
 
+def _register(sub, name: str) -> None:
+    """Command ``name``'s parser into ``sub``, or a stand-in that says which extra it needs:
+    a missing optional package may show when its module is imported or only when
+    ``register`` imports what the options' defaults come from (``live``: the commander)."""
+    module = _command_module(name)
+    if not isinstance(module, MissingExtraError):
+        try:
+            module.register(sub)
+            return
+        except ModuleNotFoundError as exc:
+            top = (exc.name or "").split(".")[0]
+            if top not in OPTIONAL_PACKAGES:
+                raise  # not a missing extra: a bug to surface
+            module = MissingExtraError(top, f"thermaltrack {name.replace('_', '-')}")
+            sub.discard(name.replace("_", "-"))
+    _add_stand_in(sub, name, module)
+
+
 def _add_stand_in(sub, name: str, err: MissingExtraError) -> None:
     stand_in = sub.add_parser(name.replace("_", "-"), help=f"(unavailable: {err})")
-    stand_in.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-    stand_in.set_defaults(func=_unavailable(err))
+    run = _unavailable(err)
+    stand_in.set_defaults(func=run)
+
+    def take_everything(args=None, namespace=None):  # the command cannot run: its options do not matter
+        ns = namespace if namespace is not None else argparse.Namespace()
+        ns.func = run
+        return ns, []
+
+    stand_in.parse_known_args = take_everything  # argparse's REMAINDER refuses a leading --option
 
 
 def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
@@ -156,21 +189,12 @@ def build_parser(lazy: bool = True) -> argparse.ArgumentParser:
     if not lazy:
         sub = _SubParsers(action)
         for name in SUBCOMMANDS:
-            module = _command_module(name)
-            if isinstance(module, MissingExtraError):
-                _add_stand_in(sub, name, module)
-            else:
-                module.register(sub)
+            _register(sub, name)
         return parser
     modules = {name.replace("_", "-"): name for name in SUBCOMMANDS}
 
     def build(command: str) -> None:
-        module = _command_module(modules[command])
-        lazy_sub = _LazySubParsers(action, parsers)
-        if isinstance(module, MissingExtraError):
-            _add_stand_in(lazy_sub, modules[command], module)
-        else:
-            module.register(lazy_sub)
+        _register(_LazySubParsers(action, parsers), modules[command])
 
     parsers = _LazyParsers(build)
     action._name_parser_map = action.choices = parsers
