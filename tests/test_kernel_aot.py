@@ -76,8 +76,14 @@ def test_the_built_loop_gives_the_jit_bits(aot, model, preset, windy):
 
 def test_the_filter_runs_it_and_the_jit_gives_the_same(aot, monkeypatch):
     e, n, z, dt, we, wn = (a[:, 0] for a in _inputs(seed=3))
+    taken = []
+    real = kernel_aot.run_one
+    monkeypatch.setattr(kernel_aot, "run_one", lambda *a, **k: taken.append(1) or real(*a, **k))
+    # this process has the JIT kernels (the rule then takes them): as a fresh `track` process
+    monkeypatch.setattr(kernel_aot, "use_for_run", lambda n_steps: True)
     f = ThermalUKF(preset=presets.RECORDED_FLIGHT)
     a = f.run(e, n, z, dt, wind_east_mps=we, wind_north_mps=wn)
+    assert taken == [1]  # the built loop ran
     monkeypatch.setattr(kernel_aot, "_loaded", None)  # as if not built: the JIT loop
     g = ThermalUKF(preset=presets.RECORDED_FLIGHT)
     b = g.run(e, n, z, dt, wind_east_mps=we, wind_north_mps=wn)
@@ -87,6 +93,15 @@ def test_the_filter_runs_it_and_the_jit_gives_the_same(aot, monkeypatch):
     assert f.estimate.n_bad_wind == g.estimate.n_bad_wind == 5
     # and the streaming step after the run continues both the same (JIT entry, lazily made)
     assert np.array_equal(f.update(10.0, 5.0, 1.0, 1.0), g.update(10.0, 5.0, 1.0, 1.0))
+
+
+def test_the_built_loop_only_where_numbas_start_is_most_of_the_cost(monkeypatch):
+    # the JIT kernels loaded (as in this process): their start is paid and their loop is faster
+    assert "thermaltrack.estimation.kernels" in sys.modules
+    assert not kernel_aot.use_for_run(5_000)
+    monkeypatch.delitem(sys.modules, "thermaltrack.estimation.kernels")  # a fresh process's view
+    assert kernel_aot.use_for_run(5_000) and kernel_aot.use_for_run(kernel_aot.JIT_PAYS_ABOVE_STEPS - 1)
+    assert not kernel_aot.use_for_run(kernel_aot.JIT_PAYS_ABOVE_STEPS)
 
 
 def test_a_stale_or_disabled_build_is_not_loaded(aot, monkeypatch, tmp_path):

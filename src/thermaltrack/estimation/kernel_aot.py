@@ -109,6 +109,20 @@ def load() -> ModuleType | None:
     return module
 
 
+#: Steps of one filter's run above which the JIT's loop pays for numba's start: the built
+#: loop runs slower (ThermalUKF.run, one filter, T = 200,000, best of 7 in 3 interleaved
+#: rounds on an idle machine: 0.20-0.28 against 0.12-0.13 us a step, 2026-12-15), and the
+#: start it saves is about 0.8 CPU s, so the two break even near 0.8 s / 0.08 us = 10^7 steps.
+JIT_PAYS_ABOVE_STEPS = 10_000_000
+
+
+def use_for_run(n_steps: int) -> bool:
+    """Whether a one-filter run of ``n_steps`` should take the built loop: only while this
+    process has not started the JIT kernels (then their start is paid, and their loop is
+    faster) and the run is short enough for the start to be most of its cost."""
+    return "thermaltrack.estimation.kernels" not in sys.modules and n_steps < JIT_PAYS_ABOVE_STEPS
+
+
 def run_one(module: ModuleType, p: NDArray, S: NDArray, east_m: NDArray, north_m: NDArray, w_hat_mps: NDArray,
             dt_s: NDArray, wind_east_mps: NDArray | None = None,
             wind_north_mps: NDArray | None = None) -> dict[str, NDArray]:  # fmt: skip

@@ -562,7 +562,7 @@ class ThermalUKF(BatchedThermalFilter):
         wind = {}
         if windy:
             wind = {"wind_east_mps": per_step(we, "wind_east_mps"), "wind_north_mps": per_step(wn, "wind_north_mps")}
-        aot = kernel_aot.load() if m == 1 else None
+        aot = kernel_aot.load() if m == 1 and kernel_aot.use_for_run(T) else None
         if aot is not None:  # the same loop built ahead of time: no numba start (kernel_aot.py)
             out = kernel_aot.run_one(aot, self._params, self._S, e, n, z, dt, **wind)
         else:
