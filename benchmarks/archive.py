@@ -111,21 +111,52 @@ def pipeline_rows(files: list[Path]) -> list[dict]:
     return rows
 
 
-class RssSampler:
-    """Peak and trace of the resident memory of this process and its children (the workers)."""
+class PeriodicSampler:
+    """Calls :meth:`sample` on entry, every ``every_s`` in a thread, and on exit (a context
+    manager); :class:`RssSampler` here and ``tools/map_memory.py``'s sampler say what a sample is."""
 
-    def __init__(self, every_s: float = 2.0):
+    def __init__(self, every_s: float):
         import psutil
 
         self.proc = psutil.Process()
         self.every = every_s
-        self.trace: list[tuple[float, float, float]] = []   # t, client MB, workers MB
-        self.child_cpu: dict[int, float] = {}                # last CPU seconds seen per child process
+        self.t0 = time.perf_counter()
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
-        self.t0 = time.perf_counter()
 
-    def _sample(self) -> None:
+    def sample(self) -> None:
+        raise NotImplementedError
+
+    def _after_sample(self) -> None:
+        """What the thread does after each periodic sample (nothing by default)."""
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.every):
+            self.sample()
+            self._after_sample()
+
+    def __enter__(self):
+        self.sample()
+        self._t.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._t.join()
+        self.sample()
+
+
+class RssSampler(PeriodicSampler):
+    """Peak and trace of the resident memory of this process and its children (the workers)."""
+
+    dump_to: Path | None = None
+
+    def __init__(self, every_s: float = 2.0):
+        super().__init__(every_s)
+        self.trace: list[tuple[float, float, float]] = []   # t, client MB, workers MB
+        self.child_cpu: dict[int, float] = {}                # last CPU seconds seen per child process
+
+    def sample(self) -> None:
         own = self.proc.memory_info().rss
         kids = 0
         for c in self.proc.children(recursive=True):
@@ -137,23 +168,9 @@ class RssSampler:
                 pass
         self.trace.append((time.perf_counter() - self.t0, own / 2**20, kids / 2**20))
 
-    dump_to: Path | None = None
-
-    def _run(self) -> None:
-        while not self._stop.wait(self.every):
-            self._sample()
-            if self.dump_to is not None and len(self.trace) % 15 == 0:
-                self.dump_to.write_text(json.dumps(self.trace))   # a run stopped early keeps its trace
-
-    def __enter__(self):
-        self._sample()
-        self._t.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._t.join()
-        self._sample()
+    def _after_sample(self) -> None:
+        if self.dump_to is not None and len(self.trace) % 15 == 0:
+            self.dump_to.write_text(json.dumps(self.trace))   # a run stopped early keeps its trace
 
 
 def engine_row(inputs: list, out: Path, workers: int, label: str, *, fresh: bool = True,

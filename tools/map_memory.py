@@ -17,7 +17,6 @@ import argparse
 import json
 import os
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -25,20 +24,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
+from archive import PeriodicSampler  # noqa: E402  (benchmarks/, first on the path)
 
-class Sampler:
+
+class Sampler(PeriodicSampler):
     """RSS of this process and of each child process [MB] every ``every_s``, with the committed batches."""
 
     def __init__(self, every_s: float = 2.0):
-        import psutil
-
-        self.proc = psutil.Process()
-        self.every = every_s
+        super().__init__(every_s)
         self.trace: list[dict] = []
-        self.t0 = time.perf_counter()
         self.batches = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
 
     def sample(self) -> None:
         kids = {}
@@ -49,20 +44,6 @@ class Sampler:
                 pass
         self.trace.append({"t_s": time.perf_counter() - self.t0, "client_mb": self.proc.memory_info().rss / 2**20,
                            "children_mb": kids, "batches": self.batches, "load": os.getloadavg()[0]})
-
-    def _run(self) -> None:
-        while not self._stop.wait(self.every):
-            self.sample()
-
-    def __enter__(self):
-        self.sample()
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join()
-        self.sample()
 
 
 def summarise(trace: list[dict], n_flights: int, batch_size: int) -> dict:
