@@ -230,3 +230,24 @@ def test_demo_maps_section(tmp_path):
     found = next(line for line in md.splitlines() if "synthetic hotspots found" in line)
     n, of = (int(x) for x in found.split("|")[2].strip().split(" of "))
     assert of == 5 and n >= 4     # 24 flights over 5 hotspots: at least 4 found (cell or neighbour)
+
+
+@pytest.mark.flightdata
+def test_catalogue_carries_the_trusted_centres_status(tmp_path):
+    """napret's first thermal: its centre is "bounded by the circles" (docs/flights.md; the same
+    status `thermaltrack track`'s exports write, test_trusted_thermals.py); the map's thermal row
+    says so too, through the Parquet catalogue, and the filter's records have no such status."""
+    from _flightdata import flight_file
+
+    from thermaltrack.flightlog.load import load_flight
+    from thermaltrack.flightlog.pipeline import analyse_flight
+
+    src = flight_file("igc_lib_napret.igc")
+    want = [th.centre_status for th in analyse_flight(load_flight(src)).offline.thermals]
+    assert want[0] == "bounded by the circles" and set(want[1:]) == {"fitted"}
+    run_map([src], tmp_path / "trusted", MapConfig(min_thermals=1))
+    rows = _sorted(Catalogue.open(tmp_path / "trusted" / "catalogue").thermals(), ["thermal"])
+    assert [r["centre_status"] for r in rows] == want
+    run_map([src], tmp_path / "filter", MapConfig(min_thermals=1, trusted=False))
+    rows = Catalogue.open(tmp_path / "filter" / "catalogue").thermals().to_pylist()
+    assert rows and {r["centre_status"] for r in rows} == {None}

@@ -42,7 +42,8 @@ def thermal_schema():
     ts = pa.timestamp("us", tz="UTC")
     types = {"flight_id": pa.string(), "thermal": pa.int32(), "month": pa.string(), "date": pa.string(),
              "start_utc": ts, "end_utc": ts, "glider_class": pa.string(), "wind_source": pa.string(),
-             "strength_status": pa.string(), "radius_status": pa.string(), "source_kind": pa.string()}
+             "strength_status": pa.string(), "radius_status": pa.string(), "centre_status": pa.string(),
+             "source_kind": pa.string()}
     return pa.schema([(c, types.get(c, pa.float64())) for c in THERMAL_COLUMNS])
 
 

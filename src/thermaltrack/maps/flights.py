@@ -46,7 +46,7 @@ THERMAL_COLUMNS = (
     "lat_deg", "lon_deg", "base_lat_deg", "base_lon_deg", "top_lat_deg", "top_lon_deg", "ground_lat_deg",
     "ground_lon_deg", "drift_east_mps", "drift_north_mps", "strength_mps", "radius_m", "strength_sd_mps",
     "radius_sd_m", "sigma_m", "climb_mps", "height_gain_m", "base_m", "top_m", "ground_m", "duration_s",
-    "wind_source", "strength_status", "radius_status", "source_kind",
+    "wind_source", "strength_status", "radius_status", "centre_status", "source_kind",
 )
 FLIGHT_COLUMNS = (
     "flight_id", "source", "status", "error", "kind", "month", "date", "start_utc", "glider_class", "glider_type",
@@ -166,7 +166,8 @@ def process_bytes(name: str, data: bytes | str, cfg: FlightWorkConfig = FlightWo
             "height_gain_m": th.height_gain_m, "base_m": th.base_m, "top_m": th.top_m, "ground_m": ground_m,
             "duration_s": th.duration_s, "wind_source": wind_source,
             "strength_status": getattr(th, "strength_status", None), "radius_status": getattr(th, "radius_status", None),
-            "source_kind": kind,
+            # a trusted thermal's centre: fitted, bounded by the circles, outside the circles (offline.py); None for the filter's
+            "centre_status": getattr(th, "centre_status", None), "source_kind": kind,
         })
     cells = track_cells(tel.lat_deg, tel.lon_deg, cfg.pass_resolution)
     row = {
