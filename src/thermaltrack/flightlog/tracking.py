@@ -52,6 +52,8 @@ __all__ = ["RECORDED_FLIGHT", "RECORDED_FLIGHT_SLOW", "SLOW_CIRCLE_RADIUS_M", "c
 
 #: circling radius [m] below which :func:`recorded_flight_preset` picks RECORDED_FLIGHT_SLOW
 SLOW_CIRCLE_RADIUS_M = 60.0
+#: filter steps per kernel call of a run without a progress bar (track_flight)
+_ONE_CALL_STEPS = 1_000_000
 
 
 def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
@@ -250,15 +252,18 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
     source = wind_source if wind_source is not None else _wind_source_of(wind)
     wind = wind if wind is not None else WindSeries.zero()
     tracker = ThermalTracker(preset, model, wind_source=source, backend=backend, memory=memory)
-    run = tracker.run(tel, w_hat_mps=w, wind_mps=_step_wind(tel.time_s, idx, wind), progress=progress, chunk=chunk)
+    # without a progress bar the chunks only split the kernel calls (the same numbers; each call
+    # costs its wrappers ~0.1 ms): one call a flight, below the JIT's threshold (kernel_aot.py)
+    run = tracker.run(tel, w_hat_mps=w, wind_mps=_step_wind(tel.time_s, idx, wind), progress=progress,
+                      chunk=chunk if progress is not None else max(chunk, min(idx.size, _ONE_CALL_STEPS)))
     est = run.estimate
     dist = est.distance_m(tel.east_m[idx], tel.north_m[idx])
     if near_distance_m is None:
         near_distance_m = 0.5 * preset.reset_min_distance_m if preset.reset_min_distance_m else 150.0
     near = dist <= np.maximum(2.0 * est.radius_m, near_distance_m)
-    spans = _near_spans(run.time_s, near, run.soft_reset, max_gap_s)
+    first, last = _near_span_bounds(run.time_s, near, run.soft_reset, max_gap_s)
     rules = (min_duration_s, min_strength_mps, min_turn_deg)
-    records, in_thermal = _cut_records(flight, idx, run, spans, wind, rules)
+    records, in_thermal = _cut_records_fast(flight, idx, run, first, last, wind, rules)
     return TrackResult(flight=flight, index=idx, time_s=run.time_s, w_hat_mps=run.w_hat_mps, state=run.state,
                        covariance=run.covariance, soft_reset=run.soft_reset, in_thermal=in_thermal, thermals=records,
                        wind=wind, preset=preset, model=str(model), notes=tuple(notes), wind_source=run.wind_source,
@@ -281,7 +286,15 @@ def _step_wind(time_s: np.ndarray, idx: np.ndarray, wind: WindSeries) -> np.ndar
 
 
 def _near_spans(t: np.ndarray, near: np.ndarray, reset: np.ndarray, max_gap_s: float) -> list[tuple[int, int]]:
-    """Runs of "near" steps (first, last), cut at every soft reset, gaps up to ``max_gap_s`` bridged.
+    """Runs of "near" steps (first, last), cut at every soft reset, gaps up to ``max_gap_s`` bridged
+    (:func:`_near_span_bounds` as a list of pairs)."""
+    first, last = _near_span_bounds(t, near, reset, max_gap_s)
+    return list(zip(first.tolist(), last.tolist()))
+
+
+def _near_span_bounds(t: np.ndarray, near: np.ndarray, reset: np.ndarray, max_gap_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The first and last steps [k] of the runs of "near" steps, cut at every soft reset, gaps up
+    to ``max_gap_s`` bridged.
 
     In one pass over the near steps (a flight has hundreds of soft resets: a loop over the
     pieces between them cost more than the filter, docs/maps.md): a run starts at the first
@@ -289,19 +302,92 @@ def _near_spans(t: np.ndarray, near: np.ndarray, reset: np.ndarray, max_gap_s: f
     """
     sel = np.flatnonzero(near)
     if sel.size == 0:
-        return []
+        return sel, sel
     piece = np.cumsum(np.asarray(reset, bool))[sel]
     new = np.ones(sel.size, bool)
     new[1:] = (piece[1:] != piece[:-1]) | (np.diff(t[sel]) > max_gap_s)
     first = np.flatnonzero(new)
     last = np.append(first[1:] - 1, sel.size - 1)
-    return list(zip(sel[first].tolist(), sel[last].tolist()))
+    return sel[first], sel[last]
+
+
+def _cut_records_fast(flight: Flight, idx: np.ndarray, run, first: np.ndarray, last: np.ndarray, wind: WindSeries,
+                      rules: tuple[float, float, float]) -> tuple[list[ThermalRecord], np.ndarray]:
+    """:func:`_cut_records` (the reference, the same records bit for bit: tests/test_maps_records.py)
+    with its per-flight passes cut to the spans that can be thermals: of a flight's ~130 spans
+    (most a few steps after a soft reset) a handful pass the length rules, so the height gain
+    is taken at their ends only, the turn from the headings inside them only (the same element
+    arithmetic as the whole-flight pass, so the same sums), and the records are built in one go."""
+    min_duration_s, min_strength_mps, min_turn_deg = rules
+    tel = flight.telemetry
+    t, z = run.time_s, run.w_hat_mps
+    in_thermal = np.zeros(idx.size, bool)
+    long_enough = (last - first >= 2) & ~(t[last] - t[first] < min_duration_s)
+    s0, s1 = first[long_enough], last[long_enough]
+    alt = np.asarray(tel.alt_m, float)   # the records' one datum (_cut_records)
+    gain = alt[idx[s1]] - alt[idx[s0]]
+    climbing = gain > 0
+    s0, s1, gain = s0[climbing], s1[climbing], gain[climbing]
+    east, north = tel.east_m, tel.north_m
+    min_turn_rad = np.radians(min_turn_deg)
+    kept: list[tuple[int, int, float, float]] = []
+    for a, b, g in zip(s0.tolist(), s1.tolist(), gain.tolist()):
+        mean_w = float(np.mean(z[a:b + 1]))
+        if mean_w < min_strength_mps:
+            continue
+        # the ground track's headings at steps a..b (step 0 has none: NaN, as in _cut_records)
+        # and the turns between them at a+1..b
+        k = idx[max(a - 1, 0):b + 1]
+        heading = np.arctan2(np.diff(east[k]), np.diff(north[k]))
+        if a == 0:
+            heading = np.concatenate([[np.nan], heading])
+        dpsi = np.nan_to_num((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
+        if abs(np.sum(dpsi)) < min_turn_rad:
+            continue  # no full circle: the centre is not observable (thesis 4.1), e.g. a launch
+        in_thermal[a:b + 1] = True
+        kept.append((a, b, g, mean_w))
+    return _records(flight, idx, run, kept, wind), in_thermal
+
+
+def _records(flight: Flight, idx: np.ndarray, run, kept: list[tuple[int, int, float, float]],
+             wind: WindSeries) -> list[ThermalRecord]:
+    """:func:`_record` for every kept span at once: each number by the same arithmetic on the
+    records' arrays, then the records built from plain floats."""
+    if not kept:
+        return []
+    tel = flight.telemetry
+    pts_e, pts_n = _record_points(run, kept)
+    lat, lon, _ = enu_to_geodetic(pts_e, pts_n, np.zeros(pts_e.shape), tel.home)
+    t, state, cov = run.time_s, np.asarray(run.state, float), run.covariance
+    s0 = np.array([k[0] for k in kept], dtype=np.int64)
+    s1 = np.array([k[1] for k in kept], dtype=np.int64)
+    Pc = cov[s1]
+    we, wn = wind.at(0.5 * (t[s0] + t[s1]))
+    alt = np.asarray(tel.alt_m)
+    base = [float(np.min(alt[idx[a:b + 1]])) for a, b in zip(s0.tolist(), s1.tolist())]
+    top = [float(np.max(alt[idx[a:b + 1]])) for a, b in zip(s0.tolist(), s1.tolist())]
+    cols = zip(t[s0].tolist(), t[s1].tolist(), lat.tolist(), lon.tolist(), pts_e[:, 1].tolist(), pts_n[:, 1].tolist(),
+               state[s1, 0].tolist(), state[s1, 1].tolist(), np.sqrt(Pc[:, 0, 0]).tolist(), np.sqrt(Pc[:, 1, 1]).tolist(),
+               Pc[:, 2, 2].tolist(), Pc[:, 3, 3].tolist(), Pc[:, 2, 3].tolist(), base, top, we.tolist(), wn.tolist())
+    out = []
+    for k, ((a, b, gain, mean_w), (t0, t1, la, lo, e_m, n_m, W, R, sw, sr, ve, vn, c, lo_m, hi_m, w_e, w_n)) in \
+            enumerate(zip(kept, cols)):
+        out.append(ThermalRecord(
+            index=k + 1, start_s=t0, end_s=t1, start_utc=flight.utc(t0), end_utc=flight.utc(t1),
+            lat_deg=la[1], lon_deg=lo[1], base_lat_deg=la[0], base_lon_deg=lo[0], top_lat_deg=la[2], top_lon_deg=lo[2],
+            east_m=e_m, north_m=n_m, strength_mps=W, radius_m=R, strength_sd_mps=sw, radius_sd_m=sr,
+            centre_cov_m2=(ve, vn, c), mean_climb_mps=gain / (t1 - t0), height_gain_m=gain, base_m=lo_m, top_m=hi_m,
+            mean_w_hat_mps=mean_w, drift_east_mps=w_e, drift_north_mps=w_n, n_samples=b - a + 1,
+            wind_source=run.wind_source))
+    return out
 
 
 def _cut_records(flight: Flight, idx: np.ndarray, run, spans: list[tuple[int, int]], wind: WindSeries,
                  rules: tuple[float, float, float]) -> tuple[list[ThermalRecord], np.ndarray]:
     """The spans that are thermals (long enough, climbing, lift, a full circle) as records,
-    and the in-thermal flag per step (the superlog's soaring latch)."""
+    and the in-thermal flag per step (the superlog's soaring latch).
+
+    The readable reference of :func:`_cut_records_fast`, which :func:`track_flight` runs."""
     min_duration_s, min_strength_mps, min_turn_deg = rules
     tel = flight.telemetry
     t, z = run.time_s, run.w_hat_mps
@@ -390,6 +476,10 @@ def match_climbs(climbs: list[CirclingSegment], result: TrackResult, *, min_over
     climb's times) passes within ``max_distance_m`` of where the aircraft circled.
     """
     out = []
+    t = result.time_s
+    est = result.estimate
+    # the steps of [lo, hi] are a slice of a time-ordered run (the same steps, so the same means)
+    ordered = bool(np.all(np.diff(t) >= 0)) if climbs and result.thermals else False
     for c in climbs:
         covered = 0.0
         best = np.inf
@@ -398,9 +488,12 @@ def match_climbs(climbs: list[CirclingSegment], result: TrackResult, *, min_over
             if hi <= lo:
                 continue
             covered += hi - lo
-            m = (result.time_s >= lo) & (result.time_s <= hi)
-            ce = result.estimate.east_m[m]
-            cn = result.estimate.north_m[m]
+            if ordered:
+                m = slice(int(np.searchsorted(t, lo, "left")), int(np.searchsorted(t, hi, "right")))
+            else:
+                m = (t >= lo) & (t <= hi)
+            ce = est.east_m[m]
+            cn = est.north_m[m]
             if ce.size:
                 best = min(best, float(np.hypot(np.mean(ce) - c.east_m, np.mean(cn) - c.north_m)))
         frac = covered / c.duration_s if c.duration_s > 0 else 0.0

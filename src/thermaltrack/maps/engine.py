@@ -37,7 +37,7 @@ from typing import Any
 
 from ..errors import ThermaltrackError
 from .catalogue import Catalogue
-from .flights import FlightOutcome, FlightWorkConfig, process_bytes
+from .flights import FlightOutcome, FlightWorkConfig, process_many
 from .hotspots import CellStats, HotspotConfig, compute_cells
 from .inputs import InputItem, expand_inputs, flight_id
 
@@ -112,7 +112,7 @@ class MapRun:
 def process_batch(batch: list[tuple[str, bytes | str]], cfg: FlightWorkConfig) -> tuple[list[FlightOutcome], float]:
     """Run on a worker: every flight of the batch; returns the outcomes and the time taken [s]."""
     t0 = time.perf_counter()
-    out = [process_bytes(name, data, cfg) for name, data in batch]
+    out = process_many(batch, cfg)
     return out, time.perf_counter() - t0
 
 

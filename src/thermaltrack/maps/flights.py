@@ -39,7 +39,7 @@ from ..errors import ThermaltrackError
 from .h3cells import DEFAULT_PASS_RESOLUTION, track_cells
 from .inputs import InputItem, flight_id
 
-__all__ = ["FlightWorkConfig", "FlightOutcome", "process_item", "process_bytes", "THERMAL_COLUMNS", "FLIGHT_COLUMNS"]
+__all__ = ["FlightWorkConfig", "FlightOutcome", "process_item", "process_bytes", "process_many", "THERMAL_COLUMNS", "FLIGHT_COLUMNS"]
 
 THERMAL_COLUMNS = (
     "flight_id", "thermal", "month", "date", "start_utc", "end_utc", "local_time_h", "glider_class",
@@ -110,13 +110,28 @@ def process_bytes(name: str, data: bytes | str, cfg: FlightWorkConfig = FlightWo
     """The whole per-flight chain on one log's bytes; a bad flight is a failure row, never a raise.
 
     ``data`` may be the error text of an input that could not be read (a failure row).
+    :func:`process_many` on a batch of one.
     """
+    return process_many([(name, data)], cfg)[0]
+
+
+@dataclass
+class _Analysed:
+    """A flight through the pipeline, before its rows."""
+
+    fid: str
+    name: str
+    flight: Any
+    analysis: Any
+    ground_m: float
+
+
+def _analyse(name: str, data: bytes | str, cfg: FlightWorkConfig) -> _Analysed | FlightOutcome:
+    """Read and analyse one flight: the flight and its analysis, or its failure row."""
     from ..flightlog.pipeline import analyse_flight
-    from ..geo import enu_to_geodetic, geodetic_to_enu
 
     if isinstance(data, str):
         return _failure("unreadable-" + flight_id(name.encode()), name, data)
-
     fid = flight_id(data)
     try:
         flight = _load(name, data)
@@ -126,30 +141,50 @@ def process_bytes(name: str, data: bytes | str, cfg: FlightWorkConfig = FlightWo
     except Exception as exc:  # noqa: BLE001 - one flight must never end an archive's run
         where = traceback.extract_tb(exc.__traceback__)[-1]
         return _failure(fid, name, f"{type(exc).__name__}: {exc} (at {os.path.basename(where.filename)}:{where.lineno})")
+    return _Analysed(fid, name, flight, a, float(np.percentile(flight.telemetry.alt_m, 1.0)))
+
+
+def _ground_sources(done: list[_Analysed]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Every thermal's ground source (module docstring), ``(lat_deg, lon_deg)`` per flight: the
+    base centre carried upwind by drift * rise time, for all the flights' thermals in one pair of
+    conversions (pymap3d takes a home per point; each point's arithmetic is that of a
+    conversion per flight, bit for bit: tests/test_maps_records.py)."""
+    import pymap3d
+
+    recs = [th for d in done for th in d.analysis.thermals]
+    counts = [len(d.analysis.thermals) for d in done]
+    if not recs:
+        return [(np.zeros(0), np.zeros(0)) for _ in done]
+    homes = np.repeat(np.array([tuple(d.flight.telemetry.home)[:3] for d in done], float).reshape(-1, 3), counts, axis=0)
+    ground_m = np.repeat(np.array([d.ground_m for d in done], float), counts)
+    lat0, lon0, h0 = homes[:, 0], homes[:, 1], homes[:, 2]
+    cols = np.array([(r.base_lat_deg, r.base_lon_deg, r.strength_mps, r.mean_climb_mps, r.base_m, r.drift_east_mps,
+                      r.drift_north_mps) for r in recs], float)
+    base_lat, base_lon, w_fit, climb, base_m, drift_e, drift_n = cols.T
+    zero = np.zeros(len(recs))
+    b_e, b_n, _ = pymap3d.geodetic2enu(base_lat, base_lon, zero, lat0, lon0, h0, deg=True)
+    # the air's rise speed: the fit's W; where W is not determined, the climb plus 1 m/s
+    # (a circling glider's sink), a lower bound of the core's speed
+    w = np.clip(np.where(np.isfinite(w_fit), w_fit, climb + 1.0), 0.5, 8.0)
+    rise_s = np.maximum(base_m - ground_m, 0.0) / w
+    g_lat, g_lon, _ = pymap3d.enu2geodetic(b_e - drift_e * rise_s, b_n - drift_n * rise_s, zero, lat0, lon0, h0,
+                                           deg=True)
+    cuts = np.cumsum(counts)[:-1]
+    return list(zip(np.split(np.asarray(g_lat, float), cuts), np.split(np.asarray(g_lon, float), cuts)))
+
+
+def _rows(d: _Analysed, g_lat: np.ndarray, g_lon: np.ndarray, cfg: FlightWorkConfig) -> FlightOutcome:
+    """The flight row and its thermal rows."""
+    flight, a, fid, name, ground_m = d.flight, d.analysis, d.fid, d.name, d.ground_m
     tel = flight.telemetry
     start = flight.start_utc
     day = start.date().isoformat() if start else None
     month = day[:7] if day else "unknown"
     glider_class = _glider_class(a.polar)
-    ground_m = float(np.percentile(tel.alt_m, 1.0))
     wind_source = a.wind.origin
-    recs = a.thermals
     kind = "trusted" if a.offline is not None else "filter"
-    # every thermal's ground source in one conversion (module docstring): the base centre
-    # carried upwind by drift * rise time
-    if recs:
-        b_e, b_n, _ = geodetic_to_enu(np.array([r.base_lat_deg for r in recs]), np.array([r.base_lon_deg for r in recs]),
-                                      np.zeros(len(recs)), tel.home)
-        # the air's rise speed: the fit's W; where W is not determined, the climb plus 1 m/s
-        # (a circling glider's sink), a lower bound of the core's speed
-        w_fit = np.array([r.strength_mps for r in recs], float)
-        w = np.clip(np.where(np.isfinite(w_fit), w_fit, np.array([r.mean_climb_mps for r in recs]) + 1.0), 0.5, 8.0)
-        rise_s = np.maximum(np.array([r.base_m for r in recs]) - ground_m, 0.0) / w
-        g_lat, g_lon, _ = enu_to_geodetic(b_e - np.array([r.drift_east_mps for r in recs]) * rise_s,
-                                          b_n - np.array([r.drift_north_mps for r in recs]) * rise_s,
-                                          np.zeros(len(recs)), tel.home)
     thermals = []
-    for j, th in enumerate(recs):
+    for th, gla, glo in zip(a.thermals, g_lat.tolist(), g_lon.tolist()):
         mid_utc = flight.utc(0.5 * (th.start_s + th.end_s))
         local_h = float("nan")
         if mid_utc is not None:
@@ -159,7 +194,7 @@ def process_bytes(name: str, data: bytes | str, cfg: FlightWorkConfig = FlightWo
             "start_utc": th.start_utc, "end_utc": th.end_utc, "local_time_h": local_h, "glider_class": glider_class,
             "lat_deg": th.lat_deg, "lon_deg": th.lon_deg, "base_lat_deg": th.base_lat_deg,
             "base_lon_deg": th.base_lon_deg, "top_lat_deg": th.top_lat_deg, "top_lon_deg": th.top_lon_deg,
-            "ground_lat_deg": float(g_lat[j]), "ground_lon_deg": float(g_lon[j]),
+            "ground_lat_deg": gla, "ground_lon_deg": glo,
             "drift_east_mps": th.drift_east_mps, "drift_north_mps": th.drift_north_mps,
             "strength_mps": th.strength_mps, "radius_m": th.radius_m, "strength_sd_mps": th.strength_sd_mps,
             "radius_sd_m": th.radius_sd_m, "sigma_m": th.sigma_m, "climb_mps": th.mean_climb_mps,
@@ -185,6 +220,16 @@ def process_bytes(name: str, data: bytes | str, cfg: FlightWorkConfig = FlightWo
     row["track_lat"] = np.round(tel.lat_deg[k], 5).tolist()
     row["track_lon"] = np.round(tel.lon_deg[k], 5).tolist()
     return FlightOutcome(row, thermals, len(tel))
+
+
+def process_many(batch: list[tuple[str, bytes | str]], cfg: FlightWorkConfig = FlightWorkConfig()) -> list[FlightOutcome]:
+    """:func:`process_bytes` on every ``(name, bytes)`` of a batch (a worker's task), in order:
+    each flight through the pipeline, then the thermals' ground sources of all of them at once,
+    then the rows. The same rows as one flight at a time."""
+    staged = [_analyse(name, data, cfg) for name, data in batch]
+    done = [s for s in staged if isinstance(s, _Analysed)]
+    ground = iter(_ground_sources(done))
+    return [s if isinstance(s, FlightOutcome) else _rows(s, *next(ground), cfg) for s in staged]
 
 
 def process_item(item: InputItem, cfg: FlightWorkConfig = FlightWorkConfig()) -> FlightOutcome:
