@@ -89,6 +89,14 @@ def _thread_env():
     return {k: os.environ.get(k) for k in WORKER_ENV}
 
 
+def _dask_settings():
+    import dask
+
+    from thermaltrack.maps.engine import DASK_CONFIG
+
+    return {k: dask.config.get(k) for k in DASK_CONFIG}
+
+
 def test_dask_keeps_a_few_messages_not_every_batch(archive, tmp_path):
     # Dask keeps the last 1000 messages of every stream by default, each carrying a batch's
     # bytes: the client's memory grew with the archive (docs/maps.md). The cluster the engine
@@ -104,6 +112,7 @@ def test_dask_keeps_a_few_messages_not_every_batch(archive, tmp_path):
             seen["scheduler"] = client.run_on_scheduler(_scheduler_log_lengths)
             seen["workers"] = sorted({tuple(v) for v in client.run(_worker_log_lengths).values()})
             seen["env"] = list(client.run(_thread_env).values())
+            seen["config"] = list(client.run(_dask_settings).values()) + [_dask_settings()]
 
     r = run_map([d], tmp_path / "out", MapConfig(batch_size=4, trusted=False), workers=2, on_batch=on_batch)
     assert r.n_processed == len(truth.flights)
@@ -112,6 +121,10 @@ def test_dask_keeps_a_few_messages_not_every_batch(archive, tmp_path):
     assert seen["workers"] == [(DASK_LOG_LENGTH, DASK_LOG_LENGTH)]
     # one thread per worker for numba and BLAS too: two workers on two cores, not four threads each
     assert seen["env"] == [{k: "1" for k in WORKER_ENV}] * 2
+    # the lean loop settings in both workers and in the client (which runs the scheduler)
+    from thermaltrack.maps.engine import DASK_CONFIG
+
+    assert seen["config"] == [DASK_CONFIG] * 3 and DASK_CONFIG["distributed.worker.profile.enabled"] is False
     import dask
 
     assert dask.config.get("distributed.admin.low-level-log-length") == 1000   # the caller's setting is back

@@ -124,3 +124,24 @@ def test_track_cells_equal_a_call_per_point(flights):
             want = [h3n.latlng_to_cell(float(a), float(b), res) for a, b in zip(tel.lat_deg[::7], tel.lon_deg[::7])]
             assert points_to_cells(tel.lat_deg[::7], tel.lon_deg[::7], res).tolist() == want
     assert list(itertools.chain(points_to_cells(np.zeros(0), np.zeros(0), 8))) == []
+
+
+def test_a_worker_reads_a_file_by_reference(flights, tmp_path):
+    """The engine's own workers read plain files themselves (flights.ByReference): the same rows
+    as the bytes; a file changed or gone after the client hashed it is a failure row naming it."""
+    from thermaltrack.maps.flights import ByReference
+    from thermaltrack.maps.inputs import InputItem, flight_id
+
+    (name, data), (_, other) = flights[0], flights[1]
+    p = tmp_path / "a.igc"
+    p.write_bytes(data)
+    fid = flight_id(data)
+    ref, got = process_many([(str(p), data), (str(p), ByReference(InputItem(str(p)), fid))])
+    assert repr(ref.flight) == repr(got.flight) and repr(ref.thermals) == repr(got.thermals)
+    p.write_bytes(other)
+    changed, = process_many([(str(p), ByReference(InputItem(str(p)), fid))])
+    assert changed.flight["status"] == "failed" and changed.flight["flight_id"] == fid
+    assert "a.igc: the file changed while the run read it" in changed.flight["error"]
+    p.unlink()
+    gone, = process_many([(str(p), ByReference(InputItem(str(p)), fid))])
+    assert gone.flight["status"] == "failed" and "a.igc" in gone.flight["error"] and "cannot read" in gone.flight["error"]

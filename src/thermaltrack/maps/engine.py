@@ -37,15 +37,27 @@ from typing import Any
 
 from ..errors import ThermaltrackError
 from .catalogue import Catalogue
-from .flights import FlightOutcome, FlightWorkConfig, process_many
+from .flights import ByReference, FlightOutcome, FlightWorkConfig, process_many
 from .hotspots import CellStats, HotspotConfig, compute_cells
 from .inputs import InputItem, expand_inputs, flight_id
 
 __all__ = ["MapConfig", "MapRun", "run_map", "process_batch", "write_outputs", "auto_batch_size", "tail_batch_size",
-           "DASK_LOG_LENGTH", "WORKER_ENV"]
+           "DASK_LOG_LENGTH", "DASK_CONFIG", "WORKER_ENV"]
 
 #: messages each Dask stream keeps for debugging in the cluster the engine starts (module docstring)
 DASK_LOG_LENGTH = 8
+#: Dask's settings for the client and the cluster the engine starts (docs/maps.md, *Scale*): the
+#: stream logs short; the event loops' health tick every second, not every 20 ms (in the client,
+#: which runs the scheduler, and in every worker and nanny); no statistical profiler sampling the
+#: workers' task thread every 10 ms; no work stealing (a handful of equal tasks queued on the
+#: scheduler has nothing to steal); the system monitor every 2 s
+DASK_CONFIG = {
+    "distributed.admin.low-level-log-length": DASK_LOG_LENGTH,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.profile.enabled": False,
+    "distributed.scheduler.work-stealing": False,
+    "distributed.admin.system-monitor.interval": "2s",
+}
 #: the environment of the workers the engine starts: one thread each for BLAS, OpenMP and
 #: numba (Dask's nanny sets the first three already; numba's threading layer would start a
 #: thread per core in each worker process)
@@ -109,7 +121,7 @@ class MapRun:
     outputs: dict[str, str] = field(default_factory=dict)
 
 
-def process_batch(batch: list[tuple[str, bytes | str]], cfg: FlightWorkConfig) -> tuple[list[FlightOutcome], float]:
+def process_batch(batch: list[tuple[str, Any]], cfg: FlightWorkConfig) -> tuple[list[FlightOutcome], float]:
     """Run on a worker: every flight of the batch; returns the outcomes and the time taken [s]."""
     t0 = time.perf_counter()
     out = process_many(batch, cfg)
@@ -125,9 +137,10 @@ def tail_batch_size(size: int, remaining: int, n_workers: int) -> int:
 
 
 def _batches(items: list[InputItem], cat: Catalogue, run: MapRun, size: int | Callable[[int], int],
-             on_skip: Callable[[], None]) -> Iterator[list[tuple[str, bytes | str]]]:
+             on_skip: Callable[[], None], by_reference: bool = False) -> Iterator[list[tuple[str, Any]]]:
     """Batches of (name, bytes) of the inputs not yet done; ``size`` a number of flights or,
-    given the inputs left, the next batch's."""
+    given the inputs left, the next batch's. ``by_reference``: plain files go as
+    :class:`.flights.ByReference` (path and content hash), for workers on this machine."""
     seen: set[str] = set()
     batch: list[tuple[str, bytes | str]] = []
     size_of = size if callable(size) else (lambda _remaining: size)
@@ -148,7 +161,7 @@ def _batches(items: list[InputItem], cat: Catalogue, run: MapRun, size: int | Ca
             on_skip()
             continue
         seen.add(fid)
-        batch.append((item.name, data))
+        batch.append((item.name, ByReference(item, fid) if by_reference and item.kind == "file" else data))
         if len(batch) >= limit:
             yield batch
             batch = []
@@ -197,10 +210,10 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
     prog = _Progress(len(items), quiet)
     todo = items
 
-    def batches(n_workers: int) -> Iterator[list[tuple[str, bytes | str]]]:
+    def batches(n_workers: int, by_reference: bool = False) -> Iterator[list[tuple[str, Any]]]:
         run.batch_size = cfg.batch_size or auto_batch_size(len(todo), n_workers)
         size = run.batch_size if cfg.batch_size else (lambda left: tail_batch_size(run.batch_size, left, n_workers))
-        return _batches(todo, cat, run, size, lambda: prog.update(1))
+        return _batches(todo, cat, run, size, lambda: prog.update(1), by_reference)
 
     k = 0
 
@@ -243,7 +256,7 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
     return run
 
 
-def _run_dask(batches: Callable[[int], Iterator], wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *,
+def _run_dask(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *,
               workers: int, scheduler: str | None):
     """The batches on a Dask cluster; returns the (started) thread that closes the client and
     the cluster the engine started, for the caller to join."""
@@ -256,11 +269,11 @@ def _run_dask(batches: Callable[[int], Iterator], wcfg: FlightWorkConfig, cfg: M
     # every BatchedSend, scheduler log and worker stimulus log made from here on keeps this
     # many messages, not 1000 batches' bytes (module docstring); LocalCluster's nannies pass
     # the configuration to the worker processes they start
-    with dask.config.set({"distributed.admin.low-level-log-length": DASK_LOG_LENGTH}):
+    with dask.config.set(DASK_CONFIG):
         return _run_dask_cluster(batches, wcfg, cfg, run, commit, workers=workers, scheduler=scheduler)
 
 
-def _run_dask_cluster(batches: Callable[[int], Iterator], wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *,
+def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *,
                       workers: int, scheduler: str | None):
     from distributed import Client, LocalCluster, as_completed
 
@@ -283,7 +296,9 @@ def _run_dask_cluster(batches: Callable[[int], Iterator], wcfg: FlightWorkConfig
 
     try:
         run.n_workers = len(client.scheduler_info()["workers"])
-        todo = batches(run.n_workers)
+        # the cluster we started shares this disk: its workers read the files themselves (the
+        # bytes through the scheduler cost the client more CPU than the reading, docs/maps.md)
+        todo = batches(run.n_workers, by_reference=cluster is not None)
         limit = max(1, cfg.in_flight * max(run.n_workers, 1))
         ac = as_completed()
         pending = 0

@@ -39,7 +39,7 @@ from ..errors import ThermaltrackError
 from .h3cells import DEFAULT_PASS_RESOLUTION, track_cells
 from .inputs import InputItem, flight_id
 
-__all__ = ["FlightWorkConfig", "FlightOutcome", "process_item", "process_bytes", "process_many", "THERMAL_COLUMNS", "FLIGHT_COLUMNS"]
+__all__ = ["FlightWorkConfig", "FlightOutcome", "ByReference", "process_item", "process_bytes", "process_many", "THERMAL_COLUMNS", "FLIGHT_COLUMNS"]
 
 THERMAL_COLUMNS = (
     "flight_id", "thermal", "month", "date", "start_utc", "end_utc", "local_time_h", "glider_class",
@@ -126,13 +126,33 @@ class _Analysed:
     ground_m: float
 
 
-def _analyse(name: str, data: bytes | str, cfg: FlightWorkConfig) -> _Analysed | FlightOutcome:
+@dataclass(frozen=True)
+class ByReference:
+    """A log file the worker reads itself, with the content hash the client read: the engine's
+    own LocalCluster shares the client's disk, so the bytes need not travel through the
+    scheduler (docs/maps.md, *Scale*). A file changed in between is a failure row."""
+
+    item: InputItem
+    flight_id: str
+
+
+def _analyse(name: str, data: bytes | str | ByReference, cfg: FlightWorkConfig) -> _Analysed | FlightOutcome:
     """Read and analyse one flight: the flight and its analysis, or its failure row."""
     from ..flightlog.pipeline import analyse_flight
 
-    if isinstance(data, str):
+    if isinstance(data, ByReference):
+        fid = data.flight_id
+        try:
+            data = data.item.read_bytes()
+        except ThermaltrackError as exc:
+            return _failure(fid, name, str(exc))
+        if flight_id(data) != fid:
+            return _failure(fid, name, f"{name}: the file changed while the run read it (content hash "
+                                       f"{flight_id(data)}, was {fid}): run the map again")
+    elif isinstance(data, str):
         return _failure("unreadable-" + flight_id(name.encode()), name, data)
-    fid = flight_id(data)
+    else:
+        fid = flight_id(data)
     try:
         flight = _load(name, data)
         a = analyse_flight(flight, offline=cfg.trusted)
@@ -222,7 +242,7 @@ def _rows(d: _Analysed, g_lat: np.ndarray, g_lon: np.ndarray, cfg: FlightWorkCon
     return FlightOutcome(row, thermals, len(tel))
 
 
-def process_many(batch: list[tuple[str, bytes | str]], cfg: FlightWorkConfig = FlightWorkConfig()) -> list[FlightOutcome]:
+def process_many(batch: list[tuple[str, bytes | str | ByReference]], cfg: FlightWorkConfig = FlightWorkConfig()) -> list[FlightOutcome]:
     """:func:`process_bytes` on every ``(name, bytes)`` of a batch (a worker's task), in order:
     each flight through the pipeline, then the thermals' ground sources of all of them at once,
     then the rows. The same rows as one flight at a time."""
