@@ -11,8 +11,8 @@ compiler (``numba.pycc``) into a plain extension module load in under a millisec
 need neither numba nor scipy at run time.
 
 What. :func:`build` compiles the filter's one-filter loops (Wharington and Gedeon) and the
-offline stage's two kernels (:mod:`.offline_kernels`: the per-climb fit and the RTS
-backward pass, which ``track``'s trusted thermals run) for this machine's CPU
+offline stage's kernels (:mod:`.offline_kernels`: the per-climb fit, the RTS backward
+pass, the climbs' and the segments' passes, which ``track``'s trusted thermals run) for this machine's CPU
 (``target_cpu="host"``, as numba's JIT does) into ``__pycache__/`` beside this file, named
 by a key of the kernels' sources, numba's version and the Python ABI, so any change to
 them needs a new build (and until then the JIT runs, as before). :func:`load` returns
@@ -57,6 +57,10 @@ _OFFLINE_SIGNATURES = {
     "map_fit": "Tuple((f8, f8, b1))(i8, f8[:], f8[:], f8[:], f8[:,:], f8[:], f8[:,:], f8, f8[:], f8[:], i8, f8[:], "
                "f8[:], f8[:,:])",
     "rts_backward": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], b1[:], b1[:], f8[:,:], f8[:,:,:], f8[:,:,:])",
+    # the climbs' and the segments' passes (flightlog/climbs.py, flightlog/segments.py)
+    "climb_pieces": "i8(f8[:], f8[:], f8[:], f8[:], f8[:], i8[:,:], f8, f8, f8, f8, f8, f8[:,:])",
+    "centred_median": "f8[:](f8[:], i8, f8[:])",
+    "ground_fixes": "b1[:](f8[:], b1[:], f8, b1[:])",
 }
 
 _loaded: ModuleType | None | bool = False  # False: not looked for yet
@@ -147,16 +151,17 @@ def run_one(module: ModuleType, p: NDArray, S: NDArray, east_m: NDArray, north_m
 
 
 class _OfflineKernels:
-    """:mod:`.offline_kernels`' interface (``NUMBA_AVAILABLE``, ``MODEL_CODES``, ``map_fit``,
-    ``rts_backward``) on the built module."""
+    """:mod:`.offline_kernels`' interface (``NUMBA_AVAILABLE``, ``MODEL_CODES`` and the
+    entries of ``_OFFLINE_SIGNATURES``: ``map_fit``, ``rts_backward``, ``climb_pieces``, ...)
+    on the built module."""
 
     NUMBA_AVAILABLE = True
 
     def __init__(self, module: ModuleType):
         self.module = module
         self.MODEL_CODES = MODEL_CODES
-        self.map_fit = module.map_fit
-        self.rts_backward = module.rts_backward
+        for name in _OFFLINE_SIGNATURES:
+            setattr(self, name, getattr(module, name))
 
 
 def offline_kernels():

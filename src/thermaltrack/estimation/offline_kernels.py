@@ -1,6 +1,6 @@
-"""Compiled fast paths of the recorded-flight (offline) stage: the per-climb fit and the RTS pass.
+"""Compiled fast paths of the recorded-flight (offline) stage: the fit, the RTS pass, the climbs, the segments.
 
-Two kernels, each the numba twin of a numpy reference that stays in place as the oracle
+Each kernel is the numba twin of a numpy reference that stays in place as the oracle
 (and as the path without numba):
 
 * :func:`map_fit` is :func:`.thermal_fit.fit_thermal`'s whole iteration (both noise
@@ -14,14 +14,26 @@ Two kernels, each the numba twin of a numpy reference that stays in place as the
   estimator contract's drift dynamics (``centre += wind * dt``, linear), where the
   unscented transform is exact: ``m-_{k+1} = m_k + d_{k+1}``,
   ``P-_{k+1} = sym(P_k) + Q_{k+1}``, ``C_{k+1} = sym(P_k)`` (Särkkä 2008, eq. 12-15).
+* :func:`climb_pieces` is :func:`thermaltrack.flightlog.climbs.find_climbs`' loop over the
+  joined circling runs (its ``_circling_span``, ``_split_cores``, ``_split_lift``, ``_turns``
+  and each piece's numbers), one pass per flight; :func:`centred_median` and
+  :func:`ground_fixes` are :func:`thermaltrack.flightlog.segments.on_ground`'s running median
+  and its pass over the slow fixes. These use numpy's own arithmetic (its pairwise
+  summation for the means, the sorted middle for the medians; ``atan2`` and ``unwrap``
+  stay numpy's, outside), so they give the references' results bit for bit
+  (``tests/test_offline_passes.py``, on the synthetic archive and every real flight).
 
-Why: on the synthetic archive these two were 58 % of ``thermaltrack map``'s per-flight
-time with trusted thermals (cProfile over 50 flights: the fits' small numpy calls and the
-smoother's Python loop over every step; docs/maps.md, "Where a flight's time goes").
-Equality with the references is tested (``tests/test_offline_kernels.py``).
+Why: on the synthetic archive the fit and the smoother were 58 % of ``thermaltrack map``'s
+per-flight time with trusted thermals (cProfile over 50 flights: the fits' small numpy calls
+and the smoother's Python loop over every step), and then the climbs' per-turn loops and
+their thousands of small numpy calls a flight were half of what was left (docs/maps.md,
+"Where a flight's time goes"). Equality with the references is tested
+(``tests/test_offline_kernels.py``, ``tests/test_offline_passes.py``).
 
-numba compiles them on first use (``cache=True`` keeps the machine code); the module is
-imported only when a recorded flight is fitted, not by ``import thermaltrack``.
+numba compiles them on first use (``cache=True`` keeps the machine code; no kernel here is
+recursive, as numba's cache cannot reload a recursive function); :mod:`.kernel_aot` builds
+them ahead of time too, for ``thermaltrack track``. The module is imported only when a
+recorded flight is analysed, not by ``import thermaltrack``.
 """
 from __future__ import annotations
 
@@ -37,7 +49,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
-__all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward"]
+__all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward", "climb_pieces", "centred_median", "ground_fixes"]
 
 #: the models the compiled fit knows (FilterModel.name -> code; numba-free, for kernel_aot.py)
 from .kernel_layout import MODEL_CODES  # noqa: E402
@@ -370,3 +382,383 @@ def rts_backward(m, P, qdiag, drift, link, skip, ms, Ps, G):
             for j in range(4):
                 Ps[k, i, j] = 0.5 * (D[i, j] + D[j, i])
     return ms
+
+
+# ---------------------------------------------------------------------------------------
+# The climbs' and the segments' passes (flightlog/climbs.py, flightlog/segments.py): the
+# per-run, per-turn and per-piece Python loops of find_climbs and on_ground in one compiled
+# pass per flight, with numpy's arithmetic (pairwise sums, sorted medians), so the same bits.
+# ---------------------------------------------------------------------------------------
+
+#: 2 pi and 1.5 pi as the references compute them (``2 * np.pi``, ``1.5 * np.pi``)
+_TWO_PI = 2.0 * math.pi
+_ONE_HALF_PI = 1.5 * math.pi
+
+
+@_jit
+def _block_sum(a, lo, n):
+    """numpy's pairwise sum of ``a[lo:lo + n]`` for ``n <= 128``: a plain loop below 8
+    values, else 8 accumulators, combined as a tree, and the rest added in order."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    m = n - (n % 8)
+    while i < m:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@_jit
+def _pairwise_sum(a, lo, n):
+    """``np.add.reduce``'s pairwise summation of ``a[lo:lo + n]`` (``DOUBLE_pairwise_sum``:
+    blocks of at most 128 values, :func:`_block_sum`; above, the sum of the two halves, the
+    first a multiple of 8 long), so the same bits as numpy. The halving is an explicit
+    stack, not a recursion: numba's cache does not reload recursive functions."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    s_lo = np.empty(64, np.int64)
+    s_n = np.empty(64, np.int64)
+    s_phase = np.empty(64, np.int64)
+    s_left = np.empty(64)
+    s_lo[0] = lo
+    s_n[0] = n
+    s_phase[0] = 0
+    depth = 1
+    ret = 0.0
+    while depth > 0:
+        top = depth - 1
+        nn = s_n[top]
+        if s_phase[top] == 0 and nn <= 128:
+            ret = _block_sum(a, s_lo[top], nn)
+            depth -= 1
+            continue
+        n2 = nn // 2
+        n2 -= n2 % 8
+        if s_phase[top] == 0:        # the first half
+            s_phase[top] = 1
+            s_lo[depth] = s_lo[top]
+            s_n[depth] = n2
+            s_phase[depth] = 0
+            depth += 1
+        elif s_phase[top] == 1:      # the second half
+            s_left[top] = ret
+            s_phase[top] = 2
+            s_lo[depth] = s_lo[top] + n2
+            s_n[depth] = nn - n2
+            s_phase[depth] = 0
+            depth += 1
+        else:
+            ret = s_left[top] + ret
+            depth -= 1
+    return ret
+
+
+@_jit
+def _sum(a, lo, n):
+    """``a[lo:lo + n].sum()`` bit for bit (numpy starts the reduction from 0.0)."""
+    return 0.0 + _pairwise_sum(a, lo, n)
+
+
+@_jit
+def _median_of(x, n):
+    """``np.median(x[:n])`` (sorts ``x[:n]`` in place): the middle value or the mean of the
+    two middle ones; NaN when there is a NaN or nothing."""
+    if n == 0:
+        return math.nan
+    for i in range(n):
+        if math.isnan(x[i]):
+            return math.nan
+    x[:n].sort()
+    m = n // 2
+    if n % 2:
+        return x[m]
+    return (x[m - 1] + x[m]) / 2.0
+
+
+@_jit
+def _circle_stats(ea, na, s0, s1, buf):
+    """The circles' centroid (numpy's mean) and radius (median distance) of fixes ``s0..s1``."""
+    n = s1 - s0 + 1
+    ce = _sum(ea, s0, n) / n
+    cn = _sum(na, s0, n) / n
+    for i in range(n):
+        buf[i] = math.hypot(ea[s0 + i] - ce, na[s0 + i] - cn)
+    return ce, cn, _median_of(buf, n)
+
+
+@_jit
+def _turned(hd, s0, s1):
+    """climbs._turned: net heading change [rad] over the legs of fixes ``s0..s1``."""
+    j1 = min(s1 - 1, hd.size - 1)
+    return abs(hd[j1] - hd[s0]) if j1 > s0 else 0.0
+
+
+@_jit
+def _turns(hd, a, b, out):
+    """climbs._turns into ``out [k, 2]``; returns k."""
+    k = a
+    nt = 0
+    while k < b:
+        q = -1
+        for j in range(k, b):
+            if abs(hd[j] - hd[k]) >= _TWO_PI:
+                q = j - k
+                break
+        if q < 0:
+            out[nt, 0] = k
+            out[nt, 1] = b
+            nt += 1
+            break
+        k1 = k + q + 1
+        out[nt, 0] = k
+        out[nt, 1] = min(k1, b)
+        nt += 1
+        k = k1
+    return nt
+
+
+@_jit
+def _circling_span(hd, a, b):
+    """climbs._circling_span: the circles of the run ``[a, b]`` without approach and exit."""
+    m = b - a
+    if m == 0:
+        return a, b
+    end = -1
+    for j in range(m):
+        if abs(hd[a + j] - hd[a]) >= _TWO_PI:
+            end = j
+            break
+    if end < 0:
+        return a, b
+    start = 0
+    for i in range(end, -1, -1):
+        if abs(hd[a + end] - hd[a + i]) >= _TWO_PI:
+            start = i
+            break
+    lo_run = hd[a]
+    hi_run = hd[a]
+    j_end = 0
+    for j in range(m):
+        v = hd[a + j]
+        lo_run = min(lo_run, v)
+        hi_run = max(hi_run, v)
+        if v - lo_run >= _TWO_PI or hi_run - v >= _TWO_PI:
+            j_end = j
+    last = 0
+    for i in range(j_end, -1, -1):
+        if abs(hd[a + j_end] - hd[a + i]) >= _TWO_PI:
+            last = i
+            break
+    stop = last
+    for j in range(last, m):
+        if abs(hd[a + j] - hd[a + last]) >= _TWO_PI:
+            stop = j
+            break
+    return a + start, a + stop + 1
+
+
+@_jit
+def _split_cores(ea, na, hd, a, b, core_jump_factor, min_core_jump_m, turns, acc_e, acc_n, radii, buf, out):
+    """climbs._split_cores into ``out [k, 2]``; returns k."""
+    nt = _turns(hd, a, b, turns)
+    if nt < 2:
+        out[0, 0] = a
+        out[0, 1] = b
+        return 1
+    npc = 0
+    p0 = turns[0, 0]
+    na_ = 0
+    for i in range(nt):
+        s0 = turns[i, 0]
+        s1 = turns[i, 1]
+        ce, cn, r = _circle_stats(ea, na, s0, s1, buf)
+        full = _turned(hd, s0, s1) >= _ONE_HALF_PI
+        if na_ > 0 and full:
+            # climbs._average with unit weights: sum(a * 1) / sum(1), the count exactly
+            me = _sum(acc_e, 0, na_) / float(na_)
+            mn = _sum(acc_n, 0, na_) / float(na_)
+            for j in range(na_):
+                buf[j] = radii[j]
+            lim = max(core_jump_factor * _median_of(buf, na_), min_core_jump_m)
+            if math.hypot(ce - me, cn - mn) > lim:
+                out[npc, 0] = p0
+                out[npc, 1] = s0
+                npc += 1
+                p0 = s0
+                na_ = 0
+        if full:
+            acc_e[na_] = ce
+            acc_n[na_] = cn
+            radii[na_] = r
+            na_ += 1
+    out[npc, 0] = p0
+    out[npc, 1] = b
+    return npc + 1
+
+
+@_jit
+def _split_lift(t, h, hd, a, b, min_mean_climb_mps, turns, lift, out):
+    """climbs._split_lift into ``out [k, 2]``; returns k."""
+    nt = _turns(hd, a, b, turns)
+    if nt < 3:
+        out[0, 0] = a
+        out[0, 1] = b
+        return 1
+    for i in range(nt):
+        s0 = turns[i, 0]
+        s1 = turns[i, 1]
+        lift[i] = (h[s1] - h[s0]) / max(t[s1] - t[s0], 1e-9) >= min_mean_climb_mps
+    if _turned(hd, turns[nt - 1, 0], turns[nt - 1, 1]) < _ONE_HALF_PI:
+        lift[nt - 1] = lift[nt - 2]            # a partial last turn goes with the one before
+    prev = lift[0]
+    for i in range(1, nt - 1):                 # the flips of the labels before any flip
+        cur = lift[i]
+        if prev == lift[i + 1] and cur != prev:
+            lift[i] = not cur
+        prev = cur
+    npc = 0
+    p0 = turns[0, 0]
+    for i in range(1, nt):
+        if lift[i] != lift[i - 1]:
+            out[npc, 0] = p0
+            out[npc, 1] = turns[i, 0]
+            npc += 1
+            p0 = turns[i, 0]
+    out[npc, 0] = p0
+    out[npc, 1] = b
+    return npc + 1
+
+
+@_jit
+def climb_pieces(t, ea, na, h, hd, runs, min_turns, core_jump_factor, min_core_jump_m, min_mean_climb_mps,
+                 min_gain_m, out):
+    """find_climbs' loop over the joined circling runs ``runs [k, 2]`` (module section above):
+    cores, then lift, then each piece's numbers, into ``out [m, 10]`` rows
+    (start, end, mean climb, gain, turns, circle east, north, radius, thermal, direction);
+    returns the number of rows (``out`` needs ``t.size`` rows at most)."""
+    n = t.size
+    turns = np.empty((n + 1, 2), np.int64)
+    cores = np.empty((n + 1, 2), np.int64)
+    lifts = np.empty((n + 1, 2), np.int64)
+    lift = np.empty(n + 1, np.bool_)
+    acc_e = np.empty(n + 1)
+    acc_n = np.empty(n + 1)
+    radii = np.empty(n + 1)
+    buf = np.empty(n + 1)
+    m = 0
+    for r in range(runs.shape[0]):
+        a = runs[r, 0]
+        b = runs[r, 1]
+        if b - a < 3:
+            continue
+        ca, cb = _circling_span(hd, a, b)
+        nc = _split_cores(ea, na, hd, a, b, core_jump_factor, min_core_jump_m, turns, acc_e, acc_n, radii, buf, cores)
+        for c in range(nc):
+            nl = _split_lift(t, h, hd, cores[c, 0], cores[c, 1], min_mean_climb_mps, turns, lift, lifts)
+            for q in range(nl):
+                s0 = lifts[q, 0]
+                s1 = lifts[q, 1]
+                turned = _turned(hd, s0, s1) / _TWO_PI
+                if turned < min_turns:
+                    continue
+                dur = t[s1] - t[s0]
+                if dur <= 0:
+                    continue
+                gain = h[s1] - h[s0]
+                mc = gain / dur
+                c0 = max(s0, ca)
+                c1 = min(s1, cb)
+                if c1 - c0 < 3:
+                    c0 = s0
+                    c1 = s1
+                ce, cn, rad = _circle_stats(ea, na, c0, c1, buf)
+                dh = hd[min(s1 - 1, hd.size - 1)] - hd[s0]
+                out[m, 0] = s0
+                out[m, 1] = s1
+                out[m, 2] = mc
+                out[m, 3] = gain
+                out[m, 4] = turned
+                out[m, 5] = ce
+                out[m, 6] = cn
+                out[m, 7] = rad
+                out[m, 8] = 1.0 if (mc >= min_mean_climb_mps and gain >= min_gain_m) else 0.0
+                out[m, 9] = -1.0 if dh < 0 else 1.0     # int(np.sign(dh)) or 1
+                m += 1
+    return m
+
+
+@_jit
+def centred_median(x, half, out):
+    """segments._centred_median's window pass: the median of ``x`` over ``2 half + 1`` fixes
+    centred on each (the ends padded with the end values, ``np.pad(mode="edge")``), NaN
+    where the window holds a NaN. A sorted copy of the window slides along: one value out,
+    one in (the median of an odd count is one of the values: the same bits as np.median)."""
+    n = x.size
+    w = 2 * half + 1
+    win = np.empty(w)
+    nn = 0          # NaNs in the window (kept out of the sorted values)
+    k = 0           # sorted non-NaN values in win[:k]
+    for j in range(w):
+        v = x[min(max(j - half, 0), n - 1)]
+        if math.isnan(v):
+            nn += 1
+        else:
+            win[k] = v
+            k += 1
+    win[:k].sort()
+    for i in range(n):
+        if i > 0:
+            v_out = x[min(max(i - 1 - half, 0), n - 1)]
+            v_in = x[min(max(i + half, 0), n - 1)]
+            if math.isnan(v_out):
+                nn -= 1
+            else:
+                p = np.searchsorted(win[:k], v_out)
+                for q in range(p, k - 1):
+                    win[q] = win[q + 1]
+                k -= 1
+            if math.isnan(v_in):
+                nn += 1
+            else:
+                p = np.searchsorted(win[:k], v_in)
+                for q in range(k, p, -1):
+                    win[q] = win[q - 1]
+                win[p] = v_in
+                k += 1
+        out[i] = math.nan if nn > 0 else win[half]
+    return out
+
+
+@_jit
+def ground_fixes(h, slow, max_height_above_ground_m, ground):
+    """on_ground's last step: slow fixes no higher than ``max_height_above_ground_m`` above
+    where the aircraft last stood are on the ground; the reference height moves with them."""
+    ref = h[0]
+    for k in range(h.size):
+        if slow[k] and h[k] <= ref + max_height_above_ground_m:
+            ground[k] = True
+            ref = h[k]
+    return ground

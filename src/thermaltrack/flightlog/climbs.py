@@ -87,13 +87,21 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def find_climbs(time_s: npt.ArrayLike, east_air_m: npt.ArrayLike, north_air_m: npt.ArrayLike,
                 climb_alt_m: npt.ArrayLike, *, east_m: npt.ArrayLike | None = None,
-                north_m: npt.ArrayLike | None = None, config: ClimbConfig = ClimbConfig()) -> list[Climb]:
+                north_m: npt.ArrayLike | None = None, config: ClimbConfig = ClimbConfig(),
+                backend: str = "auto") -> list[Climb]:
     """Circling pieces, split by core, labelled thermal or no lift (module docstring).
 
     ``east_air_m``/``north_air_m``: positions in the frame drifting with the air (ground
     positions minus the wind's displacement; the ground positions without a wind);
     ``east_m``/``north_m``: ground positions for the bearing (default: the air frame's).
+    ``backend``: ``"numpy"`` runs the loops below over runs, turns and pieces (the
+    reference); ``"compiled"`` runs them as one compiled pass per flight
+    (:func:`thermaltrack.estimation.offline_kernels.climb_pieces`, numpy's arithmetic, so
+    the same climbs bit for bit, tested); ``"auto"`` the compiled pass when numba (or its
+    ahead-of-time build) is there, else the reference.
     """
+    if backend not in ("auto", "numpy", "compiled"):
+        raise ValueError(f"backend must be auto, numpy or compiled, got {backend!r}")
     t = np.asarray(time_s, float)
     ea = np.asarray(east_air_m, float)
     na = np.asarray(north_air_m, float)
@@ -116,6 +124,14 @@ def find_climbs(time_s: npt.ArrayLike, east_air_m: npt.ArrayLike, north_air_m: n
             joined.append([a, b])
     # heading of the air-relative track for the turn count (air frame: a steady turn)
     hd = np.unwrap(np.arctan2(np.diff(ea), np.diff(na)))
+    if backend != "numpy":
+        from ..estimation.kernel_aot import offline_kernels
+
+        ok = offline_kernels()  # built ahead of time when it is (no numba start), else the JIT's
+        if ok.NUMBA_AVAILABLE:
+            return _climbs_compiled(ok, t, ea, na, h, hd, joined, config)
+        if backend == "compiled":
+            raise ValueError("no compiled climbs pass: numba is not installed")
     out: list[Climb] = []
     for a, b in joined:
         if b - a < 3:
@@ -142,6 +158,24 @@ def find_climbs(time_s: npt.ArrayLike, east_air_m: npt.ArrayLike, north_air_m: n
             # arctan2(east, north) grows clockwise seen from above: a right turn is +
             out.append(Climb(int(s0), int(s1), float(t[s0]), float(t[s1]), kind, float(mc), gain, float(turned),
                              ce, cn, r, sign))
+    return out
+
+
+def _climbs_compiled(ok, t: np.ndarray, ea: np.ndarray, na: np.ndarray, h: np.ndarray, hd: np.ndarray,
+                     joined: list[list[int]], config: ClimbConfig) -> list[Climb]:
+    """find_climbs' loop as :func:`~thermaltrack.estimation.offline_kernels.climb_pieces`
+    (rows: start, end, mean climb, gain, turns, circle east, north, radius, thermal, direction)."""
+    runs = np.array(joined, dtype=np.int64).reshape(-1, 2)
+    rows = np.empty((t.size + 1, 10))
+    t, ea, na, h, hd = (np.ascontiguousarray(a) for a in (t, ea, na, h, hd))
+    m = ok.climb_pieces(t, ea, na, h, hd, runs, float(config.min_turns), float(config.core_jump_factor),
+                        float(config.min_core_jump_m), float(config.min_mean_climb_mps), float(config.min_gain_m), rows)
+    out = []
+    tl = t.tolist()
+    for s0, s1, mc, gain, turned, ce, cn, r, thermal, sign in rows[:m].tolist():
+        s0, s1 = int(s0), int(s1)
+        out.append(Climb(s0, s1, tl[s0], tl[s1], THERMAL if thermal else NO_LIFT, mc, gain, turned, ce, cn, r,
+                         int(sign)))
     return out
 
 

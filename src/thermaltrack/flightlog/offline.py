@@ -137,7 +137,7 @@ def _segment_of(segments: list[FlightSegment], t: float) -> int:
 
 def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarray | None = None,
                      climb_config: ClimbConfig = ClimbConfig(), fit_config: ThermalFitConfig = ThermalFitConfig(),
-                     segment_config: SegmentConfig = SegmentConfig()) -> OfflineResult:
+                     segment_config: SegmentConfig = SegmentConfig(), backend: str = "auto") -> OfflineResult:
     """Flights, climbs and one fitted thermal per climb (module docstring).
 
     ``w_fit_mps`` : ``[n]`` the energy rate the fits use, per telemetry sample: the rate
@@ -146,18 +146,26 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     ``atan(omega tau)``: 45 deg in a paraglider's 19 s circle at the netto's 3 s, 30 deg
     in a sailplane's 33 s one; fitted to the delayed signal, the centre comes out turned by
     that angle about the circles' centroid (``docs/flights.md``, "The low-pass's lag").
+
+    ``backend``: ``"auto"`` runs the segments, the climbs, the smoother and the fits on the
+    compiled kernels of :mod:`thermaltrack.estimation.offline_kernels` (their ahead-of-time
+    build when there is one, else numba's JIT) when numba is installed, else the numpy
+    references; ``"numpy"`` always the references. The two give the same thermals (the
+    climbs and segments bit for bit, the fits within rounding; tests/test_offline_kernels.py).
     """
+    if backend not in ("auto", "numpy"):
+        raise ValueError(f"backend must be auto or numpy, got {backend!r}")
     tel = flight.telemetry
     t_all = tel.time_s
     de_all, dn_all = result.wind.displacement(t_all)
     ea = tel.east_m - de_all
     na = tel.north_m - dn_all
     alt = np.asarray(tel.alt_m, float)
-    segments = flight_segments(t_all, tel.east_m, tel.north_m, alt, config=segment_config)
+    segments = flight_segments(t_all, tel.east_m, tel.north_m, alt, config=segment_config, backend=backend)
     climbs = find_climbs(t_all, ea, na, np.asarray(flight.climb_alt_m, float), east_m=tel.east_m,
-                         north_m=tel.north_m, config=climb_config)
+                         north_m=tel.north_m, config=climb_config, backend=backend)
     idx = result.index
-    sm = _PieceSmoother(result, de_all[idx], dn_all[idx])
+    sm = _PieceSmoother(result, de_all[idx], dn_all[idx], backend)
     if w_fit_mps is None:
         w_all = np.full(t_all.size, np.nan)
         w_all[idx] = result.w_hat_mps
@@ -183,7 +191,8 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
         jm = min(int(np.searchsorted(result.time_s, 0.5 * (c.start_s + c.end_s))), result.time_s.size - 1)
         fit = fit_thermal(ea[sl], na[sl], w_all[sl], seed=sm.smoothed[jm], circle_centre_m=(c.circle_east_m, c.circle_north_m),
                           circle_radius_m=c.circle_radius_m, model=result.model,
-                          noise_sd_mps=math.sqrt(result.preset.measurement_noise), config=fit_config)
+                          noise_sd_mps=math.sqrt(result.preset.measurement_noise), config=fit_config,
+                          backend=backend)
         fitted.append((c, fit, alt[sl], w_all[sl], sm.x_air[j1], sm.smoothed[jm]))
     # the air's displacement at every thermal's start, mid and end time, and the centres
     # there on the ground, in one interpolation and one conversion for the flight
@@ -203,9 +212,16 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
 
 class _PieceSmoother:
     """The filter's history in the air-mass frame, smoothed (RTS) piece by piece between
-    soft resets, each piece once and only where a thermal needs it."""
+    soft resets, each piece once and only where a thermal needs it.
 
-    def __init__(self, result: TrackResult, drift_east_m: np.ndarray, drift_north_m: np.ndarray):
+    With the compiled kernels (``backend`` not ``"numpy"``) each piece goes straight to
+    :func:`~thermaltrack.estimation.offline_kernels.rts_backward` with the inputs
+    :func:`~thermaltrack.estimation.smoother.urts_smooth` would give it (the process noise
+    and the zero drift computed once for the flight, not per piece): the same pass, the
+    same bits, without urts_smooth's per-call set-up; else through ``urts_smooth``."""
+
+    def __init__(self, result: TrackResult, drift_east_m: np.ndarray, drift_north_m: np.ndarray,
+                 backend: str = "auto"):
         t = result.time_s
         self.result = result
         self.x_air = result.state.copy()
@@ -217,14 +233,37 @@ class _PieceSmoother:
         self.starts = np.concatenate([[0], np.flatnonzero(result.soft_reset[1:]) + 1, [t.size]])
         self.piece_of = np.searchsorted(self.starts, np.arange(t.size), side="right") - 1
         self.done: set[int] = set()
+        self.backend = "numpy" if backend == "numpy" else "auto"
+        self.ok = None
+        if backend != "numpy":
+            from ..estimation.kernel_aot import offline_kernels
+
+            ok = offline_kernels()  # built ahead of time when it is (no numba start), else the JIT's
+            if ok.NUMBA_AVAILABLE:
+                self.ok = ok
+                preset = result.preset
+                # urts_smooth's q and drift (wind 0 in the air-mass frame: 0 * dt), for every step
+                self.q = np.ascontiguousarray(np.asarray(preset.process_noise, float)
+                                              * np.asarray(preset.noise_scale(self.dt), float)[:, None])
+                zero = 0.0 * self.dt
+                self.drift = np.column_stack([zero, zero])
+                self.cov = np.ascontiguousarray(result.covariance, float)
 
     def smooth(self, j0: int, j1: int) -> None:
         """Smooth every piece that steps ``j0..j1`` touch (not done before)."""
         for p in set(self.piece_of[j0:j1 + 1].tolist()) - self.done:
             a, b = self.starts[p], self.starts[p + 1]
-            sm = urts_smooth(self.x_air[a:b], self.result.covariance[a:b], self.dt[a:b], self.result.preset,
-                             soft_reset=np.zeros(b - a, bool))
-            self.smoothed[a:b], self.smoothed_cov[a:b] = sm.state, sm.covariance
+            if self.ok is None:
+                sm = urts_smooth(self.x_air[a:b], self.result.covariance[a:b], self.dt[a:b], self.result.preset,
+                                 soft_reset=np.zeros(b - a, bool), backend=self.backend)
+                self.smoothed[a:b], self.smoothed_cov[a:b] = sm.state, sm.covariance
+            else:
+                m, P = self.x_air[a:b], self.cov[a:b]
+                ms, Ps = m.copy(), P.copy()
+                if b - a >= 2:
+                    self.ok.rts_backward(m, P, self.q[a:b], self.drift[a:b], np.ones(b - a - 1, bool),
+                                         np.zeros(b - a, bool), ms, Ps, np.zeros((b - a, 4, 4)))
+                self.smoothed[a:b], self.smoothed_cov[a:b] = ms, Ps
             self.done.add(p)
 
 

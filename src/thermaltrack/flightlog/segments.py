@@ -61,19 +61,44 @@ class FlightSegment:
         return self.landing_s - self.takeoff_s
 
 
-def _centred_median(x: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:
-    """Running median over about ``window_s`` (in fixes: the window at the median interval)."""
+def _centred_median(x: np.ndarray, t: np.ndarray, window_s: float, ok=None) -> np.ndarray:
+    """Running median over about ``window_s`` (in fixes: the window at the median interval).
+    ``ok``: the compiled kernels (:func:`thermaltrack.estimation.offline_kernels.centred_median`,
+    the same values), else numpy's sliding windows (the reference)."""
     dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
     half = max(int(round(0.5 * window_s / max(dt, 1e-9))), 1)
     if x.size < 2 * half + 1:
         return np.full(x.size, np.median(x))
+    if ok is not None:
+        return ok.centred_median(np.ascontiguousarray(x, float), half, np.empty(x.size))
     padded = np.pad(x, half, mode="edge")
     return np.median(np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1), axis=-1)
 
 
+def _kernels(backend: str):
+    """The compiled kernels for ``backend`` (None: the numpy reference)."""
+    if backend not in ("auto", "numpy", "compiled"):
+        raise ValueError(f"backend must be auto, numpy or compiled, got {backend!r}")
+    if backend == "numpy":
+        return None
+    from ..estimation.kernel_aot import offline_kernels
+
+    ok = offline_kernels()  # built ahead of time when it is (no numba start), else the JIT's
+    if ok.NUMBA_AVAILABLE:
+        return ok
+    if backend == "compiled":
+        raise ValueError("no compiled segments pass: numba is not installed")
+    return None
+
+
 def on_ground(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLike, alt_m: npt.ArrayLike, *,
-              config: SegmentConfig = SegmentConfig()) -> np.ndarray:
-    """``[n]`` bool: the aircraft stands (or rolls) on the ground (module docstring)."""
+              config: SegmentConfig = SegmentConfig(), backend: str = "auto") -> np.ndarray:
+    """``[n]`` bool: the aircraft stands (or rolls) on the ground (module docstring).
+
+    ``backend``: ``"numpy"`` (the reference), ``"compiled"`` (the running median and the
+    ground fixes' pass of :mod:`thermaltrack.estimation.offline_kernels`, the same result,
+    tested) or ``"auto"`` (compiled when numba or its ahead-of-time build is there)."""
+    ok = _kernels(backend)
     t = np.asarray(time_s, float)
     e = np.asarray(east_m, float)
     n = np.asarray(north_m, float)
@@ -91,9 +116,11 @@ def on_ground(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLi
     hi = np.searchsorted(t, t + 0.5 * config.window_s, side="right") - 1
     span = np.maximum(t[hi] - t[lo], 1e-9)
     vz = np.where(hi > lo, (h[hi] - h[lo]) / span, vs)
-    slow = (_centred_median(gs, t, config.window_s) < config.max_ground_speed_mps) & \
+    slow = (_centred_median(gs, t, config.window_s, ok) < config.max_ground_speed_mps) & \
            (np.abs(vz) < config.max_vertical_speed_mps)
     ground = np.zeros(t.size, bool)
+    if ok is not None:
+        return ok.ground_fixes(np.ascontiguousarray(h), slow, float(config.max_height_above_ground_m), ground)
     ref = h[0]
     # the reference height moves only at ground fixes, which are slow ones: the slow fixes
     # alone, in order (not a Python loop over every fix of the flight)
@@ -105,13 +132,14 @@ def on_ground(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLi
 
 
 def flight_segments(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLike, alt_m: npt.ArrayLike, *,
-                    config: SegmentConfig = SegmentConfig()) -> list[FlightSegment]:
-    """The flights in a file (module docstring); a file that is all flight is one segment."""
+                    config: SegmentConfig = SegmentConfig(), backend: str = "auto") -> list[FlightSegment]:
+    """The flights in a file (module docstring); a file that is all flight is one segment.
+    ``backend``: :func:`on_ground`'s."""
     t = np.asarray(time_s, float)
     h = np.asarray(alt_m, float)
     if t.size < 3:
         return []
-    ground = on_ground(t, east_m, north_m, h, config=config)
+    ground = on_ground(t, east_m, north_m, h, config=config, backend=backend)
     # ground stretches shorter than min_ground_s do not count
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ground.astype(np.int8), [0]])))
     real_ground = np.zeros(t.size, bool)

@@ -1,0 +1,257 @@
+"""The compiled passes of the trusted-thermal stage give the numpy references' results.
+
+:mod:`thermaltrack.estimation.offline_kernels` runs ``find_climbs``' loops over runs, turns
+and pieces (``climb_pieces``), ``on_ground``'s running median and ground-fix pass
+(``centred_median``, ``ground_fixes``) and the piece smoother's backward pass straight from
+:class:`thermaltrack.flightlog.offline._PieceSmoother` with numpy's own arithmetic (its
+pairwise sums, its medians), so their results are the references' **bit for bit**: asserted
+with ``==`` on every field, on the synthetic archive's flights and on every real flight of
+``../shared/flightdata``. The whole stage (``offline_thermals(backend="auto")`` against
+``backend="numpy"``, where the fits' compiled iteration differs from numpy's in the last
+bits: LAPACK's solves and numpy's SIMD ``exp`` against the kernel's) must give the same
+thermals: the same climbs and segments exactly, the same flags and statuses, and the fitted
+state within 1e-6 of its own posterior sd (the tolerance of tests/test_offline_kernels.py).
+"""
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from thermaltrack.estimation import offline_kernels
+from thermaltrack.flightlog import climbs as climbs_mod
+from thermaltrack.flightlog import offline as offline_mod
+from thermaltrack.flightlog import pipeline
+from thermaltrack.flightlog import segments as segments_mod
+
+pytestmark = pytest.mark.skipif(not offline_kernels.NUMBA_AVAILABLE, reason="numba (the 'fast' extra) is not installed")
+
+REAL = ["xcsoar_0asljd01.igc", "igc_lib_olsztyn.igc", "igc_lib_napret.igc", "aerofiles_skytraxx21-2023-04-15.igc",
+        "uavlogviewer_vtol.tlog"]
+
+
+def _capture(run) -> list[tuple]:
+    """The (flight, result, kwargs) of every offline_thermals call that ``run()`` makes."""
+    calls = []
+    orig = pipeline.offline_thermals
+
+    def grab(flight, result, **kw):
+        calls.append((flight, result, kw))
+        return orig(flight, result, **kw)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(pipeline, "offline_thermals", grab)
+    try:
+        run()
+    finally:
+        mp.undo()
+    return calls
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    """The trusted-thermal stage's inputs on 12 synthetic flights (gliders and paragliders)."""
+    from thermaltrack.maps.flights import FlightWorkConfig, process_bytes
+    from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
+
+    d = tmp_path_factory.mktemp("archive")
+    generate_archive(d, ArchiveConfig(n_flights=12, n_hotspots=8, seed=5, hotspots_per_flight=(3, 6)))
+
+    def run():
+        for p in sorted(Path(d).glob("*.igc")):
+            assert process_bytes(p.name, p.read_bytes(), FlightWorkConfig()).flight["status"] == "ok"
+
+    calls = _capture(run)
+    assert len(calls) == 12
+    return calls
+
+
+@pytest.fixture(scope="module")
+def real():
+    from _flightdata import flight_file
+
+    from thermaltrack.flightlog.load import load_flight
+
+    paths = [flight_file(name) for name in REAL]
+    calls = _capture(lambda: [pipeline.analyse_flight(load_flight(p)) for p in paths])
+    assert len(calls) == len(REAL)
+    return calls
+
+
+def _climb_inputs(flight, result):
+    tel = flight.telemetry
+    de, dn = result.wind.displacement(tel.time_s)
+    return (tel.time_s, tel.east_m - de, tel.north_m - dn, np.asarray(flight.climb_alt_m, float)), \
+        dict(east_m=tel.east_m, north_m=tel.north_m)
+
+
+@pytest.mark.parametrize("which", ["synthetic", "real"])
+def test_compiled_climbs_and_segments_are_the_references_bit_for_bit(which, request):
+    calls = request.getfixturevalue(which)
+    n_climbs = 0
+    for flight, result, _ in calls:
+        a, k = _climb_inputs(flight, result)
+        ref = climbs_mod.find_climbs(*a, **k, backend="numpy")
+        got = climbs_mod.find_climbs(*a, **k, backend="compiled")
+        assert got == ref   # every field of every climb, floats with ==
+        n_climbs += len(ref)
+        tel = flight.telemetry
+        alt = np.asarray(tel.alt_m, float)
+        g_ref = segments_mod.on_ground(tel.time_s, tel.east_m, tel.north_m, alt, backend="numpy")
+        g_got = segments_mod.on_ground(tel.time_s, tel.east_m, tel.north_m, alt, backend="compiled")
+        assert np.array_equal(g_ref, g_got)
+        assert segments_mod.flight_segments(tel.time_s, tel.east_m, tel.north_m, alt, backend="compiled") == \
+            segments_mod.flight_segments(tel.time_s, tel.east_m, tel.north_m, alt, backend="numpy")
+    assert n_climbs >= 20   # the comparison saw climbs (the splits: the circles test below)
+
+
+def _same_fit(a, b):
+    sd = np.sqrt(np.diag(a.covariance))
+    assert np.all(np.abs(a.state - b.state) <= 1e-6 * sd), (a.state, b.state)
+    for flag in ("converged", "strength_at_bound", "radius_at_bound", "strength_determined", "radius_determined",
+                 "centre_status", "n_samples"):
+        assert getattr(a, flag) == getattr(b, flag), flag
+
+
+@pytest.mark.parametrize("which", ["synthetic", "real"])
+def test_the_stage_on_the_compiled_passes_gives_the_same_thermals(which, request):
+    calls = request.getfixturevalue(which)
+    n = 0
+    for flight, result, kw in calls:
+        ref = offline_mod.offline_thermals(flight, result, **kw, backend="numpy")
+        got = offline_mod.offline_thermals(flight, result, **kw)
+        assert got.climbs == ref.climbs and got.segments == ref.segments and got.notes == ref.notes
+        assert len(got.thermals) == len(ref.thermals)
+        for a, b in zip(ref.thermals, got.thermals):
+            _same_fit(a.fit, b.fit)
+            assert (a.start_s, a.end_s, a.flight, a.strength_status, a.radius_status, a.centre_status) == \
+                (b.start_s, b.end_s, b.flight, b.strength_status, b.radius_status, b.centre_status)
+            n += 1
+        sd = np.sqrt(np.einsum("kii->ki", result.covariance))     # the filtered sd (above the smoothed)
+        ok = np.isfinite(ref.smoothed_state)
+        assert np.array_equal(ok, np.isfinite(got.smoothed_state))
+        assert np.all(np.abs(ref.smoothed_state - got.smoothed_state)[ok] <= 1e-8 * sd[ok])
+    assert n >= 20
+
+
+def test_the_direct_piece_pass_is_urts_smooths_bit_for_bit(synthetic):
+    # the pieces straight to rts_backward (the flight's q and drift computed once) against
+    # urts_smooth per piece, whose own compiled pass is tested against its unscented form
+    # (tests/test_offline_kernels.py)
+    for flight, result, _ in synthetic:
+        de, dn = result.wind.displacement(result.time_s)
+        direct = offline_mod._PieceSmoother(result, de, dn)
+        via = offline_mod._PieceSmoother(result, de, dn)
+        via.ok = None   # urts_smooth(backend="auto") per piece
+        assert direct.ok is not None
+        for s in (direct, via):
+            s.smooth(0, result.time_s.size - 1)
+        assert np.array_equal(direct.smoothed, via.smoothed, equal_nan=True)
+        assert np.array_equal(direct.smoothed_cov, via.smoothed_cov, equal_nan=True)
+
+
+def _median_ref(x, half):
+    padded = np.pad(x, half, mode="edge")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.median(np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1), axis=-1)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.lists(st.floats(-50, 50, allow_nan=False) | st.sampled_from([0.0, 2.5, 2.5, np.nan]), min_size=1,
+                max_size=80), st.integers(1, 12))
+def test_running_median_is_numpys_sliding_median(xs, half):
+    x = np.array(xs)
+    if x.size < 2 * half + 1:
+        half = max((x.size - 1) // 2, 1)
+        if x.size < 2 * half + 1:
+            return
+    ref = _median_ref(x, half)
+    got = offline_kernels.centred_median(x, half, np.empty(x.size))
+    assert np.array_equal(ref, got, equal_nan=True)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.integers(0, 3000), st.integers(0, 2**32 - 1))
+def test_pairwise_sum_is_numpys_bit_for_bit(n, seed):
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=n) * 10.0 ** rng.uniform(-3, 6, n)
+    assert offline_kernels._sum(a, 0, n) == a.sum()
+
+
+def _flight(t, e, n, h):
+    return t.astype(float), e.astype(float), n.astype(float), h.astype(float)
+
+
+def test_ground_relaunch_and_edges_agree():
+    # on the ground 120 s, a 20-minute flight, 90 s on the ground, a second flight, the logger
+    # stopped in the air; one short stop (30 s, not a landing) and a NaN altitude on the way
+    rng = np.random.default_rng(11)
+    parts = []
+    t0 = 0.0
+
+    def leg(T, speed, climb, h0):
+        nonlocal t0
+        t = t0 + np.arange(T, dtype=float)
+        t0 = t[-1] + 1.0
+        return t, speed * np.arange(T) + rng.normal(0, 0.5, T), rng.normal(0, 0.5, T), h0 + climb * np.arange(T)
+
+    parts = [leg(120, 0.0, 0.0, 200.0), leg(600, 25.0, 1.5, 200.0), leg(600, 25.0, -1.5, 1100.0),
+             leg(30, 0.5, 0.0, 200.0), leg(60, 20.0, -0.1, 200.0), leg(90, 0.0, 0.0, 194.0), leg(400, 20.0, 2.0, 194.0)]
+    t, e, n, h = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    h[700] = np.nan
+    for cfg in (segments_mod.SegmentConfig(), segments_mod.SegmentConfig(window_s=7.0, min_ground_s=20.0)):
+        a = segments_mod.flight_segments(t, e, n, h, config=cfg, backend="numpy")
+        b = segments_mod.flight_segments(t, e, n, h, config=cfg, backend="compiled")
+        assert a == b and len(a) >= 2
+    # shorter than the window: the median of the whole
+    for m in (3, 5, 9):
+        args = _flight(np.arange(m), np.arange(m) * 0.5, np.zeros(m), np.full(m, 100.0))
+        assert np.array_equal(segments_mod.on_ground(*args, backend="numpy"), segments_mod.on_ground(*args, backend="compiled"))
+
+
+def test_climbs_kernel_on_synthetic_circles_with_sink_and_a_second_core():
+    # circles of 80 m at 30 s a turn: 4 turns in sink, 6 in lift round one core, 5 round a
+    # core 600 m away, with a 10 s glide between: every splitting rule of find_climbs fires
+    rng = np.random.default_rng(3)
+    t, e, n, h = [], [], [], []
+    k, z = 0.0, 1000.0
+    for cx, turns, rate in ((0.0, 4, -0.8), (0.0, 6, 2.0), (600.0, 5, 1.5)):
+        T = int(30 * turns)
+        phase = 2 * np.pi * np.arange(T) / 30.0
+        t.append(k + np.arange(T))
+        e.append(cx + 80 * np.sin(phase) + rng.normal(0, 1, T))
+        n.append(80 * np.cos(phase) + rng.normal(0, 1, T))
+        h.append(z + rate * np.arange(T))
+        k += T
+        z = h[-1][-1]
+    t, e, n, h = (np.concatenate(x) for x in (t, e, n, h))
+    ref = climbs_mod.find_climbs(t, e, n, h, backend="numpy")
+    got = climbs_mod.find_climbs(t, e, n, h, backend="compiled")
+    assert got == ref
+    kinds = [c.kind for c in ref]
+    assert kinds.count(climbs_mod.THERMAL) >= 2 and climbs_mod.NO_LIFT in kinds, kinds
+    assert any(d.start == c.end for c, d in zip(ref, ref[1:]))   # a run cut (by lift or by core)
+
+
+def test_a_bad_backend_is_refused():
+    with pytest.raises(ValueError, match="backend"):
+        climbs_mod.find_climbs(np.arange(10.0), np.zeros(10), np.zeros(10), np.zeros(10), backend="fast")
+    with pytest.raises(ValueError, match="backend"):
+        segments_mod.on_ground(np.arange(10.0), np.zeros(10), np.zeros(10), np.zeros(10), backend="fast")
+
+
+def test_the_climbs_are_still_dataclass_records():
+    # the compiled pass builds the same Climb records (Python ints and floats, not numpy scalars)
+    t = np.arange(200.0)
+    ph = 2 * np.pi * t / 25.0
+    e, n, h = 60 * np.sin(ph), 60 * np.cos(ph), 500 + 1.2 * t
+    for c in climbs_mod.find_climbs(t, e, n, h, backend="compiled"):
+        for f in dataclasses.fields(c):
+            v = getattr(c, f.name)
+            assert type(v) in (int, float, str), (f.name, type(v))
