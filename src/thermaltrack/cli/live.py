@@ -19,7 +19,7 @@ from typing import Any
 
 from . import _validate as V
 from ._options import add_options, from_args
-from ._link_common import DEFAULT_CONNECT, floats, home_point, open_connection, signing_key, standalone_main, use_mavlink2
+from ._link_common import DEFAULT_CONNECT, home_point, open_connection, signing_key, standalone_main, use_mavlink2
 
 __all__ = ["register", "run", "main", "build_config"]
 
