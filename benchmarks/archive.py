@@ -18,7 +18,7 @@ import numpy as np
 from thermaltrack.flightlog.igc import read_igc
 from thermaltrack.flightlog.igc_fast import read_igc_fast
 from thermaltrack.maps.engine import MapConfig, run_map
-from thermaltrack.maps.flights import FlightWorkConfig, process_bytes
+from thermaltrack.maps.flights import FlightWorkConfig, process_bytes, process_many
 from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
 
 FLIGHTDATA = Path(os.environ.get("THERMALTRACK_FLIGHTDATA", Path(__file__).resolve().parents[2] / "shared" / "flightdata"))
@@ -83,7 +83,9 @@ def _time_pipeline(paths: list[str], trusted: bool) -> dict:
     cfg = FlightWorkConfig(trusted=trusted)
     process_bytes(*data[0], cfg)
     c0, p0, t0 = time.thread_time(), time.process_time(), time.perf_counter()
-    n = sum(process_bytes(name, b, cfg).n_fixes for name, b in data)
+    # in tasks of up to 64 flights, as the engine's workers run them (process_many: a batch's
+    # ground sources in one conversion)
+    n = sum(o.n_fixes for k in range(0, len(data), 64) for o in process_many(data[k:k + 64], cfg))
     return {"fixes": n, "seconds": time.perf_counter() - t0, "cpu_seconds": time.thread_time() - c0,
             "process_cpu_seconds": time.process_time() - p0}
 

@@ -3,18 +3,19 @@
     OPENBLAS_NUM_THREADS=1 nice -n 10 python tools/map_stages.py --flights 50 --repeat 3 --out out/map_stages
 
 Generates a synthetic archive of ``--flights`` flights (in a temporary folder, deleted after;
-never committed), runs :func:`thermaltrack.maps.flights.process_bytes` on every flight once
-to load the kernels, then again with each stage wrapped in a CPU timer
+never committed), runs :func:`thermaltrack.maps.flights.process_many` on batches of up to 64
+flights (a worker's task) once to load the kernels, then again with each stage wrapped in a CPU timer
 (``time.process_time``): the reader, circling, the wind, the energy rate, the filter and its
 thermal records (``track_flight``), the trusted-thermal stage (``offline_thermals``: climbs,
 smoother, one fit per thermal; and inside it the segments, the climbs, the smoother and the
-fits), the cells. With trusted thermals and with
+fits; inside track_flight the near spans, the record cutting and the records), the
+flights' rows (``_rows``: the cells inside) and the batch's ground sources. With trusted thermals and with
 ``--thermals filter``. Writes ``map_stages.json`` (seconds, share and CPU us per fix of each
 stage, and the load average). Run it with ``OPENBLAS_NUM_THREADS=1``: Dask's workers run so
 (its nanny sets it), and a threaded BLAS on a loaded machine costs more than it gives here.
 Stages nest (the reader's ``Telemetry`` is inside the reader, the climbs inside
-``offline_thermals``), so the shares do not add to 100 %; ``rest`` is the total less the
-top-level stages (the thermal and flight rows of ``process_bytes``, the ground sources).
+``offline_thermals``, the cells inside ``_rows``), so the shares do not add to 100 %; ``rest``
+is the total less the top-level stages (``process_many``'s own work, the ground level).
 """
 from __future__ import annotations
 
@@ -38,8 +39,12 @@ STAGES = [
     # inside offline_thermals (the trusted-thermal stage) and track_flight
     ("thermaltrack.flightlog.offline", "flight_segments"), ("thermaltrack.flightlog.offline", "find_climbs"),
     ("thermaltrack.flightlog.offline", "urts_smooth"), ("thermaltrack.flightlog.offline", "fit_thermal"),
-    ("thermaltrack.flightlog.tracking", "_near_spans"), ("thermaltrack.flightlog.tracking", "_cut_records"),
+    ("thermaltrack.flightlog.tracking", "_near_span_bounds"), ("thermaltrack.flightlog.tracking", "_cut_records_fast"),
+    ("thermaltrack.flightlog.tracking", "_records"), ("thermaltrack.maps.flights", "_ground_sources"),
+    ("thermaltrack.maps.flights", "_rows"),
 ]
+#: flights per call of process_many, as the engine's automatic batches at most (engine.BATCH_SIZE_BOUNDS)
+BATCH = 64
 
 
 def _wrap(acc: dict[str, float], modname: str, fname: str) -> None:
@@ -79,20 +84,22 @@ def main(argv=None) -> int:
         data = [(str(p), p.read_bytes()) for p in sorted(Path(d).rglob("*.igc"))]
         for trusted in (True, False):
             cfg = mf.FlightWorkConfig(trusted=trusted)
-            for name, raw in data:   # kernels compiled or loaded, modules imported
-                mf.process_bytes(name, raw, cfg)
+            batches = [data[k:k + BATCH] for k in range(0, len(data), BATCH)]
+            for b in batches:   # kernels compiled or loaded, modules imported
+                mf.process_many(b, cfg)
             best = None
             for _ in range(max(args.repeat, 1)):
                 acc.clear()
                 c0 = time.process_time()
-                n = sum(mf.process_bytes(name, raw, cfg).n_fixes for name, raw in data)
+                n = sum(o.n_fixes for b in batches for o in mf.process_many(b, cfg))   # as a worker's task
                 total = time.process_time() - c0
                 if best is None or total < best[1]:
                     best = (dict(acc), total)
             acc.clear()
             acc.update(best[0])
             total = best[1]
-            inner = {"flight_segments", "find_climbs", "urts_smooth", "fit_thermal", "_near_spans", "_cut_records"}
+            inner = {"flight_segments", "find_climbs", "urts_smooth", "fit_thermal", "_near_span_bounds", "_cut_records_fast",
+                     "_records", "track_cells"}
             acc["rest"] = total - sum(v for k, v in acc.items() if k not in inner)
             stages = {k: {"cpu_s": v, "share": v / total, "cpu_us_per_fix": v / n * 1e6}
                       for k, v in sorted(acc.items(), key=lambda kv: -kv[1])}
