@@ -185,12 +185,21 @@ class TelemetrySample:
 
 
 def _as_column(name: str, value: Any, n: int | None, source: str) -> np.ndarray:
-    """A read-only float64 copy of one column, shape-checked ([n] or [n, 3])."""
+    """A read-only float64 copy of one column, shape-checked ([n] or [n, 3]).
+
+    An array that is already such a column (float64, read-only, owning its memory: what this
+    function returns) is taken as it is: nothing can change it, so a copy would only cost
+    time (``from_geodetic`` then the constructor, ``replace``, each copied every column)."""
     vector = name in VECTOR_COLUMNS
-    try:
-        arr = np.array(value, dtype=float, copy=True)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"column {name} is not numeric ({exc})", source=source) from exc
+    if (isinstance(value, np.ndarray) and value.dtype == np.float64 and value.base is None
+            and not value.flags.writeable and type(value) is np.ndarray):
+        arr = value
+    else:
+        try:
+            arr = np.array(value, dtype=float, copy=True)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"column {name} is not numeric ({exc})", source=source) from exc
+        arr.setflags(write=False)
     if vector:
         if arr.ndim != 2 or arr.shape[1] != 3:
             raise InputError(f"column {name} must have shape [n, 3], got {list(arr.shape)}", source=source)
@@ -198,7 +207,6 @@ def _as_column(name: str, value: Any, n: int | None, source: str) -> np.ndarray:
         raise InputError(f"column {name} must have shape [n], got {list(arr.shape)}", source=source)
     if n is not None and arr.shape[0] != n:
         raise InputError(f"column {name} has {arr.shape[0]} samples but time_s has {n}", source=source)
-    arr.setflags(write=False)
     return arr
 
 
@@ -208,6 +216,13 @@ def _where(k: int, t: np.ndarray | None) -> str:
 
 def _check_range(name: str, arr: np.ndarray, source: str, t: np.ndarray | None = None) -> None:
     """Refuse infinities and out-of-range values (NaN passes: a dropout)."""
+    rng = PLAUSIBLE_RANGES.get(name)
+    if rng is not None and not isinstance(rng[0], tuple) and arr.size:
+        # the usual case in two reductions: every value within the (finite) range, so none
+        # is infinite either; a NaN makes min/max NaN and takes the full check below
+        lo, hi = rng
+        if lo <= arr.min() and arr.max() <= hi:
+            return
     bad_inf = np.isinf(arr)
     if bad_inf.any():
         k = int(np.argwhere(bad_inf)[0][0])
@@ -402,6 +417,11 @@ class Telemetry:
         """The record from its positions in both frames (``from_geodetic``, ``from_enu``); the
         velocity estimated from the ENU track when it is not given."""
         (lat, lon, alt), (e, n, u) = geodetic, enu
+        for arr in (*geodetic, *enu):
+            # the conversion's fresh arrays (pymap3d's) are this record's alone: read-only, the
+            # constructor keeps them without a copy (_as_column); the caller's are copies already
+            if arr.flags.writeable and arr.base is None and arr.dtype == np.float64:
+                arr.setflags(write=False)
         if vel_ned_mps is None:
             vel_ned_mps = _velocity_from_track(t, e, n, u, source)
         return cls(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, east_m=e, north_m=n, up_m=u,
@@ -518,7 +538,9 @@ def _velocity_from_track(t: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndar
     if t.shape[0] < 2:
         raise InputError("cannot estimate velocity from fewer than 2 samples; give vel_ned_mps", source=source)
     edge = 2 if t.shape[0] >= 3 else 1
-    ve = np.gradient(e, t, edge_order=edge)
-    vn = np.gradient(n, t, edge_order=edge)
-    vu = np.gradient(u, t, edge_order=edge)
-    return np.column_stack([vn, ve, -vu])
+    # the three axes in one call along the time axis: the same coefficients times the same
+    # values per sample as three calls (numpy broadcasts them), the spacing worked out once
+    ve, vn, vu = np.gradient(np.stack([e, n, u]), t, axis=1, edge_order=edge)
+    vel = np.column_stack([vn, ve, -vu])
+    vel.setflags(write=False)   # a fresh array: the constructor keeps it without a copy
+    return vel

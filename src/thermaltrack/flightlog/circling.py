@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..errors import ConfigurationError
+
 __all__ = ["CirclingSegment", "bearing_rate_deg_s", "detect_circling"]
 
 
@@ -64,8 +66,15 @@ def bearing_rate_deg_s(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: np
 
 def detect_circling(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLike, alt_m: npt.ArrayLike, *,
                     min_rate_deg_s: float = 6.0, min_duration_s: float = 60.0, min_bearing_dt_s: float = 5.0,
-                    min_ground_speed_mps: float = 2.0) -> list[CirclingSegment]:
-    """Circling segments: |bearing rate| > ``min_rate_deg_s`` held for ``min_duration_s``."""
+                    min_ground_speed_mps: float = 2.0, backend: str = "numpy") -> list[CirclingSegment]:
+    """Circling segments: |bearing rate| > ``min_rate_deg_s`` held for ``min_duration_s``.
+
+    ``backend``: ``"numpy"`` (the loop below) or ``"compiled"`` (the loop over runs in one
+    numba pass, :func:`.front_kernels.circling_runs`: the same segments, bit for bit; numpy
+    when numba is missing).
+    """
+    if backend not in ("numpy", "compiled"):
+        raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
     t = np.asarray(time_s, float)
     e = np.asarray(east_m, float)
     n = np.asarray(north_m, float)
@@ -73,6 +82,13 @@ def detect_circling(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.A
     rate = bearing_rate_deg_s(t, e, n, min_bearing_dt_s=min_bearing_dt_s, min_ground_speed_mps=min_ground_speed_mps)
     with np.errstate(invalid="ignore"):
         circ = np.abs(rate) > min_rate_deg_s
+    if backend == "compiled":
+        from . import front_kernels as fk
+
+        if fk.NUMBA_AVAILABLE:
+            runs = fk.circling_runs(t, e, n, h, rate, circ, float(min_duration_s))
+            return [CirclingSegment(a0, b, float(t[a0]), float(t[b]), g / d, g, me, mn, sg)
+                    for a0, b, d, g, me, mn, sg in zip(*(c.tolist() for c in runs))]
     out: list[CirclingSegment] = []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], circ.astype(np.int8), [0]])))
     for a, b in zip(edges[::2], edges[1::2] - 1):

@@ -33,7 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sensing.lowpass import lowpass_series
+from ..errors import ConfigurationError
+from ..sensing.lowpass import lowpass_gain, lowpass_series
 from ..sensing.polar import ARDUPILOT_DEFAULT_POLAR, STANDARD_GRAVITY_MPS2, SinkPolar
 from ..sensing.polar_presets import (
     ASG29_18M,
@@ -164,10 +165,43 @@ def _engine_mask(t: np.ndarray, engine_on: np.ndarray, after_s: float) -> np.nda
 first_order_lowpass = lowpass_series
 
 
+def _lowpass_compiled(fk, t: np.ndarray, x: np.ndarray, tau_s: float) -> np.ndarray:
+    """:func:`~thermaltrack.sensing.lowpass.lowpass_series` with its loops compiled
+    (:mod:`.front_kernels`): the blocks and the sums in one pass each, its exponentials as
+    numpy calls over the whole series instead of per block; the same values, bit for bit."""
+    out = np.full(x.size, np.nan)
+    good = np.flatnonzero(np.isfinite(x))
+    if good.size == 0:
+        return out
+    tg, xg = t[good], x[good]
+    anchor = fk.lowpass_blocks(tg, 200.0 * tau_s)
+    big_a = -(tg[1:] - tg[anchor]) / tau_s                       # A_j from its block's anchor
+    weight = np.exp(-big_a) * lowpass_gain(np.diff(tg), tau_s)   # e^-A a_j
+    out[good] = fk.lowpass_sums(float(xg[0]), weight, xg, np.exp(big_a), anchor)
+    return out
+
+
+def _front_kernels(backend: str):
+    """:mod:`.front_kernels` for ``backend="compiled"`` when numba is there, else None (numpy)."""
+    if backend not in ("numpy", "compiled"):
+        raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
+    if backend == "numpy":
+        return None
+    from . import front_kernels as fk
+
+    return fk if fk.NUMBA_AVAILABLE else None
+
+
 def netto_from_flight(flight: Flight, wind: WindSeries, polar: SinkPolar, *, time_constant_s: float = 3.0,
                       use_logged_airspeed: bool = True, min_flying_speed_mps: float | None = None,
-                      gravity_mps2: float = STANDARD_GRAVITY_MPS2) -> NettoResult:
-    """Netto energy rate of a recorded flight (see the module docstring for each step)."""
+                      gravity_mps2: float = STANDARD_GRAVITY_MPS2, backend: str = "numpy") -> NettoResult:
+    """Netto energy rate of a recorded flight (see the module docstring for each step).
+
+    ``backend``: ``"numpy"`` or ``"compiled"`` (the unwrapping, the flying test's running
+    median and the low-pass's loops in numba, :mod:`.front_kernels`: the same values, bit
+    for bit; numpy when numba is missing).
+    """
+    fk = _front_kernels(backend)
     tel = flight.telemetry
     t = tel.time_s
     n = t.size
@@ -175,7 +209,7 @@ def netto_from_flight(flight: Flight, wind: WindSeries, polar: SinkPolar, *, tim
     tm, ve, vn, dt = chord_velocities(t, tel.east_m, tel.north_m)
     we, wn = wind.at(tm)
     ae, an = ve - we, vn - wn                                  # air velocity (chords)
-    heading = np.unwrap(np.arctan2(ae, an))
+    heading = np.unwrap(np.arctan2(ae, an)) if fk is None else fk.unwrap(np.arctan2(ae, an))
     # turn rate at each fix: heading change between the chords either side
     omega = np.zeros(n)
     if n >= 3:
@@ -207,7 +241,7 @@ def netto_from_flight(flight: Flight, wind: WindSeries, polar: SinkPolar, *, tim
     raw = te + sink
     gs = np.interp(t, tm, np.hypot(ve, vn)) if n >= 2 else np.zeros(n)
     vfly = (0.5 * vmin) if min_flying_speed_mps is None else min_flying_speed_mps
-    flying = _median_above(gs, t, 30.0, vfly)
+    flying = _median_above(gs, t, 30.0, vfly) if fk is None else fk.median_above(gs, t, 30.0, float(vfly))
     n_engine = 0
     if flight.engine_on is not None:
         # engine on and 30 s after it stops (the prop still windmilling / speed bleeding off)
@@ -215,6 +249,6 @@ def netto_from_flight(flight: Flight, wind: WindSeries, polar: SinkPolar, *, tim
         n_engine = int(mask.sum())
         flying &= ~mask
     raw = np.where(flying, raw, np.nan)
-    out = lowpass_series(t, raw, time_constant_s)
+    out = lowpass_series(t, raw, time_constant_s) if fk is None else _lowpass_compiled(fk, t, raw, time_constant_s)
     return NettoResult(t, out, raw, te, sink, v_pol, bank, omega, flying, source,
                        getattr(polar, "name", "polar"), n_engine)

@@ -38,6 +38,7 @@ from .flight import Flight
 from .igc import (
     MAX_GROUND_SPEED_MPS,
     MAX_VERTICAL_SPEED_MPS,
+    _TEXT_BYTES,
     _binary_fraction,
     _hfdte_date,
     _parse_header,
@@ -50,6 +51,11 @@ __all__ = ["read_igc_fast", "decode_b_records"]
 _KMH = 1.0 / 3.6
 #: line separators str.splitlines() knows beyond \n, \r\n, \r (latin-1): such files take the reference path
 _ODD_SEPARATORS = (b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e", b"\x85")
+#: the bytes :func:`.igc._binary_fraction` counts as text, and the odd separators, as lookup tables (the compiled scan)
+_IS_TEXT = np.zeros(256, bool)
+_IS_TEXT[np.frombuffer(_TEXT_BYTES, np.uint8)] = True
+_IS_ODD = np.zeros(256, bool)
+_IS_ODD[[s[0] for s in _ODD_SEPARATORS]] = True
 _SKIP_KEYS = ("malformed B record", "time not increasing", "invalid fix (V)", "position jump", "no altitude")
 
 
@@ -189,6 +195,40 @@ def _decode_one_reference(raw: bytes, b_ext: list[dict], ext_bytes: dict[str, in
     out["mop"][i] = float(rec.get("MOP", np.nan))
 
 
+def _compiled_kernels(decoder: str):
+    """:mod:`.igc_fast_kernel` for ``decoder="compiled"`` when numba is there, else None (the numpy path)."""
+    if decoder != "compiled":
+        return None
+    from . import igc_fast_kernel as kern
+
+    return kern if kern.NUMBA_AVAILABLE else None
+
+
+def _accept_compiled(tod: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt_check: np.ndarray, valid: np.ndarray,
+                     lineno: np.ndarray, skipped: dict[str, int],
+                     first_bad: dict[str, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_accept` by :func:`.igc_fast_kernel.accept_fixes` (one pass, no restarts): the same
+    kept fixes, times, day counters, counts and first lines (tests/test_maps_igc_fast.py)."""
+    from . import igc_fast_kernel as kern
+
+    n = tod.size
+    keep = np.zeros(n, bool)
+    t_abs = np.zeros(n)
+    day_after = np.zeros(n, np.int64)
+    code = np.zeros(n, np.int8)
+    kern.accept_fixes(np.ascontiguousarray(tod), np.ascontiguousarray(lat), np.ascontiguousarray(lon),
+                      np.ascontiguousarray(alt_check), np.ascontiguousarray(valid), MAX_GROUND_SPEED_MPS,
+                      MAX_VERTICAL_SPEED_MPS, MEAN_EARTH_RADIUS_M, keep, t_abs, day_after, code)
+    if not keep.all():
+        for c, why in ((1, "time not increasing"), (2, "invalid fix (V)"), (3, "position jump")):
+            at = np.flatnonzero(code == c)
+            if at.size:
+                skipped[why] += int(at.size)
+                first_bad.setdefault(why, int(lineno[at[0]]))
+    idx = np.flatnonzero(keep)
+    return idx, t_abs[idx], day_after
+
+
 def _accept(tod: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt_check: np.ndarray, valid: np.ndarray,
             lineno: np.ndarray, skipped: dict[str, int],
             first_bad: dict[str, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -261,16 +301,24 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     except ImportError as exc:  # pragma: no cover - the 'logs' extra
         raise MissingExtraError("aerofiles", "reading IGC", source=str(path)) from exc
     raw, source = read_log_bytes(path) if data is None else (data, str(path))
-    if _binary_fraction(raw) > 0.05:
+    kern = _compiled_kernels(decoder)
+    if kern is not None:   # the byte checks below in one compiled pass, the same counts
+        n_bin, has_odd, n_cr, n_crlf, nl = kern.scan_bytes(np.frombuffer(raw, np.uint8), _IS_TEXT, _IS_ODD)
+        binary, odd = (n_bin / len(raw) if raw else 0.0) > 0.05, bool(has_odd)
+    else:
+        binary, odd = _binary_fraction(raw) > 0.05, any(s in raw for s in _ODD_SEPARATORS)
+        n_cr = raw.count(b"\r")
+        n_crlf = raw.count(b"\r\n") if n_cr else 0
+    if binary:
         raise InputError("not an IGC file: binary data", source=source, where="start of file")
-    if any(s in raw for s in _ODD_SEPARATORS):   # str.splitlines() would split there too
+    if odd:   # str.splitlines() would split there too
         if data is None:
             return read_igc(path, require_date=require_date)
         return _read_igc_bytes(raw, source, require_date)
-    n_cr = raw.count(b"\r")
-    data = raw if n_cr == raw.count(b"\r\n") else raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    data = raw if n_cr == n_crlf else raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     arr = np.frombuffer(data, np.uint8)
-    nl = np.flatnonzero(arr == 10)
+    if kern is None or data is not raw:
+        nl = np.flatnonzero(arr == 10)
     ends = np.concatenate([nl, [arr.size]]) if (arr.size and arr[-1] != 10) else nl
     starts = np.concatenate([[0], ends[:-1] + 1]) if ends.size else ends
     if n_cr and ends.size:   # CRLF: the line ends before its \r
@@ -303,8 +351,9 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
         first_bad["malformed B record"] = int(lineno[np.argmax(bad)])
     good = np.flatnonzero(~bad)
     alt_check = np.where(rec["galt"] != 0, rec["galt"], rec["palt"])
-    sel, t_abs, day_after = _accept(rec["tod"][good], rec["lat"][good], rec["lon"][good], alt_check[good],
-                                    rec["valid"][good], lineno[good], skipped, first_bad)
+    accept = _accept if kern is None else _accept_compiled
+    sel, t_abs, day_after = accept(rec["tod"][good], rec["lat"][good], rec["lon"][good], alt_check[good],
+                                   rec["valid"][good], lineno[good], skipped, first_bad)
     keep = good[sel]
     k_lines = _k_lines(other, b_idx[good], day_after, b_idx[keep], rec["tod"][keep])
     n = keep.size

@@ -17,6 +17,8 @@ keeps the numpy pass and its start without numba.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 try:
@@ -27,7 +29,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
-__all__ = ["NUMBA_AVAILABLE", "decode_columns"]
+__all__ = ["NUMBA_AVAILABLE", "decode_columns", "scan_bytes", "accept_fixes"]
 
 
 def _jit(f):
@@ -112,3 +114,82 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
         lon[i] = -lo if ew == 87 else lo
         palt[i] = -float(pa) if neg_p else float(pa)
         galt[i] = -float(ga) if neg_g else float(ga)
+
+
+@_jit
+def scan_bytes(data, is_text, odd):
+    """One pass over a file's bytes for :func:`.igc_fast.read_igc_fast`'s checks: the count of
+    bytes that are not text (``is_text[b]`` False: :func:`.igc._binary_fraction`'s numerator),
+    whether a line separator of ``odd`` occurs (``odd[b]`` True), the count of ``\\r`` and of
+    ``\\r\\n``, and the positions of every ``\\n`` (``nl[:n_nl]``). Integer counts: exactly
+    what ``bytes.translate``, ``in``, ``bytes.count`` and ``flatnonzero(arr == 10)`` give."""
+    n = data.size
+    nl = np.empty(n, np.int64)
+    n_nl = 0
+    n_bin = 0
+    n_cr = 0
+    n_crlf = 0
+    has_odd = False
+    for i in range(n):
+        b = data[i]
+        if not is_text[b]:
+            n_bin += 1
+        if odd[b]:
+            has_odd = True
+        if b == 10:
+            nl[n_nl] = i
+            n_nl += 1
+        elif b == 13:
+            n_cr += 1
+            if i + 1 < n and data[i + 1] == 10:
+                n_crlf += 1
+    return n_bin, has_odd, n_cr, n_crlf, nl[:n_nl].copy()
+
+
+@_jit
+def accept_fixes(tod, lat, lon, alt, valid, max_ground_mps, max_vertical_mps, radius_m, keep, t_abs_out, day_after,
+                 fail_code):
+    """:func:`.igc_fast._accept`'s rules one fix at a time (what its vectorised passes do between
+    two rejected fixes): the state is the last *kept* fix (time of day, absolute time,
+    position, altitude); each fix first counts a midnight rollover against it, then is
+    checked for time (0 < dt <= 12 h), validity (A) and a jump (ground distance or height
+    change beyond the limits over dt). ``fail_code[i]``: 0 kept, 1 time not increasing,
+    2 invalid fix (V), 3 position jump. The arithmetic is the vectorised pass's, in its
+    order; only the jump test's cosine is libm's rather than numpy's (a decision, not a
+    value: the two differ at most in the last bit)."""
+    n = tod.size
+    have = False
+    l_tod = 0.0
+    l_t = 0.0
+    l_lat = 0.0
+    l_lon = 0.0
+    l_alt = 0.0
+    day = 0
+    deg = np.pi / 180.0
+    for i in range(n):
+        if have and l_tod - 43200 > tod[i]:
+            day += 1
+        t_abs = day * 86400.0 + tod[i]
+        day_after[i] = day
+        code = 0
+        if have:
+            dtt = t_abs - l_t
+            if not (dtt > 0.0 and dtt <= 43200.0):
+                code = 1
+            elif not valid[i]:
+                code = 2
+            else:
+                dlon = (lon[i] - l_lon + 180.0) % 360.0 - 180.0
+                x = (dlon * deg) * math.cos((0.5 * (l_lat + lat[i])) * deg)
+                y = (lat[i] - l_lat) * deg
+                dist = radius_m * math.hypot(x, y)
+                if dist > max_ground_mps * dtt or abs(alt[i] - l_alt) > max_vertical_mps * dtt + 20.0:
+                    code = 3
+        elif not valid[i]:
+            code = 2
+        fail_code[i] = code
+        if code == 0:
+            keep[i] = True
+            t_abs_out[i] = t_abs
+            have = True
+            l_tod, l_t, l_lat, l_lon, l_alt = tod[i], t_abs, lat[i], lon[i], alt[i]

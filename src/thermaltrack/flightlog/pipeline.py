@@ -72,7 +72,8 @@ class Analysis:
 def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind: str = "auto",
                    preset: ThermalFilterPreset | str | None = None, model: str = "wharington",
                    progress: Callable[[int], None] | None = None, offline: bool = True,
-                   backend: str = "auto", mass_kg: float | None = None, memory=None) -> Analysis:
+                   backend: str = "auto", mass_kg: float | None = None, memory=None,
+                   front_backend: str = "numpy") -> Analysis:
     """Run the whole chain on a flight (module docstring).
 
     ``memory`` (a :class:`~thermaltrack.estimation.memory.MemoryParams`) runs the thermal
@@ -82,9 +83,15 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
     circles tighter than 60 m (paragliders, hang gliders; :func:`.tracking.recorded_flight_preset`).
     ``backend``: the filter's (:func:`.tracking.track_flight`). ``mass_kg``: the glider's
     all-up mass, to which the polar is scaled (:func:`~thermaltrack.sensing.polar.polar_at_mass`).
+    ``front_backend``: the circling, circling-wind and netto stages' (``"numpy"``, the
+    readable reference, or ``"compiled"``: their loops in numba, :mod:`.front_kernels`, the
+    same results bit for bit; ``thermaltrack map``'s workers take it, ``track`` keeps numpy
+    and starts no numba).
     """
     tel = flight.telemetry
-    circ = detect_circling(tel.time_s, tel.east_m, tel.north_m, flight.climb_alt_m)
+    if front_backend not in ("numpy", "compiled"):
+        raise ConfigurationError(f"front_backend must be numpy or compiled, got {front_backend!r}")
+    circ = detect_circling(tel.time_s, tel.east_m, tel.north_m, flight.climb_alt_m, backend=front_backend)
     if wind not in ("auto", "log", "circling", "none"):
         raise ConfigurationError(f"wind must be auto, log, circling or none, got {wind!r}")
     if wind == "none":
@@ -94,7 +101,7 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
             raise InputError("--wind log: this file has no logged wind", source=flight.source)
         ws, wind_source = wind_from_log(flight.logged_wind), "telemetry"  # the source's own wind, as the aircraft's
     else:
-        ws, _ = circling_wind(tel.time_s, tel.east_m, tel.north_m, circ)
+        ws, _ = circling_wind(tel.time_s, tel.east_m, tel.north_m, circ, backend=front_backend)
         wind_source = "estimated"  # our estimate from the circling drift
 
     if preset is None:
@@ -127,7 +134,7 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
             w, w_raw = np.array(er.w_hat_mps, dtype=float), np.array(er.w_hat_raw_mps, dtype=float)
             path = "EnergyRate (eq. 2.14: airspeed, attitude, accelerometer)"
         else:
-            netto = netto_from_flight(flight, ws, chosen)
+            netto = netto_from_flight(flight, ws, chosen, backend=front_backend)
             w, w_raw = netto.w_hat_mps, netto.w_raw_mps
             path = f"no-airspeed netto ({netto.airspeed_source})"
         if flight.engine_on is not None:

@@ -120,7 +120,7 @@ def process_bytes(name: str, data: bytes | str, cfg: FlightWorkConfig = FlightWo
     fid = flight_id(data)
     try:
         flight = _load(name, data)
-        a = analyse_flight(flight, offline=cfg.trusted)
+        a = analyse_flight(flight, offline=cfg.trusted, front_backend="compiled")   # numba's loaded here anyway
     except ThermaltrackError as exc:
         return _failure(fid, name, str(exc))
     except Exception as exc:  # noqa: BLE001 - one flight must never end an archive's run

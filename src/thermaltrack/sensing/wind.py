@@ -370,7 +370,8 @@ class _Segment(Protocol):
 
 
 def circling_wind(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLike,
-                  segments: Sequence[_Segment], *, min_coverage_deg: float = 300.0) -> tuple[WindSeries, list[WindFit]]:
+                  segments: Sequence[_Segment], *, min_coverage_deg: float = 300.0,
+                  backend: str = "numpy") -> tuple[WindSeries, list[WindFit]]:
     """Wind from circling drift over a recorded track: one circle fit per full turn of each segment.
 
     ``segments`` are circling segments given by fix indices ``start, end`` (e.g.
@@ -384,13 +385,24 @@ def circling_wind(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.Arr
     Whole-array (issue 15: an archive is millions of turns): the turns are found per segment,
     then every turn's Kasa fit is solved at once (:func:`_fit_circles`); the same fits as
     :func:`fit_velocity_circle` turn by turn to rounding (tests/test_wind.py: 1e-9 m/s).
+    ``backend``: ``"numpy"`` (this module's turn search) or ``"compiled"`` (the search in one
+    numba pass, :func:`thermaltrack.flightlog.front_kernels.full_turns`: the same turns, bit
+    for bit; numpy when numba is missing).
     """
+    if backend not in ("numpy", "compiled"):
+        raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
     t = np.asarray(time_s, float)
     tm, ve, vn, dt = chord_velocities(t, east_m, north_m)
-    turns = _full_turns(ve, vn, segments, min_coverage_deg)
-    if not turns:
-        return WindSeries.zero(), []
-    first, last, swept = (np.array(c) for c in zip(*turns))   # chord indices of each turn (inclusive), heading swept
+    turns = _full_turns_compiled(ve, vn, segments, min_coverage_deg) if backend == "compiled" else None
+    if turns is None:
+        turns = _full_turns(ve, vn, segments, min_coverage_deg)
+        if not turns:
+            return WindSeries.zero(), []
+        first, last, swept = (np.array(c) for c in zip(*turns))   # chord indices of each turn (inclusive), heading swept
+    else:
+        first, last, swept = turns
+        if not first.size:
+            return WindSeries.zero(), []
     n_pts = last - first + 1
     tid = np.repeat(np.arange(first.size), n_pts)
     legs = np.arange(tid.size) - np.repeat(np.cumsum(n_pts) - n_pts, n_pts) + first[tid]
@@ -441,6 +453,20 @@ def _full_turns(ve: np.ndarray, vn: np.ndarray, segments: Sequence[_Segment],
                 turns.append((seg.start + k0, seg.start + k1, float(swept)))
             k0 = k1
     return turns
+
+
+def _full_turns_compiled(ve: np.ndarray, vn: np.ndarray, segments: Sequence[_Segment],
+                         min_coverage_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`_full_turns` as arrays (first chord, last chord, swept) by the compiled search; None
+    without numba. The course of every chord is one numpy ``arctan2`` call (the values
+    ``_full_turns`` takes per segment); the unwrapping and the search are the kernel's."""
+    from ..flightlog import front_kernels as fk
+
+    if not fk.NUMBA_AVAILABLE:
+        return None
+    starts = np.array([seg.start for seg in segments], np.int64)
+    ends = np.array([seg.end for seg in segments], np.int64)
+    return fk.full_turns(np.arctan2(ve, vn), starts, ends, float(np.radians(360.0)), float(min_coverage_deg))
 
 
 def _fit_circles(x: np.ndarray, y: np.ndarray, group: np.ndarray,

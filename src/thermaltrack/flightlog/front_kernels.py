@@ -1,0 +1,269 @@
+"""The loops of the front of the per-flight chain compiled (numba): circling segments, the
+full turns of the circling wind, and the netto's running-window and sequential parts.
+
+Why: on a 1,700-fix flight these stages were mostly fixed costs, numpy calls on short
+slices and Python loops per segment or per turn (``sensing.wind._full_turns`` searched
+the rest of a segment once per turn), about 2 us per fix of ``thermaltrack map``'s
+per-flight pipeline before the filter (docs/maps.md). The readable numpy functions stay
+the reference (:func:`.circling.detect_circling`, :func:`thermaltrack.sensing.wind.circling_wind`,
+:func:`.igc_energy.netto_from_flight` with ``backend="numpy"``, their default); these
+kernels are their ``backend="compiled"``, used by the archive path (whose workers load
+numba anyway). ``thermaltrack track`` keeps numpy and its start without numba.
+
+Same bits: the elementwise transcendental functions (``arctan2``, ``sin``...) stay numpy
+calls over the whole flight (numpy's vectorised versions may differ from libm's in the
+last bit); the kernels do the rest with numpy's operations in numpy's order, including
+its pairwise summation for ``np.mean`` (:func:`_pairwise_sum`) and its float remainder for
+``np.unwrap``. tests/test_front_kernels.py compares both backends bit for bit on the
+synthetic archive and the shared flights.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    import numba as _numba
+
+    NUMBA_AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised only without the 'fast' extra
+    _numba = None
+    NUMBA_AVAILABLE = False
+
+__all__ = ["NUMBA_AVAILABLE", "circling_runs", "full_turns"]
+
+
+def _jit(f):
+    if _numba is None:  # pragma: no cover
+        return f
+    return _numba.njit(cache=True, nogil=True)(f)
+
+
+@_jit
+def _pairwise_sum(a, lo, n):
+    """``np.add.reduce(a[lo:lo + n])`` for contiguous float64, bit for bit: numpy's pairwise
+    summation (eight accumulators over blocks of up to 128, halves above; numpy's
+    ``loops_utils.h``), which ``np.mean`` and ``np.sum`` use."""
+    if n < 8:
+        res = -0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        m = n - (n % 8)
+        while i < m:
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+
+
+@_jit
+def circling_runs(t, e, n, h, rate, circ, min_duration_s):
+    """:func:`.circling.detect_circling`'s loop over runs of circling fixes: per kept run
+    (index ``a0`` a fix before the run's first, ``b`` its last, lasting ``min_duration_s`` or
+    more) the start, end, duration, height gain, mean position (np.mean's sum) and the sign
+    of the mean bearing rate. Returns the arrays and their count."""
+    size = circ.size
+    a0s = np.empty(size, np.int64)
+    bs = np.empty(size, np.int64)
+    dur = np.empty(size)
+    gain = np.empty(size)
+    me = np.empty(size)
+    mn = np.empty(size)
+    sgn = np.empty(size, np.int64)
+    k = 0
+    i = 0
+    while i < size:
+        if not circ[i]:
+            i += 1
+            continue
+        a = i
+        while i < size and circ[i]:
+            i += 1
+        b = i - 1
+        a0 = a - 1 if a > 0 else 0
+        if t[b] - t[a0] < min_duration_s:
+            continue
+        a0s[k] = a0
+        bs[k] = b
+        dur[k] = t[b] - t[a0]
+        gain[k] = h[b] - h[a0]
+        m = b + 1 - a0
+        me[k] = _pairwise_sum(e, a0, m) / m
+        mn[k] = _pairwise_sum(n, a0, m) / m
+        # np.nanmean of the rate over the run: every rate there is finite (|rate| > the threshold)
+        r = _pairwise_sum(rate, a, b + 1 - a) / (b + 1 - a)
+        sgn[k] = 1 if r > 0 else (-1 if r < 0 else 0)
+        k += 1
+    return a0s[:k], bs[:k], dur[:k], gain[:k], me[:k], mn[:k], sgn[:k]
+
+
+@_jit
+def full_turns(course, seg_start, seg_end, full_rad, min_coverage_deg):
+    """:func:`thermaltrack.sensing.wind._full_turns` over every segment: ``course`` is
+    ``arctan2(v_east, v_north)`` of every chord, unwrapped here per segment as ``np.unwrap``
+    does (its remainder, boundary rule and cumulative sum, in its order); a turn ends at the
+    first chord whose course has turned ``full_rad`` from the turn's first. Returns the turns'
+    first and last chords, the heading swept, and their count."""
+    size = course.size
+    first = np.empty(size, np.int64)
+    last = np.empty(size, np.int64)
+    swept = np.empty(size)
+    heading = np.empty(size)
+    pi = np.pi
+    two_pi = 2.0 * np.pi
+    k = 0
+    for s in range(seg_start.size):
+        a, b = seg_start[s], seg_end[s]
+        if b - a < 4:
+            continue
+        m = b - a
+        heading[0] = course[a]
+        cum = 0.0
+        for j in range(1, m):
+            dd = course[a + j] - course[a + j - 1]
+            ddmod = (dd + pi) % two_pi - pi   # numba's float % is CPython's: fmod, then the sign of the divisor, as np.mod
+            if ddmod == -pi and dd > 0:
+                ddmod = pi
+            corr = ddmod - dd
+            if abs(dd) < pi:
+                corr = 0.0
+            cum = corr if j == 1 else cum + corr   # np.cumsum: the first term as it is
+            heading[j] = course[a + j] + cum
+        k0 = 0
+        while k0 < m - 3:
+            k1 = -1
+            for j in range(k0, m):
+                if abs(heading[j] - heading[k0]) >= full_rad:
+                    k1 = j
+                    break
+            if k1 < 0:
+                break
+            sw = abs(heading[k1] - heading[k0])
+            if sw * (180.0 / pi) >= min_coverage_deg and k1 - k0 + 1 >= 4:
+                first[k] = a + k0
+                last[k] = a + k1
+                swept[k] = sw
+                k += 1
+            k0 = k1
+    return first[:k], last[:k], swept[:k]
+
+
+@_jit
+def unwrap(p):
+    """``np.unwrap(p)`` (period 2 pi) of a 1-D float64 array, bit for bit: numpy's remainder
+    (numba's float ``%`` is CPython's, ``fmod`` then the divisor's sign, as ``np.mod``), its
+    rule at the boundary (a step of exactly -pi after a positive one), and the cumulative
+    sum of the corrections in order."""
+    m = p.size
+    out = np.empty(m)
+    if m == 0:
+        return out
+    pi = np.pi
+    two_pi = 2.0 * np.pi
+    out[0] = p[0]
+    cum = 0.0
+    for j in range(1, m):
+        dd = p[j] - p[j - 1]
+        ddmod = (dd + pi) % two_pi - pi
+        if ddmod == -pi and dd > 0:
+            ddmod = pi
+        corr = ddmod - dd
+        if abs(dd) < pi:
+            corr = 0.0
+        cum = corr if j == 1 else cum + corr
+        out[j] = p[j] + cum
+    return out
+
+
+@_jit
+def median_above(x, t, window_s, threshold):
+    """:func:`.igc_energy._median_above`: whether the median of ``x`` over each fix's window
+    ``t +- window_s / 2`` exceeds ``threshold``, False for a window with a NaN. The windows by
+    two pointers (``t`` increasing: the indices ``np.searchsorted`` gives); more than half of a
+    window above decides, and only an even window with exactly half above is sorted (its
+    median the mean of the two middle values, as ``np.median``)."""
+    n = t.size
+    out = np.zeros(n, np.bool_)
+    c_above = np.zeros(n + 1, np.int64)
+    c_nan = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        c_above[i + 1] = c_above[i] + (1 if x[i] > threshold else 0)
+        c_nan[i + 1] = c_nan[i] + (1 if np.isnan(x[i]) else 0)
+    lo = 0
+    hi = 0
+    half = 0.5 * window_s
+    for k in range(n):
+        v_lo = t[k] - half
+        while lo < n and t[lo] < v_lo:      # searchsorted(t, v, side="left")
+            lo += 1
+        v_hi = t[k] + half
+        while hi < n and t[hi] <= v_hi:     # side="right"
+            hi += 1
+        if c_nan[hi] - c_nan[lo] != 0:
+            continue
+        m = hi - lo
+        above = c_above[hi] - c_above[lo]
+        if 2 * above > m:
+            out[k] = True
+        elif 2 * above == m and m % 2 == 0 and m > 0:
+            w = np.sort(x[lo:hi])
+            out[k] = (w[m // 2 - 1] + w[m // 2]) / 2.0 > threshold
+    return out
+
+
+@_jit
+def lowpass_blocks(tg, span_s):
+    """The blocks of :func:`thermaltrack.sensing.lowpass.lowpass_series` over the finite
+    samples' times ``tg``: for each sample after the first, the index of its block's anchor
+    (the last sample of the block before), each block reaching ``span_s`` past its anchor
+    (``np.searchsorted(..., side="right")``) and holding one sample at least."""
+    g = tg.size
+    anchor = np.empty(max(g - 1, 0), np.int64)
+    a = 1
+    while a < g:
+        v = tg[a - 1] + span_s
+        b = a
+        while b < g and tg[b] <= v:
+            b += 1
+        if b < a + 1:
+            b = a + 1
+        if b > g:
+            b = g
+        for j in range(a, b):
+            anchor[j - 1] = a - 1
+        a = b
+    return anchor
+
+
+@_jit
+def lowpass_sums(x0, weight, xg, e_pos, anchor):
+    """The recurrence of :func:`thermaltrack.sensing.lowpass.lowpass_series` given its
+    exponentials: per block ``y = e^A (y_anchor + cumsum(e^-A a x))`` (``weight = e^-A a``),
+    the sum restarted at each block, in numpy's order."""
+    g = xg.size
+    y = np.empty(g)
+    y[0] = x0
+    s = 0.0
+    for j in range(1, g):
+        term = weight[j - 1] * xg[j]
+        a = anchor[j - 1]
+        s = term if (j == 1 or anchor[j - 2] != a) else s + term
+        y[j] = e_pos[j - 1] * (y[a] + s)
+    return y

@@ -1,0 +1,158 @@
+"""The compiled front of the per-flight chain (flightlog/front_kernels.py, the reader's scan and
+acceptance in igc_fast_kernel.py) gives the numpy reference's results bit for bit: circling
+segments, full turns and circling wind, netto (unwrap, the flying test's running median, the
+low-pass), on the synthetic archive and on every shared real flight, and the whole analysis."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from _flightdata import BIN, IGC_FLIGHTS, TLOG, flight_file
+from thermaltrack.errors import ConfigurationError
+from thermaltrack.flightlog import front_kernels as fk
+from thermaltrack.flightlog.circling import detect_circling
+from thermaltrack.flightlog.igc_energy import _median_above, guess_polar, netto_from_flight
+from thermaltrack.flightlog.igc_fast import read_igc_fast
+from thermaltrack.flightlog.load import load_flight
+from thermaltrack.flightlog.pipeline import analyse_flight
+from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
+from thermaltrack.sensing.lowpass import lowpass_series
+from thermaltrack.sensing.wind import _full_turns, _full_turns_compiled, chord_velocities, circling_wind
+
+pytestmark = pytest.mark.skipif(not fk.NUMBA_AVAILABLE, reason="numba not installed")
+
+
+def _same_arrays(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    """Equal bits (NaN where NaN), not within a tolerance."""
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape and a.dtype == b.dtype, what
+    assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), what
+    if a.dtype.kind == "f":   # the sign of zero too
+        assert np.array_equal(np.signbit(a), np.signbit(b)), what
+
+
+def _deep_same(x, y, what: str = "") -> None:
+    """Dataclasses, sequences, arrays and floats equal bit for bit (NaN equal to NaN: a record's
+    own == takes two NaN as different)."""
+    if dataclasses.is_dataclass(x):
+        assert type(x) is type(y), what
+        for f in dataclasses.fields(x):
+            _deep_same(getattr(x, f.name), getattr(y, f.name), f"{what}.{f.name}")
+    elif isinstance(x, (list, tuple)):
+        assert isinstance(y, (list, tuple)) and len(x) == len(y), what
+        for i, (u, v) in enumerate(zip(x, y)):
+            _deep_same(u, v, f"{what}[{i}]")
+    elif isinstance(x, (np.ndarray, float)):
+        _same_arrays(np.asarray(x), np.asarray(y), what)
+    else:
+        assert x == y, what
+
+
+def _front_same(flight) -> int:
+    """Both backends of circling, turns, circling wind and netto on one flight; the segments' count."""
+    tel = flight.telemetry
+    t, e, n = tel.time_s, tel.east_m, tel.north_m
+    ref = detect_circling(t, e, n, flight.climb_alt_m)
+    assert detect_circling(t, e, n, flight.climb_alt_m, backend="compiled") == ref
+    _, ve, vn, _ = chord_velocities(t, e, n)
+    turns = _full_turns(ve, vn, ref, 300.0)
+    first, last, swept = _full_turns_compiled(ve, vn, ref, 300.0)
+    assert [(a, b, s) for a, b, s in turns] == list(zip(first.tolist(), last.tolist(), swept.tolist()))
+    ws, fits = circling_wind(t, e, n, ref)
+    ws_c, fits_c = circling_wind(t, e, n, ref, backend="compiled")
+    assert fits_c == fits and ws_c.origin == ws.origin
+    for name in ("time_s", "east_mps", "north_mps"):
+        _same_arrays(getattr(ws_c, name), getattr(ws, name), name)
+    polar, _ = guess_polar(flight)
+    a = netto_from_flight(flight, ws, polar)
+    b = netto_from_flight(flight, ws, polar, backend="compiled")
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            _same_arrays(y, x, f.name)
+        else:
+            assert y == x, f.name
+    return len(ref)
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory):
+    d = tmp_path_factory.mktemp("front_archive")
+    generate_archive(d, ArchiveConfig(n_flights=12, n_hotspots=20, seed=5, hotspots_per_flight=(3, 6)))
+    return sorted(d.rglob("*.igc"))
+
+
+def test_synthetic_archive_same_bits(archive):
+    segments = sum(_front_same(read_igc_fast(p, decoder="compiled")) for p in archive)
+    assert segments >= 2 * len(archive)   # the archive circles: the comparison is not of empty lists
+
+
+@pytest.mark.flightdata
+@pytest.mark.parametrize("name", sorted(IGC_FLIGHTS) + [TLOG, BIN])
+def test_real_flights_same_bits(name):
+    _front_same(load_flight(flight_file(name)))
+
+
+def test_whole_analysis_same_thermals(archive):
+    """analyse_flight's front_backend changes no thermal: the filter's records and the trusted ones."""
+    n_thermals = 0
+    for p in archive[:4]:
+        fl = read_igc_fast(p, decoder="compiled")
+        a, b = analyse_flight(fl), analyse_flight(fl, front_backend="compiled")
+        assert b.circling == a.circling and b.wind.origin == a.wind.origin
+        _same_arrays(b.w_hat_mps, a.w_hat_mps, "w_hat")
+        _deep_same(b.result.thermals, a.result.thermals, "records")
+        _deep_same(b.thermals, a.thermals, "trusted")
+        n_thermals += len(a.thermals)
+    assert n_thermals >= 4   # thermals to compare
+
+
+def test_pairwise_sum_is_numpys():
+    """np.mean's summation, for the lengths where its blocks and halves change (1..600)."""
+    x = np.random.default_rng(0).normal(size=700) * 1e3
+    for m in range(1, 600):
+        for lo in (0, 5):
+            assert fk._pairwise_sum(x, lo, m) / m == np.mean(x[lo:lo + m]), m
+
+
+def test_unwrap_is_numpys_at_the_boundary():
+    """Steps of exactly +-pi (numpy's boundary rule), multiples of 2 pi, and random walks."""
+    rng = np.random.default_rng(1)
+    cases = [np.array([0.0, np.pi, 0.0, -np.pi, 0.0, 2 * np.pi, -2 * np.pi]), np.array([]), np.array([1.0]),
+             np.cumsum(rng.normal(scale=2.5, size=500)), np.arctan2(rng.normal(size=300), rng.normal(size=300))]
+    for p in cases:
+        _same_arrays(fk.unwrap(p), np.unwrap(p), str(p[:3]))
+
+
+def test_median_above_with_ties_gaps_and_nans():
+    rng = np.random.default_rng(2)
+    t = np.cumsum(rng.choice([1.0, 2.0, 4.0, 30.0], size=800))
+    x = np.round(rng.normal(6.0, 2.0, size=800))   # whole numbers: many windows tie at the threshold
+    x[rng.integers(0, 800, 10)] = np.nan
+    for thr in (5.0, 6.0, 6.5):
+        _same_arrays(fk.median_above(x, t, 30.0, thr), _median_above(x, t, 30.0, thr), str(thr))
+
+
+def test_lowpass_blocks_are_lowpass_series():
+    """Long enough for several 200-tau blocks, with gaps longer than a block and NaN samples."""
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.choice([1.0, 2.0, 700.0], p=[0.6, 0.39, 0.01], size=3000))
+    x = rng.normal(size=3000)
+    x[rng.integers(0, 3000, 50)] = np.nan
+    from thermaltrack.flightlog.igc_energy import _lowpass_compiled
+
+    for tau in (0.5, 3.0):
+        _same_arrays(_lowpass_compiled(fk, t, x, tau), lowpass_series(t, x, tau), str(tau))
+    _same_arrays(_lowpass_compiled(fk, t, np.full(3000, np.nan), 3.0), lowpass_series(t, np.full(3000, np.nan), 3.0),
+                 "all NaN")
+
+
+def test_unknown_backend_is_a_clear_error(archive):
+    fl = read_igc_fast(archive[0])
+    tel = fl.telemetry
+    with pytest.raises(ConfigurationError, match="backend must be numpy or compiled"):
+        detect_circling(tel.time_s, tel.east_m, tel.north_m, fl.climb_alt_m, backend="fast")
+    with pytest.raises(ConfigurationError, match="front_backend must be numpy or compiled"):
+        analyse_flight(fl, front_backend="numba")
