@@ -51,11 +51,10 @@ __all__ = ["read_igc_fast", "decode_b_records"]
 _KMH = 1.0 / 3.6
 #: line separators str.splitlines() knows beyond \n, \r\n, \r (latin-1): such files take the reference path
 _ODD_SEPARATORS = (b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e", b"\x85")
-#: the bytes :func:`.igc._binary_fraction` counts as text, and the odd separators, as lookup tables (the compiled scan)
-_IS_TEXT = np.zeros(256, bool)
-_IS_TEXT[np.frombuffer(_TEXT_BYTES, np.uint8)] = True
-_IS_ODD = np.zeros(256, bool)
-_IS_ODD[[s[0] for s in _ODD_SEPARATORS]] = True
+#: the compiled scan's byte classes: 0 text (:func:`.igc._binary_fraction`'s), 1 not text, 2 not text and an odd separator
+_BYTE_CLASS = np.ones(256, np.int64)
+_BYTE_CLASS[np.frombuffer(_TEXT_BYTES, np.uint8)] = 0
+_BYTE_CLASS[[s[0] for s in _ODD_SEPARATORS]] = 3   # bit 2: odd (none of them is text)
 _SKIP_KEYS = ("malformed B record", "time not increasing", "invalid fix (V)", "position jump", "no altitude")
 
 
@@ -303,7 +302,7 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     raw, source = read_log_bytes(path) if data is None else (data, str(path))
     kern = _compiled_kernels(decoder)
     if kern is not None:   # the byte checks below in one compiled pass, the same counts
-        n_bin, has_odd, n_cr, n_crlf, nl = kern.scan_bytes(np.frombuffer(raw, np.uint8), _IS_TEXT, _IS_ODD)
+        n_bin, has_odd, n_cr, n_crlf, nl = kern.scan_bytes(np.frombuffer(raw, np.uint8), _BYTE_CLASS)
         binary, odd = (n_bin / len(raw) if raw else 0.0) > 0.05, bool(has_odd)
     else:
         binary, odd = _binary_fraction(raw) > 0.05, any(s in raw for s in _ODD_SEPARATORS)

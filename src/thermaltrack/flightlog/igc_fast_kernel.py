@@ -117,33 +117,35 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
 
 
 @_jit
-def scan_bytes(data, is_text, odd):
-    """One pass over a file's bytes for :func:`.igc_fast.read_igc_fast`'s checks: the count of
-    bytes that are not text (``is_text[b]`` False: :func:`.igc._binary_fraction`'s numerator),
-    whether a line separator of ``odd`` occurs (``odd[b]`` True), the count of ``\\r`` and of
-    ``\\r\\n``, and the positions of every ``\\n`` (``nl[:n_nl]``). Integer counts: exactly
-    what ``bytes.translate``, ``in``, ``bytes.count`` and ``flatnonzero(arr == 10)`` give."""
+def scan_bytes(data, byte_class):
+    """One pass over a file's bytes for :func:`.igc_fast.read_igc_fast`'s checks. ``byte_class[b]``:
+    0 text, 1 not text (:func:`.igc._binary_fraction`'s numerator), 2 not text and a line
+    separator ``str.splitlines`` knows beyond CR/LF. Returns the count of bytes that are not
+    text, whether an odd separator occurs, the counts of ``\\r`` and of ``\\r\\n``, and the positions
+    of every ``\\n``: integer counts, exactly what ``bytes.translate``, ``in``, ``bytes.count``
+    and ``flatnonzero(arr == 10)`` give."""
     n = data.size
     nl = np.empty(n, np.int64)
     n_nl = 0
     n_bin = 0
     n_cr = 0
     n_crlf = 0
-    has_odd = False
+    odd = 0
     for i in range(n):
         b = data[i]
-        if not is_text[b]:
+        c = byte_class[b]
+        if c != 0:
             n_bin += 1
-        if odd[b]:
-            has_odd = True
-        if b == 10:
-            nl[n_nl] = i
-            n_nl += 1
-        elif b == 13:
-            n_cr += 1
-            if i + 1 < n and data[i + 1] == 10:
-                n_crlf += 1
-    return n_bin, has_odd, n_cr, n_crlf, nl[:n_nl].copy()
+            odd |= c & 2
+        elif b < 32:   # text below 32: \t, \n, \r
+            if b == 10:
+                nl[n_nl] = i
+                n_nl += 1
+            elif b == 13:
+                n_cr += 1
+                if i + 1 < n and data[i + 1] == 10:
+                    n_crlf += 1
+    return n_bin, odd != 0, n_cr, n_crlf, nl[:n_nl].copy()
 
 
 @_jit
