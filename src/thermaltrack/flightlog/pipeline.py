@@ -83,10 +83,8 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
     circles tighter than 60 m (paragliders, hang gliders; :func:`.tracking.recorded_flight_preset`).
     ``backend``: the filter's (:func:`.tracking.track_flight`). ``mass_kg``: the glider's
     all-up mass, to which the polar is scaled (:func:`~thermaltrack.sensing.polar.polar_at_mass`).
-    ``front_backend``: the circling, circling-wind and netto stages' (``"numpy"``, the
-    readable reference, or ``"compiled"``: their loops in numba, :mod:`.front_kernels`, the
-    same results bit for bit; ``thermaltrack map``'s workers take it, ``track`` keeps numpy
-    and starts no numba).
+    ``front_backend``: circling, wind and netto's, ``"numpy"`` (the reference; ``track``'s) or
+    ``"compiled"`` (their loops in numba, :mod:`.front_kernels`, the same bits; ``map``'s).
     """
     tel = flight.telemetry
     if front_backend not in ("numpy", "compiled"):
