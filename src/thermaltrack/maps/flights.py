@@ -155,7 +155,7 @@ def _analyse(name: str, data: bytes | str | ByReference, cfg: FlightWorkConfig) 
         fid = flight_id(data)
     try:
         flight = _load(name, data)
-        a = analyse_flight(flight, offline=cfg.trusted)
+        a = analyse_flight(flight, offline=cfg.trusted, front_backend="compiled")   # numba's loaded here anyway
     except ThermaltrackError as exc:
         return _failure(fid, name, str(exc))
     except Exception as exc:  # noqa: BLE001 - one flight must never end an archive's run
