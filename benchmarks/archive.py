@@ -197,7 +197,7 @@ def engine_row(inputs: list, out: Path, workers: int, label: str, *, fresh: bool
            "outputs_s": r.outputs_s, "steady_fixes_per_s": (r.n_fixes - r.first_commit_fixes) / steady,
            "us_per_fix": r.elapsed_s / max(r.n_fixes, 1) * 1e6, "fixes_per_s": r.n_fixes / r.elapsed_s,
            "fixes_per_s_per_worker": r.n_fixes / r.elapsed_s / max(workers, 1),
-           "pipeline_fixes_per_s_per_core": r.n_fixes / max(r.pipeline_s, 1e-9), "failed": r.n_failed,
+           "pipeline_fixes_per_s_per_core": r.n_fixes / max(r.pipeline_cpu_s, 1e-9), "failed": r.n_failed,
            "already_done": r.n_already_done,
            "client_peak_mb": float(tr[:, 1].max()), "workers_peak_mb": float(tr[:, 2].max()),
            "total_mb_first_quarter": float((tr[:q, 1] + tr[:q, 2]).max()),
@@ -205,8 +205,43 @@ def engine_row(inputs: list, out: Path, workers: int, label: str, *, fresh: bool
            "client_cpu_seconds": client_cpu, "workers_cpu_seconds": workers_cpu,
            "cores_obtained": (client_cpu + workers_cpu) / r.elapsed_s,
            "fixes_per_cpu_s": r.n_fixes / max(client_cpu + workers_cpu, 1e-9),
+           # end to end per core against the target: all the run's CPU per fix, and where it went
+           "end_to_end_of_target": r.n_fixes / max(client_cpu + workers_cpu, 1e-9) / TARGET_FIXES_PER_S_PER_CORE,
+           "pipeline_cpu_seconds": r.pipeline_cpu_s,
+           "cpu_us_per_fix_client": client_cpu / max(r.n_fixes, 1) * 1e6,
+           "cpu_us_per_fix_pipeline": r.pipeline_cpu_s / max(r.n_fixes, 1) * 1e6,
+           "cpu_us_per_fix_workers_outside_pipeline": (workers_cpu - r.pipeline_cpu_s) / max(r.n_fixes, 1) * 1e6,
            "load_start": load0, "load_end": _load()}
     return row, {"trace": tr.tolist(), "run": r.__dict__}
+
+
+def stage_table(files: list[Path], repeat: int = 3) -> dict:
+    """CPU per stage of the per-flight pipeline (tools/map_stages.py's ``measure``) on ``files``."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("map_stages", Path(__file__).resolve().parents[1] / "tools" / "map_stages.py")
+    ms = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ms)
+    load0 = _load()
+    runs = ms.measure([(str(p), p.read_bytes()) for p in files], repeat)
+    return {"runs": runs, "load_start": load0, "load_end": _load(), "repeat": repeat,
+            "budget_us_per_fix": 1e6 / TARGET_FIXES_PER_S_PER_CORE}
+
+
+def stage_markdown(st: dict) -> str:
+    """The stage table: CPU us per fix with trusted thermals and with --thermals filter."""
+    tr, fi = st["runs"]["trusted"], st["runs"]["filter"]
+    lines = [f"Where a flight's CPU goes ({tr['flights']} flights, {tr['fixes']} fixes, least of {st['repeat']} passes, "
+             f"load {st['load_start']:.1f}-{st['load_end']:.1f}; the 500,000 fixes/s per core target leaves "
+             f"{st['budget_us_per_fix']:.1f} us per fix for the whole chain; indented rows are inside the row above):", "",
+             "| stage | trusted, us/fix | --thermals filter, us/fix |", "|---|---:|---:|",
+             f"| **the whole flight** | **{tr['cpu_us_per_fix']:.2f}** | **{fi['cpu_us_per_fix']:.2f}** |",
+             f"| fixes per CPU s | {tr['fixes_per_cpu_s']:,.0f} | {fi['fixes_per_cpu_s']:,.0f} |"]
+    for k, v in tr["stages"].items():
+        f = fi["stages"].get(k)
+        name = ("&nbsp;&nbsp;" if v["inner"] else "") + f"`{k}`"
+        lines.append(f"| {name} | {v['cpu_us_per_fix']:.2f} | {'' if f is None else format(f['cpu_us_per_fix'], '.2f')} |")
+    return "\n".join(lines)
 
 
 def accuracy(out: Path, truth: dict, res: int = 7) -> dict:
@@ -255,6 +290,8 @@ def bench_archive(root: Path, n_flights: int, *, big: int = 0, quick: bool = Fal
     rows += reader_rows(real + synth[:20])
     keep()
     rows += pipeline_rows(synth[: (20 if quick else 50)])
+    keep()
+    result["stages"] = stage_table(synth[: (20 if quick else 50)], repeat=1 if quick else 3)
     keep()
     whole = subset <= 0 or subset >= len(synth)
     sub = synth if whole else synth[:subset]
@@ -338,11 +375,18 @@ def markdown(res: dict) -> str:
                         f"{r['outputs_s']:.1f} s, {r['batch_size']} flights a task; steady {r['steady_fixes_per_s']:,.0f} fixes/s")
         if "pipeline_fixes_per_s_per_core" in r:
             note.append(f"{r['pipeline_fixes_per_s_per_core']:,.0f} fixes/s per core inside the pipeline")
+        if "end_to_end_of_target" in r:
+            note.append(f"end to end {r['fixes_per_cpu_s']:,.0f} fixes per CPU s ({r['end_to_end_of_target']:.1%} of the "
+                        f"500,000 target): CPU us per fix {r['cpu_us_per_fix_client']:.2f} client, "
+                        f"{r['cpu_us_per_fix_pipeline']:.2f} pipeline, {r['cpu_us_per_fix_workers_outside_pipeline']:.2f} "
+                        f"workers outside the pipeline")
         if "client_peak_mb" in r:
             note.append(f"peak RSS client {r['client_peak_mb']:.0f} MB + workers {r['workers_peak_mb']:.0f} MB; "
                         f"total first/last quarter {r['total_mb_first_quarter']:.0f}/{r['total_mb_last_quarter']:.0f} MB")
         lines.append(f"| {r['name']} | {r['files']} | {r['fixes']} | {r['seconds']:.1f} | {r['us_per_fix']:.3g} | "
                      f"{r['fixes_per_s']:,.0f} | {'; '.join(note)} |")
+    if res.get("stages"):
+        lines += ["", stage_markdown(res["stages"])]
     a = res.get("accuracy")
     if a is None:
         return "\n".join(lines)

@@ -47,7 +47,13 @@ STAGES = [
 BATCH = 64
 
 
-def _wrap(acc: dict[str, float], modname: str, fname: str) -> None:
+#: stages timed inside others (their parents' rows hold them)
+INNER = {"flight_segments", "find_climbs", "urts_smooth", "fit_thermal", "_near_span_bounds", "_cut_records_fast",
+         "_records", "track_cells"}
+
+
+def _wrap(acc: dict[str, float], modname: str, fname: str):
+    """Time ``modname.fname`` into ``acc``; returns a function that puts the original back."""
     mod = importlib.import_module(modname)
     f = getattr(mod, fname)
 
@@ -60,6 +66,42 @@ def _wrap(acc: dict[str, float], modname: str, fname: str) -> None:
             acc[fname] += time.process_time() - c0
 
     setattr(mod, fname, timed)
+    return lambda: setattr(mod, fname, f)
+
+
+def measure(data: list[tuple[str, bytes]], repeat: int = 3) -> dict:
+    """CPU per stage of ``process_many`` over ``data`` (``(name, bytes)``), with trusted thermals
+    and with ``--thermals filter``: the least of ``repeat`` timed passes after a first untimed one."""
+    import thermaltrack.maps.flights as mf
+
+    acc: dict[str, float] = defaultdict(float)
+    undo = [_wrap(acc, modname, fname) for modname, fname in STAGES]
+    runs = {}
+    try:
+        for trusted in (True, False):
+            cfg = mf.FlightWorkConfig(trusted=trusted)
+            batches = [data[k:k + BATCH] for k in range(0, len(data), BATCH)]
+            for b in batches:   # kernels compiled or loaded, modules imported
+                mf.process_many(b, cfg)
+            best = None
+            for _ in range(max(repeat, 1)):
+                acc.clear()
+                c0 = time.process_time()
+                n = sum(o.n_fixes for b in batches for o in mf.process_many(b, cfg))   # as a worker's task
+                total = time.process_time() - c0
+                if best is None or total < best[1]:
+                    best = (dict(acc), total)
+            stage_s, total = best
+            stage_s["rest"] = total - sum(v for k, v in stage_s.items() if k not in INNER)
+            stages = {k: {"cpu_s": v, "share": v / total, "cpu_us_per_fix": v / n * 1e6, "inner": k in INNER}
+                      for k, v in sorted(stage_s.items(), key=lambda kv: -kv[1])}
+            runs["trusted" if trusted else "filter"] = {"fixes": n, "flights": len(data), "cpu_s": total,
+                                                        "fixes_per_cpu_s": n / total, "cpu_us_per_fix": total / n * 1e6,
+                                                        "stages": stages}
+    finally:
+        for u in undo:
+            u()
+    return runs
 
 
 def main(argv=None) -> int:
@@ -71,44 +113,18 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
 
-    acc: dict[str, float] = defaultdict(float)
-    for modname, fname in STAGES:
-        _wrap(acc, modname, fname)
-    import thermaltrack.maps.flights as mf
-
     result = {"flights": args.flights, "seed": args.seed, "repeat": args.repeat, "load_average_at_start": list(os.getloadavg()),
               "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "runs": {}}
     with tempfile.TemporaryDirectory() as d:
         generate_archive(d, ArchiveConfig(n_flights=args.flights, n_hotspots=20, seed=args.seed,
                                           hotspots_per_flight=(4, 8)))
         data = [(str(p), p.read_bytes()) for p in sorted(Path(d).rglob("*.igc"))]
-        for trusted in (True, False):
-            cfg = mf.FlightWorkConfig(trusted=trusted)
-            batches = [data[k:k + BATCH] for k in range(0, len(data), BATCH)]
-            for b in batches:   # kernels compiled or loaded, modules imported
-                mf.process_many(b, cfg)
-            best = None
-            for _ in range(max(args.repeat, 1)):
-                acc.clear()
-                c0 = time.process_time()
-                n = sum(o.n_fixes for b in batches for o in mf.process_many(b, cfg))   # as a worker's task
-                total = time.process_time() - c0
-                if best is None or total < best[1]:
-                    best = (dict(acc), total)
-            acc.clear()
-            acc.update(best[0])
-            total = best[1]
-            inner = {"flight_segments", "find_climbs", "urts_smooth", "fit_thermal", "_near_span_bounds", "_cut_records_fast",
-                     "_records", "track_cells"}
-            acc["rest"] = total - sum(v for k, v in acc.items() if k not in inner)
-            stages = {k: {"cpu_s": v, "share": v / total, "cpu_us_per_fix": v / n * 1e6}
-                      for k, v in sorted(acc.items(), key=lambda kv: -kv[1])}
-            label = "trusted" if trusted else "filter"
-            result["runs"][label] = {"fixes": n, "cpu_s": total, "fixes_per_cpu_s": n / total,
-                                     "cpu_us_per_fix": total / n * 1e6, "stages": stages}
-            print(f"{label}: {len(data)} flights, {n} fixes, {total:.3f} CPU s, {n / total:,.0f} fixes per CPU s")
-            for k, v in stages.items():
-                print(f"  {k:24s} {v['cpu_s']:7.3f} s {v['share']:6.1%} {v['cpu_us_per_fix']:6.2f} us/fix")
+        result["runs"] = measure(data, args.repeat)
+    for label, r in result["runs"].items():
+        print(f"{label}: {r['flights']} flights, {r['fixes']} fixes, {r['cpu_s']:.3f} CPU s, "
+              f"{r['fixes_per_cpu_s']:,.0f} fixes per CPU s")
+        for k, v in r["stages"].items():
+            print(f"  {k:24s} {v['cpu_s']:7.3f} s {v['share']:6.1%} {v['cpu_us_per_fix']:6.2f} us/fix")
     result["load_average_at_end"] = list(os.getloadavg())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -107,7 +107,8 @@ class MapRun:
     n_failed: int = 0               #: of the processed, failures (rows in the failures table)
     n_fixes: int = 0                #: fixes of the processed flights
     elapsed_s: float = 0.0
-    pipeline_s: float = 0.0         #: the workers' time inside the per-flight pipeline
+    pipeline_s: float = 0.0         #: the workers' time inside the per-flight pipeline (wall)
+    pipeline_cpu_s: float = 0.0     #: the workers' CPU inside it (their task threads' CPU time)
     batch_size: int = 0             #: flights per task used (automatic: the first, largest batch)
     first_commit_s: float = 0.0     #: from the start to the first committed batch (cluster start, warm-up)
     first_commit_fixes: int = 0     #: fixes of the first committed batch
@@ -121,11 +122,13 @@ class MapRun:
     outputs: dict[str, str] = field(default_factory=dict)
 
 
-def process_batch(batch: list[tuple[str, Any]], cfg: FlightWorkConfig) -> tuple[list[FlightOutcome], float]:
-    """Run on a worker: every flight of the batch; returns the outcomes and the time taken [s]."""
-    t0 = time.perf_counter()
+def process_batch(batch: list[tuple[str, Any]], cfg: FlightWorkConfig) -> tuple[list[FlightOutcome], float, float]:
+    """Run on a worker: every flight of the batch; returns the outcomes, the time taken [s] and
+    the CPU time the task's thread took [s] (what a run's CPU outside the pipeline is measured
+    against: the benchmark's end-to-end rows)."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     out = process_many(batch, cfg)
-    return out, time.perf_counter() - t0
+    return out, time.perf_counter() - t0, time.thread_time() - c0
 
 
 def tail_batch_size(size: int, remaining: int, n_workers: int) -> int:
@@ -217,9 +220,9 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
 
     k = 0
 
-    def commit(result: tuple[list[FlightOutcome], float], client: Any) -> None:
+    def commit(result: tuple[list[FlightOutcome], float, float], client: Any) -> None:
         nonlocal k
-        outcomes, dt = result
+        outcomes, dt, cpu = result
         written = set(cat.commit(outcomes))
         new = [o for o in outcomes if o.flight["flight_id"] in written]
         failed = sum(o.flight["status"] != "ok" for o in new)
@@ -227,6 +230,7 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
         run.n_failed += failed
         run.n_fixes += sum(o.n_fixes for o in new)
         run.pipeline_s += dt
+        run.pipeline_cpu_s += cpu
         prog.update(len(outcomes), failed)
         k += 1
         run.last_commit_s = time.perf_counter() - t0
