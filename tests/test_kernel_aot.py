@@ -138,15 +138,17 @@ def test_track_runs_without_numba(aot, tmp_path):
 
 @pytest.mark.parametrize("name", ["igc_lib_napret.igc", "xcsoar_0asljd01.igc"])
 def test_the_offline_kernels_built_give_the_jit_thermals(aot, monkeypatch, name):
-    # the per-climb fit and the smoother's backward pass (offline_kernels.py) through the
-    # build, then through the JIT: every trusted thermal's numbers the same, bit for bit
+    # the per-climb fit, the smoother's backward pass, the climbs' and the segments' passes
+    # (offline_kernels.py) through the build, then through the JIT: every trusted thermal's
+    # numbers, every climb and segment and the smoothed history the same, bit for bit
     from thermaltrack.flightlog.load import load_flight
     from thermaltrack.flightlog.pipeline import analyse_flight
 
     def thermals():
         a = analyse_flight(load_flight(flight_file(name)))
         return [(t.lat_deg, t.lon_deg, t.strength_mps, t.radius_m, t.centre_cov_m2, t.strength_status)
-                for t in a.offline.thermals]
+                for t in a.offline.thermals] + [a.offline.climbs, a.offline.segments,
+                                                np.nan_to_num(a.offline.smoothed_state, nan=-1.0).tolist()]
 
     assert isinstance(kernel_aot.offline_kernels(), kernel_aot._OfflineKernels)
     built = thermals()

@@ -47,7 +47,7 @@ def recorded(tmp_path_factory):
     def smooth(self, j0, j1):
         # the pieces the stage smooths, as urts_smooth's arguments (the stage passes them
         # to the compiled pass directly: tests/test_offline_passes.py)
-        for p in sorted(set(self.piece_of[j0:j1 + 1].tolist()) - self.done):
+        for p in [p for p in self.pieces(j0, j1) if p not in self.done]:
             a, b = self.starts[p], self.starts[p + 1]
             pieces.append(((self.x_air[a:b], self.result.covariance[a:b], self.dt[a:b], self.result.preset),
                            dict(soft_reset=np.zeros(b - a, bool))))

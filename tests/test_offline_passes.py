@@ -2,8 +2,9 @@
 
 :mod:`thermaltrack.estimation.offline_kernels` runs ``find_climbs``' loops over runs, turns
 and pieces (``climb_pieces``), ``on_ground``'s running median and ground-fix pass
-(``centred_median``, ``ground_fixes``) and the piece smoother's backward pass straight from
-:class:`thermaltrack.flightlog.offline._PieceSmoother` with numpy's own arithmetic (its
+and the whole of ``on_ground`` and ``flight_segments`` (``ground_pass`` with its running median
+``centred_median``, ``segment_rows``), and the piece smoother's means straight from
+:class:`thermaltrack.flightlog.offline._PieceSmoother` (``rts_backward_means``) with numpy's own arithmetic (its
 pairwise sums, its medians), so their results are the references' **bit for bit**: asserted
 with ``==`` on every field, on the synthetic archive's flights and on every real flight of
 ``../shared/flightdata``. The whole stage (``offline_thermals(backend="auto")`` against
@@ -140,9 +141,9 @@ def test_the_stage_on_the_compiled_passes_gives_the_same_thermals(which, request
 
 
 def test_the_direct_piece_pass_is_urts_smooths_bit_for_bit(synthetic):
-    # the pieces straight to rts_backward (the flight's q and drift computed once) against
-    # urts_smooth per piece, whose own compiled pass is tested against its unscented form
-    # (tests/test_offline_kernels.py)
+    # the pieces straight to rts_backward_means (the flight's q and drift computed once)
+    # against urts_smooth per piece, whose own compiled pass is tested against its unscented
+    # form (tests/test_offline_kernels.py): the same means
     for flight, result, _ in synthetic:
         de, dn = result.wind.displacement(result.time_s)
         direct = offline_mod._PieceSmoother(result, de, dn)
@@ -152,7 +153,6 @@ def test_the_direct_piece_pass_is_urts_smooths_bit_for_bit(synthetic):
         for s in (direct, via):
             s.smooth(0, result.time_s.size - 1)
         assert np.array_equal(direct.smoothed, via.smoothed, equal_nan=True)
-        assert np.array_equal(direct.smoothed_cov, via.smoothed_cov, equal_nan=True)
 
 
 def _median_ref(x, half):
@@ -255,3 +255,45 @@ def test_the_climbs_are_still_dataclass_records():
         for f in dataclasses.fields(c):
             v = getattr(c, f.name)
             assert type(v) in (int, float, str), (f.name, type(v))
+
+
+def _runs_reference(t, e, n, config):
+    """find_climbs' reference steps before its loop: bearing rate, runs, joined runs, heading."""
+    from thermaltrack.flightlog.circling import bearing_rate_deg_s
+
+    rate = bearing_rate_deg_s(t, e, n, min_bearing_dt_s=config.min_bearing_dt_s)
+    with np.errstate(invalid="ignore"):
+        circ = np.abs(rate) > config.min_turn_rate_deg_s
+    joined: list[list[int]] = []
+    for a, b in climbs_mod._runs(circ):
+        a = max(a - 1, 0)
+        if joined and t[a] - t[joined[-1][1]] <= config.max_straight_s:
+            joined[-1][1] = b
+        else:
+            joined.append([a, b])
+    return joined, np.unwrap(np.arctan2(np.diff(e), np.diff(n)))
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([1.0, 2.0, 4.0]))
+def test_the_runs_pass_is_the_bearing_rate_and_unwrap_bit_for_bit(seed, dt):
+    # a track that turns both ways, stops (legs below the bearing's 2 m/s), crosses north
+    # (headings through +-pi) and has legs of exactly +-pi turns
+    rng = np.random.default_rng(seed)
+    T = 400
+    t = np.cumsum(rng.choice([dt, dt, dt, 2 * dt], T))
+    turn = np.repeat(rng.normal(0, 0.3, T // 40), 40)
+    course = np.cumsum(turn) + rng.normal(0, 0.05, T)
+    speed = np.where(rng.random(T) < 0.05, 0.5, 15.0) * dt
+    e, n = np.cumsum(speed * np.sin(course)), np.cumsum(speed * np.cos(course))
+    e[50:53] = e[50]                              # standing still
+    n[120], e[120] = n[119] - 5.0, e[119]         # a leg due south: arctan2 = pi
+    cfg = climbs_mod.ClimbConfig()
+    joined, hd_ref = _runs_reference(t, e, n, cfg)
+    hd = np.empty(T - 1)
+    runs = np.empty((T // 2 + 1, 2), np.int64)
+    ca = np.arctan2(np.diff(e), np.diff(n))
+    k = offline_kernels.climb_runs(t, e, n, ca, ca, cfg.min_bearing_dt_s, climbs_mod._MIN_BEARING_SPEED_MPS,
+                                   cfg.min_turn_rate_deg_s, cfg.max_straight_s, hd, runs)
+    assert runs[:k].tolist() == joined
+    assert np.array_equal(hd, hd_ref)

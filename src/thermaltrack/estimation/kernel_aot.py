@@ -58,9 +58,12 @@ _OFFLINE_SIGNATURES = {
                "f8[:], f8[:,:])",
     "rts_backward": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], b1[:], b1[:], f8[:,:], f8[:,:,:], f8[:,:,:])",
     # the climbs' and the segments' passes (flightlog/climbs.py, flightlog/segments.py)
+    "climb_runs": "i8(f8[:], f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, f8[:], i8[:,:])",
     "climb_pieces": "i8(f8[:], f8[:], f8[:], f8[:], f8[:], i8[:,:], f8, f8, f8, f8, f8, f8[:,:])",
     "centred_median": "f8[:](f8[:], i8, f8[:])",
-    "ground_fixes": "b1[:](f8[:], b1[:], f8, b1[:])",
+    "ground_pass": "b1[:](f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, b1[:])",
+    "segment_rows": "i8(f8[:], f8[:], b1[:], f8, f8, f8, f8, f8[:,:])",
+    "rts_backward_means": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], b1[:], b1[:], f8[:,:])",
 }
 
 _loaded: ModuleType | None | bool = False  # False: not looked for yet

@@ -16,9 +16,11 @@ Each kernel is the numba twin of a numpy reference that stays in place as the or
   ``P-_{k+1} = sym(P_k) + Q_{k+1}``, ``C_{k+1} = sym(P_k)`` (Särkkä 2008, eq. 12-15).
 * :func:`climb_pieces` is :func:`thermaltrack.flightlog.climbs.find_climbs`' loop over the
   joined circling runs (its ``_circling_span``, ``_split_cores``, ``_split_lift``, ``_turns``
-  and each piece's numbers), one pass per flight; :func:`centred_median` and
-  :func:`ground_fixes` are :func:`thermaltrack.flightlog.segments.on_ground`'s running median
-  and its pass over the slow fixes. These use numpy's own arithmetic (its pairwise
+  and each piece's numbers), one pass per flight; :func:`ground_pass` is
+  :func:`thermaltrack.flightlog.segments.on_ground` (with :func:`centred_median`, its running
+  median) and :func:`segment_rows` the rest of ``flight_segments``; :func:`rts_backward_means`
+  is :func:`rts_backward` for the smoothed means alone (the trusted stage keeps no smoothed
+  covariance). These use numpy's own arithmetic (its pairwise
   summation for the means, the sorted middle for the medians; ``atan2`` and ``unwrap``
   stay numpy's, outside), so they give the references' results bit for bit
   (``tests/test_offline_passes.py``, on the synthetic archive and every real flight).
@@ -49,7 +51,8 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
-__all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward", "climb_pieces", "centred_median", "ground_fixes"]
+__all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward", "climb_pieces", "centred_median", "ground_pass",
+           "segment_rows", "rts_backward_means", "climb_runs"]
 
 #: the models the compiled fit knows (FilterModel.name -> code; numba-free, for kernel_aot.py)
 from .kernel_layout import MODEL_CODES  # noqa: E402
@@ -484,14 +487,24 @@ def _sum(a, lo, n):
 
 @_jit
 def _median_of(x, n):
-    """``np.median(x[:n])`` (sorts ``x[:n]`` in place): the middle value or the mean of the
-    two middle ones; NaN when there is a NaN or nothing."""
+    """``np.median(x[:n])``: the middle value or the mean of the two middle ones; NaN when
+    there is a NaN or nothing. Up to 32 values an insertion sort in place (numba's sort
+    costs microseconds a call), above numba's ``np.median`` (a selection; the same values
+    as numpy's, tested)."""
     if n == 0:
         return math.nan
     for i in range(n):
         if math.isnan(x[i]):
             return math.nan
-    x[:n].sort()
+    if n > 32:
+        return np.median(x[:n])
+    for i in range(1, n):
+        v = x[i]
+        j = i - 1
+        while j >= 0 and x[j] > v:
+            x[j + 1] = x[j]
+            j -= 1
+        x[j + 1] = v
     m = n // 2
     if n % 2:
         return x[m]
@@ -715,7 +728,8 @@ def centred_median(x, half, out):
     """segments._centred_median's window pass: the median of ``x`` over ``2 half + 1`` fixes
     centred on each (the ends padded with the end values, ``np.pad(mode="edge")``), NaN
     where the window holds a NaN. A sorted copy of the window slides along: one value out,
-    one in (the median of an odd count is one of the values: the same bits as np.median)."""
+    one in, each placed by a scan (the median of an odd count is one of the values: the
+    same bits as np.median)."""
     n = x.size
     w = 2 * half + 1
     win = np.empty(w)
@@ -726,9 +740,12 @@ def centred_median(x, half, out):
         if math.isnan(v):
             nn += 1
         else:
-            win[k] = v
+            q = k
+            while q > 0 and win[q - 1] > v:
+                win[q] = win[q - 1]
+                q -= 1
+            win[q] = v
             k += 1
-    win[:k].sort()
     for i in range(n):
         if i > 0:
             v_out = x[min(max(i - 1 - half, 0), n - 1)]
@@ -736,29 +753,251 @@ def centred_median(x, half, out):
             if math.isnan(v_out):
                 nn -= 1
             else:
-                p = np.searchsorted(win[:k], v_out)
+                p = 0
+                while win[p] != v_out:      # present: it went in
+                    p += 1
                 for q in range(p, k - 1):
                     win[q] = win[q + 1]
                 k -= 1
             if math.isnan(v_in):
                 nn += 1
             else:
-                p = np.searchsorted(win[:k], v_in)
-                for q in range(k, p, -1):
+                q = k
+                while q > 0 and win[q - 1] > v_in:
                     win[q] = win[q - 1]
-                win[p] = v_in
+                    q -= 1
+                win[q] = v_in
                 k += 1
         out[i] = math.nan if nn > 0 else win[half]
     return out
 
 
 @_jit
-def ground_fixes(h, slow, max_height_above_ground_m, ground):
-    """on_ground's last step: slow fixes no higher than ``max_height_above_ground_m`` above
-    where the aircraft last stood are on the ground; the reference height moves with them."""
+def ground_pass(t, e, n, h, window_s, max_ground_speed_mps, max_vertical_speed_mps, max_height_above_ground_m,
+                ground):
+    """segments.on_ground in one pass (``t.size >= 3``, ``t`` increasing as a Telemetry's):
+    the fixes' ground and vertical speeds, the height change over the window, the running
+    median of the ground speed (:func:`centred_median`), and the slow fixes no higher than
+    ``max_height_above_ground_m`` above where the aircraft last stood; into ``ground``."""
+    m = t.size
+    gs = np.empty(m)
+    vs = np.empty(m)
+    g_prev = 0.0
+    v_prev = 0.0
+    for i in range(m - 1):
+        dt = t[i + 1] - t[i]
+        g = math.hypot(e[i + 1] - e[i], n[i + 1] - n[i]) / dt
+        v = (h[i + 1] - h[i]) / dt
+        if i == 0:
+            gs[0] = g
+            vs[0] = v
+        else:
+            gs[i] = 0.5 * (g + g_prev)
+            vs[i] = 0.5 * (v + v_prev)
+        g_prev = g
+        v_prev = v
+    gs[m - 1] = g_prev
+    vs[m - 1] = v_prev
+    # the median fix interval and the window in fixes (Python's round: half to even)
+    d = np.empty(m - 1)
+    for i in range(m - 1):
+        d[i] = t[i + 1] - t[i]
+    dt_med = _median_of(d, m - 1)
+    half = max(int(np.rint(0.5 * window_s / max(dt_med, 1e-9))), 1)
+    med = np.empty(m)
+    if m < 2 * half + 1:
+        c = gs.copy()
+        v_all = _median_of(c, m)
+        for i in range(m):
+            med[i] = v_all
+    else:
+        centred_median(gs, half, med)
+    # the height change across the window (two pointers: t increases)
+    hw = 0.5 * window_s
+    lo = 0
+    hi = 0
     ref = h[0]
-    for k in range(h.size):
-        if slow[k] and h[k] <= ref + max_height_above_ground_m:
-            ground[k] = True
-            ref = h[k]
+    for i in range(m):
+        a = t[i] - hw
+        while lo < m and t[lo] < a:          # searchsorted(t, t - hw, "left")
+            lo += 1
+        b = t[i] + hw
+        while hi < m and t[hi] <= b:         # searchsorted(t, t + hw, "right")
+            hi += 1
+        j = hi - 1
+        if j > lo:
+            vz = (h[j] - h[lo]) / max(t[j] - t[lo], 1e-9)
+        else:
+            vz = vs[i]
+        slow = med[i] < max_ground_speed_mps and abs(vz) < max_vertical_speed_mps
+        ground[i] = False
+        if slow and h[i] <= ref + max_height_above_ground_m:
+            ground[i] = True
+            ref = h[i]
     return ground
+
+
+@_jit
+def segment_rows(t, h, ground, window_s, min_ground_s, min_flight_s, min_height_change_m, out):
+    """segments.flight_segments after on_ground: ground stretches shorter than
+    ``min_ground_s`` dropped (at the file's ends half a window suffices), then the air
+    stretches that last ``min_flight_s`` and climb or sink ``min_height_change_m``, as rows
+    ``out [k, 8]`` (start, end, take-off s, landing s, take-off alt, landing alt, max alt,
+    landed); returns k."""
+    m = t.size
+    real = np.zeros(m, np.bool_)
+    i = 0
+    while i < m:
+        if not ground[i]:
+            i += 1
+            continue
+        a = i
+        while i + 1 < m and ground[i + 1]:
+            i += 1
+        b = i
+        at_edge = a == 0 or b == m - 1
+        if t[b] - t[a] >= min_ground_s or (at_edge and t[b] - t[a] >= 0.5 * window_s):
+            for j in range(a, b + 1):
+                real[j] = True
+        i += 1
+    k = 0
+    i = 0
+    while i < m:
+        if real[i]:
+            i += 1
+            continue
+        a = i
+        while i + 1 < m and not real[i + 1]:
+            i += 1
+        b = i
+        i += 1
+        if t[b] - t[a] < min_flight_s:
+            continue
+        top = math.nan                      # np.nanmax (NaN when all are NaN)
+        for j in range(a, b + 1):
+            v = h[j]
+            if not math.isnan(v) and (math.isnan(top) or v > top):
+                top = v
+        low = h[a]
+        if h[b] < low:                      # Python's min(h[a], h[b])
+            low = h[b]
+        if top - low < min_height_change_m:
+            continue
+        out[k, 0] = a
+        out[k, 1] = b
+        out[k, 2] = t[a]
+        out[k, 3] = t[b]
+        out[k, 4] = h[a]
+        out[k, 5] = h[b]
+        out[k, 6] = top
+        out[k, 7] = 1.0 if b < m - 1 else 0.0
+        k += 1
+    return k
+
+
+@_jit
+def rts_backward_means(m, P, qdiag, drift, link, skip, ms):
+    """:func:`rts_backward`'s smoothed means alone (the same operations for them, so the
+    same bits), in place on ``ms`` (a copy of ``m``): the means need the gains, which need
+    only the filtered covariances, not the smoothed ones."""
+    T = m.shape[0]
+    Pp = np.empty((4, 4))
+    Ct = np.empty((4, 4))
+    GkT = np.empty((4, 4))
+    M = np.empty((4, 8))
+    dm = np.empty(4)
+    for k in range(T - 2, -1, -1):
+        if not link[k]:
+            continue
+        if skip[k + 1]:
+            for i in range(4):
+                ms[k, i] = ms[k + 1, i]
+            continue
+        for i in range(4):
+            for j in range(4):
+                s = 0.5 * (P[k, i, j] + P[k, j, i])
+                Ct[j, i] = s
+                Pp[j, i] = s
+            Pp[i, i] += qdiag[k + 1, i]
+        if not _solve4(Pp, Ct, GkT, M):
+            GkT[:, :] = np.nan
+        Gk = GkT.T
+        for i in range(4):
+            mp = m[k, i]
+            if i == 2:
+                mp += drift[k + 1, 0]
+            elif i == 3:
+                mp += drift[k + 1, 1]
+            dm[i] = ms[k + 1, i] - mp
+        for i in range(4):
+            s = 0.0
+            for j in range(4):
+                s += Gk[i, j] * dm[j]
+            ms[k, i] = m[k, i] + s
+    return ms
+
+
+@_jit
+def climb_runs(t, east_m, north_m, course_rad, course_air_rad, min_bearing_dt_s, min_ground_speed_mps,
+               min_turn_rate_deg_s, max_straight_s, hd, runs):
+    """find_climbs before its loop over runs, in one pass: the bearing-change rate
+    (:func:`thermaltrack.flightlog.circling.bearing_rate_deg_s` on the ground positions, its
+    operations in its order, from ``course_rad``: numpy's ``arctan2`` of each leg, which
+    stays numpy's as libm's differs in the last bit), the circling fixes (``|rate| >
+    min_turn_rate_deg_s``), their runs joined over straight stretches up to
+    ``max_straight_s`` into ``runs [k, 2]``, and the air-frame heading ``np.unwrap`` of
+    ``course_air_rad`` into ``hd``. ``t`` increasing (a Telemetry's). Returns k."""
+    m = t.size
+    legs = m - 1
+    bearing = np.empty(legs)
+    for i in range(legs):
+        dt = t[i + 1] - t[i]
+        speed = math.hypot(east_m[i + 1] - east_m[i], north_m[i + 1] - north_m[i]) / dt
+        bearing[i] = course_rad[i] * (180.0 / math.pi) if speed >= min_ground_speed_mps else math.nan
+    # the rate at fix i + 1 over leg i and the latest leg at least min_bearing_dt_s earlier
+    circ = np.zeros(m, np.bool_)
+    j = 0
+    for i in range(legs):
+        lim = t[i + 1] - min_bearing_dt_s
+        while j < legs and t[j + 1] <= lim:     # searchsorted(t_leg, t_leg - dt, "right")
+            j += 1
+        jj = j - 1
+        if jj >= 0:
+            d = (bearing[i] - bearing[jj] + 180.0) % 360.0 - 180.0
+            rate = d / (t[i + 1] - t[jj + 1])
+            circ[i + 1] = abs(rate) > min_turn_rate_deg_s
+    k = 0
+    i = 0
+    while i < m:
+        if not circ[i]:
+            i += 1
+            continue
+        a = i
+        while i + 1 < m and circ[i + 1]:
+            i += 1
+        b = i
+        i += 1
+        a = max(a - 1, 0)                       # the rate at a was measured over the leg into a
+        if k > 0 and t[a] - t[runs[k - 1, 1]] <= max_straight_s:
+            runs[k - 1, 1] = b
+        else:
+            runs[k, 0] = a
+            runs[k, 1] = b
+            k += 1
+    # np.unwrap (period 2 pi): its remainder, its boundary rule, its cumulative sum in order
+    pi = math.pi
+    two_pi = 2.0 * math.pi
+    if legs > 0:
+        hd[0] = course_air_rad[0]
+    cum = 0.0
+    for i in range(1, legs):
+        dd = course_air_rad[i] - course_air_rad[i - 1]
+        ddmod = (dd - (-pi)) % two_pi + (-pi)
+        if ddmod == -pi and dd > 0:
+            ddmod = pi
+        corr = ddmod - dd
+        if abs(dd) < pi:
+            corr = 0.0
+        cum = corr if i == 1 else cum + corr
+        hd[i] = course_air_rad[i] + cum
+    return k

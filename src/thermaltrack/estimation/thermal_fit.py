@@ -354,7 +354,8 @@ def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, 
     n = np.asarray(north_m, float)
     z = np.asarray(w_hat_mps, float)
     ok = np.isfinite(e) & np.isfinite(n) & np.isfinite(z)
-    e, n, z = e[ok], n[ok], z[ok]
+    if not ok.all():
+        e, n, z = e[ok], n[ok], z[ok]
     if z.size < 6:
         raise ValueError(f"a thermal fit needs at least 6 samples, got {z.size}")
     s = np.asarray(seed, float)
@@ -362,12 +363,13 @@ def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, 
     lo = np.array([wl, rl, -np.inf, -np.inf])
     hi = np.array([wh, rh, np.inf, np.inf])
     csd = max(config.centre_sd_factor * float(circle_radius_m), config.min_centre_sd_m)
-    w0 = float(np.clip(s[0] if np.isfinite(s[0]) else np.max(z), wl, wh))
-    r0 = float(np.clip(s[1] if np.isfinite(s[1]) else 2.0 * circle_radius_m, rl, rh))
+    # clipped to the bounds (np.clip's values for these finite numbers, without its call's cost)
+    w0 = float(min(max(float(s[0]) if np.isfinite(s[0]) else float(np.max(z)), wl), wh))
+    r0 = float(min(max(float(s[1]) if np.isfinite(s[1]) else 2.0 * circle_radius_m, rl), rh))
     mu0 = np.array([w0, r0, float(circle_centre_m[0]), float(circle_centre_m[1])])
     prior_sd = np.array([config.strength_prior_sd_mps, config.radius_prior_sd_m, csd, csd])
     info0 = np.diag(1.0 / prior_sd**2)
-    starts = [mu0] + ([s] if np.all(np.isfinite(s)) else [])
+    starts = [mu0] + ([s] if np.isfinite(s).all() else [])
     theta, cov, sigma, n_eff, converged = _iterate(mdl, e, n, z, starts, mu0, info0, float(noise_sd_mps), lo, hi,
                                                    config.max_iter, backend)
     unbounded, status, bound_cost = theta[2:].copy(), CENTRE_FITTED, 0.0

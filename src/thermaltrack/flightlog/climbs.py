@@ -94,11 +94,12 @@ def find_climbs(time_s: npt.ArrayLike, east_air_m: npt.ArrayLike, north_air_m: n
     ``east_air_m``/``north_air_m``: positions in the frame drifting with the air (ground
     positions minus the wind's displacement; the ground positions without a wind);
     ``east_m``/``north_m``: ground positions for the bearing (default: the air frame's).
-    ``backend``: ``"numpy"`` runs the loops below over runs, turns and pieces (the
-    reference); ``"compiled"`` runs them as one compiled pass per flight
-    (:func:`thermaltrack.estimation.offline_kernels.climb_pieces`, numpy's arithmetic, so
-    the same climbs bit for bit, tested); ``"auto"`` the compiled pass when numba (or its
-    ahead-of-time build) is there, else the reference.
+    ``backend``: ``"numpy"`` runs the code below (the reference: the bearing rate of
+    :mod:`.circling`, then loops over runs, turns and pieces); ``"compiled"`` runs it as two
+    compiled passes per flight (:func:`thermaltrack.estimation.offline_kernels.climb_runs`
+    and ``climb_pieces``, numpy's arithmetic, so the same climbs bit for bit, tested;
+    ``time_s`` increasing, as a Telemetry's); ``"auto"`` the compiled passes when numba (or
+    its ahead-of-time build) is there, else the reference.
     """
     if backend not in ("auto", "numpy", "compiled"):
         raise ValueError(f"backend must be auto, numpy or compiled, got {backend!r}")
@@ -110,6 +111,14 @@ def find_climbs(time_s: npt.ArrayLike, east_air_m: npt.ArrayLike, north_air_m: n
     ng = na if north_m is None else np.asarray(north_m, float)
     if t.size < 4:
         return []
+    if backend != "numpy":
+        from ..estimation.kernel_aot import offline_kernels
+
+        ok = offline_kernels()  # built ahead of time when it is (no numba start), else the JIT's
+        if ok.NUMBA_AVAILABLE:
+            return _climbs_compiled(ok, t, ea, na, h, eg, ng, config)
+        if backend == "compiled":
+            raise ValueError("no compiled climbs pass: numba is not installed")
     rate = bearing_rate_deg_s(t, eg, ng, min_bearing_dt_s=config.min_bearing_dt_s)
     with np.errstate(invalid="ignore"):
         circ = np.abs(rate) > config.min_turn_rate_deg_s
@@ -124,14 +133,6 @@ def find_climbs(time_s: npt.ArrayLike, east_air_m: npt.ArrayLike, north_air_m: n
             joined.append([a, b])
     # heading of the air-relative track for the turn count (air frame: a steady turn)
     hd = np.unwrap(np.arctan2(np.diff(ea), np.diff(na)))
-    if backend != "numpy":
-        from ..estimation.kernel_aot import offline_kernels
-
-        ok = offline_kernels()  # built ahead of time when it is (no numba start), else the JIT's
-        if ok.NUMBA_AVAILABLE:
-            return _climbs_compiled(ok, t, ea, na, h, hd, joined, config)
-        if backend == "compiled":
-            raise ValueError("no compiled climbs pass: numba is not installed")
     out: list[Climb] = []
     for a, b in joined:
         if b - a < 3:
@@ -161,14 +162,26 @@ def find_climbs(time_s: npt.ArrayLike, east_air_m: npt.ArrayLike, north_air_m: n
     return out
 
 
-def _climbs_compiled(ok, t: np.ndarray, ea: np.ndarray, na: np.ndarray, h: np.ndarray, hd: np.ndarray,
-                     joined: list[list[int]], config: ClimbConfig) -> list[Climb]:
-    """find_climbs' loop as :func:`~thermaltrack.estimation.offline_kernels.climb_pieces`
+#: the ground speed below which a leg has no bearing (bearing_rate_deg_s's default, which
+#: find_climbs' reference path uses)
+_MIN_BEARING_SPEED_MPS = float(bearing_rate_deg_s.__kwdefaults__["min_ground_speed_mps"])
+
+
+def _climbs_compiled(ok, t: np.ndarray, ea: np.ndarray, na: np.ndarray, h: np.ndarray, eg: np.ndarray,
+                     ng: np.ndarray, config: ClimbConfig) -> list[Climb]:
+    """find_climbs as two compiled passes: :func:`~thermaltrack.estimation.offline_kernels.climb_runs`
+    (the bearing rate, the joined circling runs, the unwrapped air-frame heading; the legs'
+    ``arctan2`` from numpy) and :func:`~thermaltrack.estimation.offline_kernels.climb_pieces`
     (rows: start, end, mean climb, gain, turns, circle east, north, radius, thermal, direction)."""
-    runs = np.array(joined, dtype=np.int64).reshape(-1, 2)
+    t, ea, na, h, eg, ng = (np.ascontiguousarray(a) for a in (t, ea, na, h, eg, ng))
+    course = np.arctan2(np.diff(eg), np.diff(ng))
+    course_air = course if (ea is eg and na is ng) else np.arctan2(np.diff(ea), np.diff(na))
+    hd = np.empty(t.size - 1)
+    runs = np.empty((t.size // 2 + 1, 2), np.int64)
+    k = ok.climb_runs(t, eg, ng, course, course_air, float(config.min_bearing_dt_s), _MIN_BEARING_SPEED_MPS,
+                      float(config.min_turn_rate_deg_s), float(config.max_straight_s), hd, runs)
     rows = np.empty((t.size + 1, 10))
-    t, ea, na, h, hd = (np.ascontiguousarray(a) for a in (t, ea, na, h, hd))
-    m = ok.climb_pieces(t, ea, na, h, hd, runs, float(config.min_turns), float(config.core_jump_factor),
+    m = ok.climb_pieces(t, ea, na, h, hd, runs[:k], float(config.min_turns), float(config.core_jump_factor),
                         float(config.min_core_jump_m), float(config.min_mean_climb_mps), float(config.min_gain_m), rows)
     out = []
     tl = t.tolist()

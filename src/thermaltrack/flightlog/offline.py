@@ -178,21 +178,31 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
         w_all = np.where(used, w_all, np.nan)  # the samples the filter used
     fitted: list[tuple] = []
     notes: list[str] = []
-    for c in climbs:
-        if not c.is_thermal:
-            continue
-        j0, j1 = np.searchsorted(result.time_s, [c.start_s, c.end_s])
-        j1 = min(j1, result.time_s.size - 1)
+    cands = [c for c in climbs if c.is_thermal]
+    if cands:
+        # every thermal's filter steps (start, end, mid) and its samples with an energy rate,
+        # for the flight at once
+        rt = result.time_s
+        last = rt.size - 1
+        st = np.array([c.start_s for c in cands])
+        en = np.array([c.end_s for c in cands])
+        j0s = np.searchsorted(rt, st).tolist()
+        j1s = np.minimum(np.searchsorted(rt, en), last).tolist()
+        jms = np.minimum(np.searchsorted(rt, 0.5 * (st + en)), last).tolist()
+        n_fin = np.concatenate([[0], np.cumsum(np.isfinite(w_all))])
+        n_w = (n_fin[[c.end + 1 for c in cands]] - n_fin[[c.start for c in cands]]).tolist()
+        noise_sd = math.sqrt(result.preset.measurement_noise)
+    for i, c in enumerate(cands):
+        j0, j1 = j0s[i], j1s[i]
         sl = slice(c.start, c.end + 1)
-        if j1 - j0 < 5 or np.count_nonzero(np.isfinite(w_all[sl])) < 6:
+        if j1 - j0 < 5 or n_w[i] < 6:
             notes.append(f"climb at {c.start_s:.0f} s: fewer than 6 samples with an energy rate, not fitted")
             continue
         sm.smooth(j0, j1)
-        jm = min(int(np.searchsorted(result.time_s, 0.5 * (c.start_s + c.end_s))), result.time_s.size - 1)
+        jm = jms[i]
         fit = fit_thermal(ea[sl], na[sl], w_all[sl], seed=sm.smoothed[jm], circle_centre_m=(c.circle_east_m, c.circle_north_m),
-                          circle_radius_m=c.circle_radius_m, model=result.model,
-                          noise_sd_mps=math.sqrt(result.preset.measurement_noise), config=fit_config,
-                          backend=backend)
+                          circle_radius_m=c.circle_radius_m, model=result.model, noise_sd_mps=noise_sd,
+                          config=fit_config, backend=backend)
         fitted.append((c, fit, alt[sl], w_all[sl], sm.x_air[j1], sm.smoothed[jm]))
     # the air's displacement at every thermal's start, mid and end time, and the centres
     # there on the ground, in one interpolation and one conversion for the flight
@@ -200,8 +210,10 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     drift = np.column_stack([np.interp(tq, t_all, de_all), np.interp(tq, t_all, dn_all)]).reshape(-1, 3, 2)
     centre = np.array([f.state[2:] for _, f, *_ in fitted]).reshape(-1, 1, 2) + drift
     lat, lon, _ = enu_to_geodetic(centre[..., 0], centre[..., 1], np.zeros(centre.shape[:2]), tel.home)
-    thermals = [_thermal(flight, result, c, fit, i + 1, _segment_of(segments, 0.5 * (c.start_s + c.end_s)), a_sl, w_sl,
-                         x_end, x_mid, drift[i], lat[i], lon[i])
+    we, wn = result.wind.at(tq[1::3])   # the wind at mid time
+    lat, lon, drift, we, wn = lat.tolist(), lon.tolist(), drift.tolist(), we.tolist(), wn.tolist()
+    thermals = [_thermal(flight, c, fit, i + 1, _segment_of(segments, 0.5 * (c.start_s + c.end_s)), a_sl, w_sl,
+                         x_end, x_mid, drift[i], lat[i], lon[i], we[i], wn[i])
                 for i, (c, fit, a_sl, w_sl, x_end, x_mid) in enumerate(fitted)]
     sm_ground = sm.smoothed.copy()
     sm_ground[:, 2] += de_all[idx]
@@ -214,11 +226,13 @@ class _PieceSmoother:
     """The filter's history in the air-mass frame, smoothed (RTS) piece by piece between
     soft resets, each piece once and only where a thermal needs it.
 
-    With the compiled kernels (``backend`` not ``"numpy"``) each piece goes straight to
-    :func:`~thermaltrack.estimation.offline_kernels.rts_backward` with the inputs
-    :func:`~thermaltrack.estimation.smoother.urts_smooth` would give it (the process noise
-    and the zero drift computed once for the flight, not per piece): the same pass, the
-    same bits, without urts_smooth's per-call set-up; else through ``urts_smooth``."""
+    Only the smoothed means are kept (the stage reports them; the smoothed covariances
+    are not used). With the compiled kernels (``backend`` not ``"numpy"``) each piece goes
+    straight to :func:`~thermaltrack.estimation.offline_kernels.rts_backward_means` with the
+    inputs :func:`~thermaltrack.estimation.smoother.urts_smooth` would give its compiled pass
+    (the process noise and the zero drift computed once for the flight, not per piece): the
+    same means, the same bits, without urts_smooth's per-call set-up and without the
+    covariances' products; else through ``urts_smooth``."""
 
     def __init__(self, result: TrackResult, drift_east_m: np.ndarray, drift_north_m: np.ndarray,
                  backend: str = "auto"):
@@ -229,9 +243,7 @@ class _PieceSmoother:
         self.x_air[:, 3] -= drift_north_m
         self.dt = np.diff(t, prepend=t[0] - (t[1] - t[0]) if t.size > 1 else 1.0)
         self.smoothed = np.full_like(self.x_air, np.nan)
-        self.smoothed_cov = np.full_like(result.covariance, np.nan)
         self.starts = np.concatenate([[0], np.flatnonzero(result.soft_reset[1:]) + 1, [t.size]])
-        self.piece_of = np.searchsorted(self.starts, np.arange(t.size), side="right") - 1
         self.done: set[int] = set()
         self.backend = "numpy" if backend == "numpy" else "auto"
         self.ok = None
@@ -249,55 +261,72 @@ class _PieceSmoother:
                 self.drift = np.column_stack([zero, zero])
                 self.cov = np.ascontiguousarray(result.covariance, float)
 
+    def pieces(self, j0: int, j1: int) -> range:
+        """The pieces that steps ``j0..j1`` touch (none when ``j1 < j0``)."""
+        if j1 < j0:
+            return range(0)
+        p0, p1 = np.searchsorted(self.starts, [j0, j1], side="right") - 1
+        return range(int(p0), int(p1) + 1)
+
     def smooth(self, j0: int, j1: int) -> None:
         """Smooth every piece that steps ``j0..j1`` touch (not done before)."""
-        for p in set(self.piece_of[j0:j1 + 1].tolist()) - self.done:
+        for p in self.pieces(j0, j1):
+            if p in self.done:
+                continue
             a, b = self.starts[p], self.starts[p + 1]
             if self.ok is None:
                 sm = urts_smooth(self.x_air[a:b], self.result.covariance[a:b], self.dt[a:b], self.result.preset,
                                  soft_reset=np.zeros(b - a, bool), backend=self.backend)
-                self.smoothed[a:b], self.smoothed_cov[a:b] = sm.state, sm.covariance
+                self.smoothed[a:b] = sm.state
             else:
-                m, P = self.x_air[a:b], self.cov[a:b]
-                ms, Ps = m.copy(), P.copy()
+                m = self.x_air[a:b]
+                ms = m.copy()
                 if b - a >= 2:
-                    self.ok.rts_backward(m, P, self.q[a:b], self.drift[a:b], np.ones(b - a - 1, bool),
-                                         np.zeros(b - a, bool), ms, Ps, np.zeros((b - a, 4, 4)))
-                self.smoothed[a:b], self.smoothed_cov[a:b] = ms, Ps
+                    self.ok.rts_backward_means(m, self.cov[a:b], self.q[a:b], self.drift[a:b], np.ones(b - a - 1, bool),
+                                               np.zeros(b - a, bool), ms)
+                self.smoothed[a:b] = ms
             self.done.add(p)
 
 
-def _thermal(flight: Flight, result: TrackResult, c: Climb, fit: ThermalFit, index: int, segment: int,
+def _sqrt(x: float) -> float:
+    """np.sqrt of a float (NaN below 0, not math.sqrt's error)."""
+    return math.sqrt(x) if x >= 0.0 else math.nan
+
+
+def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, segment: int,
              alt_m: np.ndarray, w_hat_mps: np.ndarray, filtered_air: np.ndarray, smoothed_air: np.ndarray,
-             drift_m: np.ndarray, lat: np.ndarray, lon: np.ndarray) -> OfflineThermal:
+             drift_m: list, lat: list, lon: list, wind_east_mps: float, wind_north_mps: float) -> OfflineThermal:
     """The record of one fitted climb: the air-mass centre moved to its start, mid and end times
-    (``drift_m`` [3, 2]: the air's displacement since the first fix at them; ``lat``/``lon``
-    [3]: the centre there, on the ground)."""
-    W, R, ce, cn = fit.state
-    tm = 0.5 * (c.start_s + c.end_s)
-    d = drift_m
-    pe, pn = ce + d[:, 0], cn + d[:, 1]
-    sd = np.sqrt(np.diag(fit.covariance))
+    (``drift_m`` [3][2]: the air's displacement since the first fix at them; ``lat``/``lon``
+    [3]: the centre there, on the ground; the wind at mid time)."""
+    W, R, ce, cn = fit.state.tolist()
+    (_, _), (dme, dmn), (_, _) = drift_m
     P = fit.covariance
-    we, wn = result.wind.at(tm)
-    dm = d[1]
+    finite = np.isfinite(w_hat_mps)
+    if finite.any():   # np.nanmean's arithmetic: NaN as 0 in the sum, over the count of the rest
+        wn_ = ~np.isnan(w_hat_mps)
+        mean_w = float(np.where(wn_, w_hat_mps, 0.0).sum() / np.count_nonzero(wn_))
+    else:
+        mean_w = float("nan")
+    fe, fn = filtered_air[2:].tolist()
+    se, sn = smoothed_air[2:].tolist()
     return OfflineThermal(
         index=index, flight=segment, start_s=c.start_s, end_s=c.end_s,
         start_utc=flight.utc(c.start_s), end_utc=flight.utc(c.end_s),
-        lat_deg=float(lat[1]), lon_deg=float(lon[1]), base_lat_deg=float(lat[0]), base_lon_deg=float(lon[0]),
-        top_lat_deg=float(lat[2]), top_lon_deg=float(lon[2]), east_m=float(pe[1]), north_m=float(pn[1]),
-        strength_mps=float(W), radius_m=float(R), strength_sd_mps=float(sd[0]), radius_sd_m=float(sd[1]),
+        lat_deg=lat[1], lon_deg=lon[1], base_lat_deg=lat[0], base_lon_deg=lon[0],
+        top_lat_deg=lat[2], top_lon_deg=lon[2], east_m=ce + dme, north_m=cn + dmn,
+        strength_mps=W, radius_m=R, strength_sd_mps=_sqrt(float(P[0, 0])), radius_sd_m=_sqrt(float(P[1, 1])),
         strength_status=_status(fit.strength_at_bound, fit.strength_determined),
         radius_status=_status(fit.radius_at_bound, fit.radius_determined),
         centre_cov_m2=(float(P[2, 2]), float(P[3, 3]), float(P[2, 3])),
         mean_climb_mps=c.mean_climb_mps, height_gain_m=c.height_gain_m,
-        base_m=float(np.min(alt_m)), top_m=float(np.max(alt_m)),
-        mean_w_hat_mps=float(np.nanmean(w_hat_mps)) if np.any(np.isfinite(w_hat_mps)) else float("nan"),
-        drift_east_mps=float(we), drift_north_mps=float(wn), n_samples=fit.n_samples, turns=c.turns,
-        circle_radius_m=c.circle_radius_m, circle_east_m=c.circle_east_m + float(dm[0]),
-        circle_north_m=c.circle_north_m + float(dm[1]),
-        filtered_east_m=float(filtered_air[2] + dm[0]), filtered_north_m=float(filtered_air[3] + dm[1]),
-        smoothed_east_m=float(smoothed_air[2] + dm[0]), smoothed_north_m=float(smoothed_air[3] + dm[1]),
+        base_m=float(alt_m.min()), top_m=float(alt_m.max()),
+        mean_w_hat_mps=mean_w,
+        drift_east_mps=wind_east_mps, drift_north_mps=wind_north_mps, n_samples=fit.n_samples, turns=c.turns,
+        circle_radius_m=c.circle_radius_m, circle_east_m=c.circle_east_m + dme,
+        circle_north_m=c.circle_north_m + dmn,
+        filtered_east_m=fe + dme, filtered_north_m=fn + dmn,
+        smoothed_east_m=se + dme, smoothed_north_m=sn + dmn,
         fit=fit)
 
 

@@ -61,16 +61,12 @@ class FlightSegment:
         return self.landing_s - self.takeoff_s
 
 
-def _centred_median(x: np.ndarray, t: np.ndarray, window_s: float, ok=None) -> np.ndarray:
-    """Running median over about ``window_s`` (in fixes: the window at the median interval).
-    ``ok``: the compiled kernels (:func:`thermaltrack.estimation.offline_kernels.centred_median`,
-    the same values), else numpy's sliding windows (the reference)."""
+def _centred_median(x: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:
+    """Running median over about ``window_s`` (in fixes: the window at the median interval)."""
     dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
     half = max(int(round(0.5 * window_s / max(dt, 1e-9))), 1)
     if x.size < 2 * half + 1:
         return np.full(x.size, np.median(x))
-    if ok is not None:
-        return ok.centred_median(np.ascontiguousarray(x, float), half, np.empty(x.size))
     padded = np.pad(x, half, mode="edge")
     return np.median(np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1), axis=-1)
 
@@ -95,9 +91,10 @@ def on_ground(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLi
               config: SegmentConfig = SegmentConfig(), backend: str = "auto") -> np.ndarray:
     """``[n]`` bool: the aircraft stands (or rolls) on the ground (module docstring).
 
-    ``backend``: ``"numpy"`` (the reference), ``"compiled"`` (the running median and the
-    ground fixes' pass of :mod:`thermaltrack.estimation.offline_kernels`, the same result,
-    tested) or ``"auto"`` (compiled when numba or its ahead-of-time build is there)."""
+    ``backend``: ``"numpy"`` (the reference below), ``"compiled"`` (all of it as one pass,
+    :func:`thermaltrack.estimation.offline_kernels.ground_pass`: the same result, tested;
+    ``time_s`` increasing, as a :class:`~thermaltrack.telemetry.Telemetry`'s) or ``"auto"``
+    (compiled when numba or its ahead-of-time build is there)."""
     ok = _kernels(backend)
     t = np.asarray(time_s, float)
     e = np.asarray(east_m, float)
@@ -105,6 +102,8 @@ def on_ground(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLi
     h = np.asarray(alt_m, float)
     if t.size < 3:
         return np.zeros(t.size, bool)
+    if ok is not None:
+        return _ground_compiled(ok, t, e, n, h, config)
     dt = np.diff(t)
     gs = np.hypot(np.diff(e), np.diff(n)) / dt
     vs = np.diff(h) / dt
@@ -116,11 +115,9 @@ def on_ground(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLi
     hi = np.searchsorted(t, t + 0.5 * config.window_s, side="right") - 1
     span = np.maximum(t[hi] - t[lo], 1e-9)
     vz = np.where(hi > lo, (h[hi] - h[lo]) / span, vs)
-    slow = (_centred_median(gs, t, config.window_s, ok) < config.max_ground_speed_mps) & \
+    slow = (_centred_median(gs, t, config.window_s) < config.max_ground_speed_mps) & \
            (np.abs(vz) < config.max_vertical_speed_mps)
     ground = np.zeros(t.size, bool)
-    if ok is not None:
-        return ok.ground_fixes(np.ascontiguousarray(h), slow, float(config.max_height_above_ground_m), ground)
     ref = h[0]
     # the reference height moves only at ground fixes, which are slow ones: the slow fixes
     # alone, in order (not a Python loop over every fix of the flight)
@@ -131,6 +128,13 @@ def on_ground(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLi
     return ground
 
 
+def _ground_compiled(ok, t, e, n, h, config: SegmentConfig) -> np.ndarray:
+    c = np.ascontiguousarray
+    return ok.ground_pass(c(t), c(e), c(n), c(h), float(config.window_s), float(config.max_ground_speed_mps),
+                          float(config.max_vertical_speed_mps), float(config.max_height_above_ground_m),
+                          np.zeros(t.size, bool))
+
+
 def flight_segments(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLike, alt_m: npt.ArrayLike, *,
                     config: SegmentConfig = SegmentConfig(), backend: str = "auto") -> list[FlightSegment]:
     """The flights in a file (module docstring); a file that is all flight is one segment.
@@ -139,7 +143,16 @@ def flight_segments(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.A
     h = np.asarray(alt_m, float)
     if t.size < 3:
         return []
-    ground = on_ground(t, east_m, north_m, h, config=config, backend=backend)
+    ok = _kernels(backend)
+    if ok is not None:   # on_ground and the stretches below as two compiled passes (the same segments)
+        ground = _ground_compiled(ok, t, np.asarray(east_m, float), np.asarray(north_m, float), h, config)
+        rows = np.empty((t.size // 2 + 1, 8))
+        k = ok.segment_rows(np.ascontiguousarray(t), np.ascontiguousarray(h), ground, float(config.window_s),
+                            float(config.min_ground_s), float(config.min_flight_s), float(config.min_height_change_m),
+                            rows)
+        return [FlightSegment(i + 1, int(a), int(b), t0, t1, h0, h1, top, bool(landed))
+                for i, (a, b, t0, t1, h0, h1, top, landed) in enumerate(rows[:k].tolist())]
+    ground = on_ground(t, east_m, north_m, h, config=config, backend="numpy")
     # ground stretches shorter than min_ground_s do not count
     edges = np.flatnonzero(np.diff(np.concatenate([[0], ground.astype(np.int8), [0]])))
     real_ground = np.zeros(t.size, bool)
