@@ -39,10 +39,8 @@ def _jit(f):
 
 
 @_jit
-def _pairwise_sum(a, lo, n):
-    """``np.add.reduce(a[lo:lo + n])`` for contiguous float64, bit for bit: numpy's pairwise
-    summation (eight accumulators over blocks of up to 128, halves above; numpy's
-    ``loops_utils.h``), which ``np.mean`` and ``np.sum`` use."""
+def _pairwise_block(a, lo, n):
+    """:func:`_pairwise_sum` of at most 128 values (one block)."""
     if n < 8:
         res = -0.0
         for i in range(lo, lo + n):
@@ -68,9 +66,48 @@ def _pairwise_sum(a, lo, n):
             res += a[lo + i]
             i += 1
         return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+    return 0.0  # not reached: n <= 128
+
+
+@_jit
+def _pairwise_sum(a, lo, n):
+    """``np.add.reduce(a[lo:lo + n])`` for contiguous float64, bit for bit: numpy's pairwise
+    summation (eight accumulators over blocks of up to 128, halves above; numpy's
+    ``loops_utils.h``), which ``np.mean`` and ``np.sum`` use. The halving runs on an
+    explicit stack, not by recursion: numba's cache cannot reload a recursive function
+    (a second process aborts in LLVM's finalize_object when it loads the cached kernel)."""
+    if n <= 128:
+        return _pairwise_block(a, lo, n)
+    s_lo = np.empty(64, np.int64)
+    s_n = np.empty(64, np.int64)
+    s_phase = np.zeros(64, np.int64)
+    s_left = np.empty(64)
+    s_lo[0] = lo
+    s_n[0] = n
+    depth = 1
+    ret = 0.0
+    while depth > 0:
+        top = depth - 1
+        nn = s_n[top]
+        if s_phase[top] == 0 and nn <= 128:
+            ret = _pairwise_block(a, s_lo[top], nn)
+            depth -= 1
+            continue
+        n2 = nn // 2
+        n2 -= n2 % 8
+        if s_phase[top] == 0:          # the first half
+            s_phase[top] = 1
+            s_lo[depth], s_n[depth], s_phase[depth] = s_lo[top], n2, 0
+            depth += 1
+        elif s_phase[top] == 1:        # the second half
+            s_left[top] = ret
+            s_phase[top] = 2
+            s_lo[depth], s_n[depth], s_phase[depth] = s_lo[top] + n2, nn - n2, 0
+            depth += 1
+        else:                          # first + second, as the recursion adds them
+            ret = s_left[top] + ret
+            depth -= 1
+    return ret
 
 
 @_jit
