@@ -38,23 +38,23 @@ def recorded(tmp_path_factory):
     generate_archive(d, ArchiveConfig(n_flights=8, n_hotspots=6, seed=3, hotspots_per_flight=(3, 5)))
     fits, pieces = [], []
     mp = pytest.MonkeyPatch()
-    orig_fit, orig_smooth = offline_mod.fit_thermal, offline_mod._PieceSmoother.smooth
+    orig_fit, orig_smooth = offline_mod.fit_thermal, offline_mod._PieceSmoother.smooth_all
 
     def fit(*a, **k):
         fits.append((a, {name: v for name, v in k.items() if name != "backend"}))   # the stage's own: auto
         return orig_fit(*a, **k)
 
-    def smooth(self, j0, j1):
+    def smooth(self, spans):
         # the pieces the stage smooths, as urts_smooth's arguments (the stage passes them
         # to the compiled pass directly: tests/test_offline_passes.py)
-        for p in [p for p in self.pieces(j0, j1) if p not in self.done]:
+        for p in sorted({p for j0, j1 in spans for p in self.pieces(j0, j1)} - self.done):
             a, b = self.starts[p], self.starts[p + 1]
             pieces.append(((self.x_air[a:b], self.result.covariance[a:b], self.dt[a:b], self.result.preset),
                            dict(soft_reset=np.zeros(b - a, bool))))
-        return orig_smooth(self, j0, j1)
+        return orig_smooth(self, spans)
 
     mp.setattr(offline_mod, "fit_thermal", fit)
-    mp.setattr(offline_mod._PieceSmoother, "smooth", smooth)
+    mp.setattr(offline_mod._PieceSmoother, "smooth_all", smooth)
     try:
         for p in sorted(Path(d).glob("*.igc")):
             assert process_bytes(p.name, p.read_bytes(), FlightWorkConfig()).flight["status"] == "ok"

@@ -4,7 +4,7 @@
 and pieces (``climb_pieces``), ``on_ground``'s running median and ground-fix pass
 and the whole of ``on_ground`` and ``flight_segments`` (``ground_pass`` with its running median
 ``centred_median``, ``segment_rows``), and the piece smoother's means straight from
-:class:`thermaltrack.flightlog.offline._PieceSmoother` (``rts_backward_means``) with numpy's own arithmetic (its
+:class:`thermaltrack.flightlog.offline._PieceSmoother` (``rts_pieces_means``) with numpy's own arithmetic (its
 pairwise sums, its medians), so their results are the references' **bit for bit**: asserted
 with ``==`` on every field, on the synthetic archive's flights and on every real flight of
 ``../shared/flightdata``. The whole stage (``offline_thermals(backend="auto")`` against
@@ -141,7 +141,7 @@ def test_the_stage_on_the_compiled_passes_gives_the_same_thermals(which, request
 
 
 def test_the_direct_piece_pass_is_urts_smooths_bit_for_bit(synthetic):
-    # the pieces straight to rts_backward_means (the flight's q and drift computed once)
+    # the pieces straight to rts_pieces_means (the flight's q and drift computed once)
     # against urts_smooth per piece, whose own compiled pass is tested against its unscented
     # form (tests/test_offline_kernels.py): the same means
     for flight, result, _ in synthetic:

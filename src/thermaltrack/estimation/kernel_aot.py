@@ -63,7 +63,7 @@ _OFFLINE_SIGNATURES = {
     "centred_median": "f8[:](f8[:], i8, f8[:])",
     "ground_pass": "b1[:](f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, b1[:])",
     "segment_rows": "i8(f8[:], f8[:], b1[:], f8, f8, f8, f8, f8[:,:])",
-    "rts_backward_means": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], b1[:], b1[:], f8[:,:])",
+    "rts_pieces_means": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], i8[:,:], f8[:,:])",
 }
 
 _loaded: ModuleType | None | bool = False  # False: not looked for yet

@@ -18,9 +18,9 @@ Each kernel is the numba twin of a numpy reference that stays in place as the or
   joined circling runs (its ``_circling_span``, ``_split_cores``, ``_split_lift``, ``_turns``
   and each piece's numbers), one pass per flight; :func:`ground_pass` is
   :func:`thermaltrack.flightlog.segments.on_ground` (with :func:`centred_median`, its running
-  median) and :func:`segment_rows` the rest of ``flight_segments``; :func:`rts_backward_means`
-  is :func:`rts_backward` for the smoothed means alone (the trusted stage keeps no smoothed
-  covariance). These use numpy's own arithmetic (its pairwise
+  median) and :func:`segment_rows` the rest of ``flight_segments``; :func:`rts_pieces_means`
+  is :func:`rts_backward` for the smoothed means alone over all of a flight's pieces in
+  one call (the trusted stage keeps no smoothed covariance). These use numpy's own arithmetic (its pairwise
   summation for the means, the sorted middle for the medians; ``atan2`` and ``unwrap``
   stay numpy's, outside), so they give the references' results bit for bit
   (``tests/test_offline_passes.py``, on the synthetic archive and every real flight).
@@ -52,7 +52,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     NUMBA_AVAILABLE = False
 
 __all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward", "climb_pieces", "centred_median", "ground_pass",
-           "segment_rows", "rts_backward_means", "climb_runs"]
+           "segment_rows", "rts_pieces_means", "climb_runs"]
 
 #: the models the compiled fit knows (FilterModel.name -> code; numba-free, for kernel_aot.py)
 from .kernel_layout import MODEL_CODES  # noqa: E402
@@ -896,44 +896,53 @@ def segment_rows(t, h, ground, window_s, min_ground_s, min_flight_s, min_height_
 
 
 @_jit
-def rts_backward_means(m, P, qdiag, drift, link, skip, ms):
-    """:func:`rts_backward`'s smoothed means alone (the same operations for them, so the
-    same bits), in place on ``ms`` (a copy of ``m``): the means need the gains, which need
-    only the filtered covariances, not the smoothed ones."""
-    T = m.shape[0]
+def _rts_mean_step(m, P, qdiag, drift, ms, k, Pp, Ct, GkT, M, dm):
+    """:func:`rts_backward`'s step ``k`` for the smoothed mean alone (its operations for the
+    mean, in its order), from ``ms[k + 1]`` into ``ms[k]``."""
+    for i in range(4):
+        for j in range(4):
+            s = 0.5 * (P[k, i, j] + P[k, j, i])     # the sigma points' covariance: sym(P_k)
+            Ct[j, i] = s
+            Pp[j, i] = s
+        Pp[i, i] += qdiag[k + 1, i]
+    if not _solve4(Pp, Ct, GkT, M):
+        GkT[:, :] = np.nan
+    Gk = GkT.T
+    for i in range(4):
+        mp = m[k, i]
+        if i == 2:
+            mp += drift[k + 1, 0]
+        elif i == 3:
+            mp += drift[k + 1, 1]
+        dm[i] = ms[k + 1, i] - mp
+    for i in range(4):
+        s = 0.0
+        for j in range(4):
+            s += Gk[i, j] * dm[j]
+        ms[k, i] = m[k, i] + s
+
+
+@_jit
+def rts_pieces_means(m, P, qdiag, drift, pieces, ms):
+    """:func:`rts_backward`'s smoothed means over each piece ``[a, b)`` of ``pieces [k, 2]``
+    on its own (no reset or skipped step inside a piece: the trusted stage's pieces between
+    soft resets), in one call: ``ms[a:b]`` gets ``m[a:b]`` and then the backward pass. The
+    means need the gains, which need only the filtered covariances, so the smoothed
+    covariances are not computed (the stage keeps none); the means are rts_backward's, the
+    same operations, the same bits. Rows of ``ms`` outside the pieces are left alone."""
     Pp = np.empty((4, 4))
     Ct = np.empty((4, 4))
     GkT = np.empty((4, 4))
     M = np.empty((4, 8))
     dm = np.empty(4)
-    for k in range(T - 2, -1, -1):
-        if not link[k]:
-            continue
-        if skip[k + 1]:
+    for p in range(pieces.shape[0]):
+        a = pieces[p, 0]
+        b = pieces[p, 1]
+        for k in range(a, b):
             for i in range(4):
-                ms[k, i] = ms[k + 1, i]
-            continue
-        for i in range(4):
-            for j in range(4):
-                s = 0.5 * (P[k, i, j] + P[k, j, i])
-                Ct[j, i] = s
-                Pp[j, i] = s
-            Pp[i, i] += qdiag[k + 1, i]
-        if not _solve4(Pp, Ct, GkT, M):
-            GkT[:, :] = np.nan
-        Gk = GkT.T
-        for i in range(4):
-            mp = m[k, i]
-            if i == 2:
-                mp += drift[k + 1, 0]
-            elif i == 3:
-                mp += drift[k + 1, 1]
-            dm[i] = ms[k + 1, i] - mp
-        for i in range(4):
-            s = 0.0
-            for j in range(4):
-                s += Gk[i, j] * dm[j]
-            ms[k, i] = m[k, i] + s
+                ms[k, i] = m[k, i]
+        for k in range(b - 2, a - 1, -1):
+            _rts_mean_step(m, P, qdiag, drift, ms, k, Pp, Ct, GkT, M, dm)
     return ms
 
 

@@ -192,14 +192,16 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
         n_fin = np.concatenate([[0], np.cumsum(np.isfinite(w_all))])
         n_w = (n_fin[[c.end + 1 for c in cands]] - n_fin[[c.start for c in cands]]).tolist()
         noise_sd = math.sqrt(result.preset.measurement_noise)
+    keep = []
     for i, c in enumerate(cands):
-        j0, j1 = j0s[i], j1s[i]
-        sl = slice(c.start, c.end + 1)
-        if j1 - j0 < 5 or n_w[i] < 6:
+        if j1s[i] - j0s[i] < 5 or n_w[i] < 6:
             notes.append(f"climb at {c.start_s:.0f} s: fewer than 6 samples with an energy rate, not fitted")
-            continue
-        sm.smooth(j0, j1)
-        jm = jms[i]
+        else:
+            keep.append(i)
+    sm.smooth_all([(j0s[i], j1s[i]) for i in keep])   # every piece a fitted climb touches
+    for i in keep:
+        c, j1, jm = cands[i], j1s[i], jms[i]
+        sl = slice(c.start, c.end + 1)
         fit = fit_thermal(ea[sl], na[sl], w_all[sl], seed=sm.smoothed[jm], circle_centre_m=(c.circle_east_m, c.circle_north_m),
                           circle_radius_m=c.circle_radius_m, model=result.model, noise_sd_mps=noise_sd,
                           config=fit_config, backend=backend)
@@ -227,12 +229,12 @@ class _PieceSmoother:
     soft resets, each piece once and only where a thermal needs it.
 
     Only the smoothed means are kept (the stage reports them; the smoothed covariances
-    are not used). With the compiled kernels (``backend`` not ``"numpy"``) each piece goes
-    straight to :func:`~thermaltrack.estimation.offline_kernels.rts_backward_means` with the
-    inputs :func:`~thermaltrack.estimation.smoother.urts_smooth` would give its compiled pass
-    (the process noise and the zero drift computed once for the flight, not per piece): the
-    same means, the same bits, without urts_smooth's per-call set-up and without the
-    covariances' products; else through ``urts_smooth``."""
+    are not used). With the compiled kernels (``backend`` not ``"numpy"``) the pieces go
+    straight to :func:`~thermaltrack.estimation.offline_kernels.rts_pieces_means`, all of a
+    flight's in one call, with the inputs :func:`~thermaltrack.estimation.smoother.urts_smooth`
+    would give its compiled pass (the process noise and the zero drift computed once for the
+    flight, not per piece): the same means, the same bits, without urts_smooth's per-call
+    set-up and without the covariances' products; else through ``urts_smooth``."""
 
     def __init__(self, result: TrackResult, drift_east_m: np.ndarray, drift_north_m: np.ndarray,
                  backend: str = "auto"):
@@ -257,8 +259,7 @@ class _PieceSmoother:
                 # urts_smooth's q and drift (wind 0 in the air-mass frame: 0 * dt), for every step
                 self.q = np.ascontiguousarray(np.asarray(preset.process_noise, float)
                                               * np.asarray(preset.noise_scale(self.dt), float)[:, None])
-                zero = 0.0 * self.dt
-                self.drift = np.column_stack([zero, zero])
+                self.drift = self.dt[:, None] * np.zeros(2)   # 0 * dt, as urts_smooth's zero wind
                 self.cov = np.ascontiguousarray(result.covariance, float)
 
     def pieces(self, j0: int, j1: int) -> range:
@@ -270,22 +271,24 @@ class _PieceSmoother:
 
     def smooth(self, j0: int, j1: int) -> None:
         """Smooth every piece that steps ``j0..j1`` touch (not done before)."""
-        for p in self.pieces(j0, j1):
-            if p in self.done:
-                continue
-            a, b = self.starts[p], self.starts[p + 1]
-            if self.ok is None:
+        self.smooth_all([(j0, j1)])
+
+    def smooth_all(self, spans: list[tuple[int, int]]) -> None:
+        """Smooth every piece that the step spans ``(j0, j1)`` touch (not done before); with
+        the compiled kernels all of them in one call."""
+        todo = sorted({p for j0, j1 in spans for p in self.pieces(j0, j1)} - self.done)
+        if not todo:
+            return
+        if self.ok is None:
+            for p in todo:
+                a, b = self.starts[p], self.starts[p + 1]
                 sm = urts_smooth(self.x_air[a:b], self.result.covariance[a:b], self.dt[a:b], self.result.preset,
                                  soft_reset=np.zeros(b - a, bool), backend=self.backend)
                 self.smoothed[a:b] = sm.state
-            else:
-                m = self.x_air[a:b]
-                ms = m.copy()
-                if b - a >= 2:
-                    self.ok.rts_backward_means(m, self.cov[a:b], self.q[a:b], self.drift[a:b], np.ones(b - a - 1, bool),
-                                               np.zeros(b - a, bool), ms)
-                self.smoothed[a:b] = ms
-            self.done.add(p)
+        else:
+            ab = np.column_stack([self.starts[todo], self.starts[np.array(todo) + 1]]).astype(np.int64)
+            self.ok.rts_pieces_means(self.x_air, self.cov, self.q, self.drift, ab, self.smoothed)
+        self.done.update(todo)
 
 
 def _sqrt(x: float) -> float:
