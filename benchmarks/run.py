@@ -16,7 +16,9 @@ CLI start included), with and without figures, on the real flights, beside the p
 that can be installed here: igc_lib is not on PyPI, so the peer is aerofiles' IGC parser
 plus the plain circling detector igc_lib's rule is (``flightlog.circling``), also in a
 new process. The package's bytecode is compiled first (what ``pip install`` does), so a
-process does not compile our modules again. Writes ``benchmarks/track_results.json``.
+process does not compile our modules again. Writes ``benchmarks/track_results.json`` (or
+``--out``), with whether the machine had an idle second core for track's forked output
+work (report/background.py) at the start and the end.
 """
 from __future__ import annotations
 
@@ -412,7 +414,8 @@ def _aot_built() -> bool:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="smaller sizes (a smoke run)")
-    ap.add_argument("--out", default=str(HERE / "results.json"))
+    ap.add_argument("--out", default=None,
+                    help="results file (default benchmarks/results.json; with --track, benchmarks/track_results.json)")
     ap.add_argument("--track", action="store_true", help="time `thermaltrack track` and its peer instead")
     ap.add_argument("--runs", type=int, default=5, help="--track: processes per command")
     ap.add_argument("--archive", action="store_true",
@@ -428,13 +431,16 @@ def main(argv=None) -> int:
                     help="only the reader, pipeline and 1- against 2-worker rows (no hotspot or memory run)")
     args = ap.parse_args(argv)
     if args.track:
-        load0 = list(os.getloadavg())
+        from thermaltrack.report import background
+
+        load0, idle0 = list(os.getloadavg()), background.available()
         rows = bench_track(args.runs)
         res = {"meta": {"cpu": cpu_model(), "cpu_count": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
                         "load_average_at_start": load0, "load_average_at_end": list(os.getloadavg()),
                         "runs": args.runs, "one_filter_built_ahead_of_time": _aot_built(),
-                        "package_bytecode_compiled": True}, "rows": rows}
-        out = HERE / "track_results.json"
+                        "package_bytecode_compiled": True,
+                        "outputs_forked_at_start_and_end": [idle0, background.available()]}, "rows": rows}
+        out = Path(args.out) if args.out else HERE / "track_results.json"
         tmp = out.with_name(f".{out.name}.tmp")
         tmp.write_text(json.dumps(res, indent=2) + "\n")
         os.replace(tmp, out)
@@ -447,7 +453,7 @@ def main(argv=None) -> int:
         "load_average_at_start": list(os.getloadavg()),
     }  # fmt: skip
     print(f"thermaltrack benchmarks on {meta['cpu']} ({meta['cpu_count']} cores)")
-    out = Path(args.out)
+    out = Path(args.out) if args.out else HERE / "results.json"
     doc: dict = {}
     if args.archive_only and out.exists():
         doc = json.loads(out.read_text())       # keep the filter rows of the last full run

@@ -86,3 +86,40 @@ def test_a_reader_that_goes_away_is_not_a_traceback(tmp_path):
     err = p.stderr.read().decode()
     assert p.wait() == 0
     assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def _modules_after_track(tmp_path, *extra: str, serial: bool) -> set[str]:
+    """The modules a new process has imported after ``thermaltrack track`` on a shared flight."""
+    from _flightdata import flight_file
+
+    code = ("import sys\nfrom thermaltrack.cli import main\n"
+            f"rc = main(['track', {str(flight_file('xcsoar_0asljd01.igc'))!r}, '--out', {str(tmp_path)!r}, '--quiet', "
+            f"*{list(extra)!r}])\n"
+            "print(rc)\nprint(' '.join(sorted(sys.modules)))\n")
+    env = dict(os.environ, PYTHONPATH=SRC, MPLBACKEND="Agg")
+    env.pop("THERMALTRACK_SERIAL", None)
+    if serial:
+        env["THERMALTRACK_SERIAL"] = "1"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout.strip().splitlines()
+    assert out[-2].strip() == "0"
+    return set(out[-1].split())
+
+
+@pytest.mark.flightdata
+def test_track_runs_without_what_it_does_not_use(tmp_path):
+    # issue 18's speed: importlib.resources' readers with zipfile (the map's assets are
+    # files beside the module; 7 ms), and the heavy packages; with figures, the figures'
+    # worker imports matplotlib, not this process
+    mods = _modules_after_track(tmp_path / "a", "--no-figures", serial=True)
+    assert not mods & {"matplotlib", "pymavlink", "dask", "pyarrow", "h3", "jsbsim"}
+    if "numba" not in mods:  # the kernels built ahead of time (tests/test_kernel_aot.py); numba imports zipfile
+        assert not mods & {"zipfile", "importlib.readers"}
+    assert "thermaltrack.flightlog.pipeline" in mods  # it did run
+    from thermaltrack.report import background
+
+    if background.available():  # the machine has an idle second core now: the parallel path
+        mods = _modules_after_track(tmp_path / "b", serial=False)
+        assert "matplotlib" not in mods and (tmp_path / "b" / "track_energy.png").stat().st_size > 0
+    mods = _modules_after_track(tmp_path / "c", serial=True)  # serially, this process draws
+    assert "matplotlib" in mods and (tmp_path / "c" / "track_energy.png").stat().st_size > 0

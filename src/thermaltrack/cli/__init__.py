@@ -217,10 +217,27 @@ def _unavailable(err: MissingExtraError):
 BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1"}
 
 
+#: commands whose module has ``prestart(argv)``: work started before the arguments are
+#: parsed (``track``: its figure worker), returning what releases it or None
+PRESTART = ("track",)
+
+
 def main(argv: list[str] | None = None) -> int:
     if "numpy" not in sys.modules:  # it reads them when it is imported
         for key, value in BLAS_THREADS.items():
             os.environ.setdefault(key, value)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    release = None
+    if argv and argv[0] in PRESTART:
+        release = importlib.import_module(f"{__name__}.{argv[0]}").prestart(argv[1:])
+    try:
+        return _main(argv)
+    finally:
+        if release is not None:
+            release()
+
+
+def _main(argv: list[str]) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

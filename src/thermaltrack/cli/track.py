@@ -149,35 +149,88 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"no flight logs (.igc, .bin, .tlog, superlog*.csv) in {', '.join(args.file)}")
     several = len(inputs) > 1
     failed = 0
-    for path in inputs:
-        if several:
-            out = Path(args.out or Path("out") / "track") / path.stem
-        else:
-            out = Path(args.out) if args.out else Path("out") / "track" / path.stem
-        try:
-            doc = _track_one(path, args, preset, out)
-        except ThermaltrackError as exc:
-            if not several:
-                raise
-            print(f"thermaltrack track: error: {exc}", file=sys.stderr)
-            failed += 1
-            continue
-        if args.json:
-            import json
+    from ..report import background
 
-            from ..report.io import to_jsonable
+    # on a second core (report/background.py): a worker imports matplotlib while this
+    # process reads and analyses the flight, then draws the figures; the superlog is
+    # written by a forked child beside the other exports. The same files as serially.
+    figures = _PRESTARTED.pop() if _PRESTARTED else None
+    parallel = figures is not None or background.available()
+    if args.no_figures and figures is not None:
+        figures.close()
+        figures = None
+    if parallel and not args.no_figures and figures is None:
+        figures = background.start_worker("the figures", _prepare_figures)
+    try:
+        for path in inputs:
+            if several:
+                out = Path(args.out or Path("out") / "track") / path.stem
+            else:
+                out = Path(args.out) if args.out else Path("out") / "track" / path.stem
+            try:
+                doc = _track_one(path, args, preset, out, parallel=parallel, figures=figures)
+            except ThermaltrackError as exc:
+                if not several:
+                    raise
+                print(f"thermaltrack track: error: {exc}", file=sys.stderr)
+                failed += 1
+                continue
+            if args.json:
+                import json
 
-            print(json.dumps(to_jsonable(doc), allow_nan=False), flush=True)
+                from ..report.io import to_jsonable
+
+                print(json.dumps(to_jsonable(doc), allow_nan=False), flush=True)
+    finally:
+        if figures is not None:
+            figures.close()
     return 2 if failed else 0
+
+
+#: the figure worker :func:`prestart` started, until :func:`run` takes it
+_PRESTARTED: list = []
+
+
+def prestart(argv: list[str]):
+    """Called by ``thermaltrack``'s entry with ``track``'s arguments before they are
+    parsed: when they ask for figures (no ``--no-figures``, ``--help`` or ``--polar``;
+    any abbreviation counts), the figure worker starts now, so that matplotlib's import
+    overlaps numpy's and the parser's too (0.1 s of the figures' path). Returns what
+    ends it if :func:`run` did not take it (a parse error), or None."""
+    from ..report import background
+
+    if any(a in ("-h", "--help") or a.startswith(("--no-f", "--po")) for a in argv) or not background.available():
+        return None
+    import numpy  # noqa: F401 -- both processes need it: imported once, before the fork
+    worker = background.start_worker("the figures", _prepare_figures)
+    if worker is None:
+        return None
+    _PRESTARTED.append(worker)
+
+    def release() -> None:
+        while _PRESTARTED:
+            _PRESTARTED.pop().close()
+
+    return release
+
+
+def _prepare_figures() -> None:
+    """The figure worker's setup, in the child (the parent imports none of it)."""
+    from ..report.track_figures import prepare_figures
+
+    prepare_figures()
 
 
 #: the ``--json`` document's schema (docs/track.schema.json)
 JSON_SCHEMA_ID = "thermaltrack-track/1"
 
 
-def _track_one(path: Path, args: argparse.Namespace, preset, out: Path) -> dict:
+def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, parallel: bool = False,
+               figures=None) -> dict:
     """Track one file, write its outputs into ``out``, print its text (unless ``--json``);
-    returns its ``--json`` document."""
+    returns its ``--json`` document. ``parallel``: the superlog written by a forked child
+    (without figures); ``figures``: a :class:`~thermaltrack.report.background.Worker` that
+    draws them (else they are drawn here)."""
     from ..flightlog.load import load_flight
     from ..flightlog.pipeline import analyse_flight
     from ..flightlog.statistics import flight_statistics
@@ -203,14 +256,34 @@ def _track_one(path: Path, args: argparse.Namespace, preset, out: Path) -> dict:
     finally:
         if bar is not None:
             bar.close()
-    paths = write_exports(analysis.result, out, offline=analysis.offline)
     from ..report.flight_map import write_flight_map
 
-    paths["map"] = write_flight_map(analysis.result, out)   # flight_map.html: offline, the thermal map's component
-    if not args.no_figures:
-        from ..report.track_figures import plot_track
+    superlog = None
+    # the longest export (its float-to-text) beside the others; not while a figure worker
+    # imports matplotlib: the exports end before it does, and a third process would slow it
+    if parallel and figures is None:
+        from ..flightlog.superlog import write_superlog
+        from ..report.background import start_background
 
-        paths.update(plot_track(analysis.result, out, w_hat_mps=analysis.w_hat_mps, thermals=analysis.thermals))
+        out.mkdir(parents=True, exist_ok=True)
+        superlog = start_background("superlog.csv", write_superlog, out / "superlog.csv", analysis.result.superlog_table())
+    try:
+        paths = write_exports(analysis.result, out, offline=analysis.offline, superlog=superlog is None)
+        paths["map"] = write_flight_map(analysis.result, out)   # flight_map.html: offline, the thermal map's component
+        if superlog is not None:
+            paths["superlog"] = superlog.result()
+    finally:
+        if superlog is not None:
+            superlog.close()
+    if not args.no_figures:
+        from ..report.track_figures import draw_figures, figure_data
+
+        data = figure_data(analysis.result, w_hat_mps=analysis.w_hat_mps, thermals=analysis.thermals)
+        if figures is None:
+            paths.update(draw_figures(data, out))
+        else:  # plain data: the worker imports none of the pipeline to read it
+            figures.submit(draw_figures, data, out, split=True)
+            paths.update(figures.result())
     off = analysis.offline
     stats = None
     if off is not None:

@@ -267,11 +267,13 @@ def thermals_json(thermals, *, preset=None, offline=None, source: str = "", wind
     return out
 
 
-def write_exports(result: TrackResult, out_dir: str | os.PathLike[str], *, offline=None) -> dict[str, Path]:
+def write_exports(result: TrackResult, out_dir: str | os.PathLike[str], *, offline=None,
+                  superlog: bool = True) -> dict[str, Path]:
     """Write thermals.csv/.geojson/.kml/.cup/.json and superlog.csv into ``out_dir``.
 
     ``offline``: an :class:`~thermaltrack.flightlog.offline.OfflineResult`; its thermals
-    are written (else the filter's records, ``result.thermals``).
+    are written (else the filter's records, ``result.thermals``). ``superlog=False``:
+    not superlog.csv (the caller writes it: ``thermaltrack track`` beside these).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -300,6 +302,7 @@ def write_exports(result: TrackResult, out_dir: str | os.PathLike[str], *, offli
         "cup": write_atomic(out / "thermals.cup", thermals_cup(th, pre)),
         "json": write_json(out / "thermals.json", thermals_json(th, preset=pre, offline=offline, source=src,
                                                                  wind_source=result.wind.origin)),
-        "superlog": write_superlog(out / "superlog.csv", result.superlog_table()),
     }
+    if superlog:
+        paths["superlog"] = write_superlog(out / "superlog.csv", result.superlog_table())
     return paths

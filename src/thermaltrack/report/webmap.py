@@ -27,7 +27,6 @@ import html
 import json
 import os
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +41,13 @@ ASSETS = {
 
 
 def vendor_dir() -> Path:
+    # beside this module in an installed or source tree; importlib.resources (zipfile and
+    # its readers: 7 ms of track's start) only for a package that is not plain files
+    here = Path(__file__).with_name("vendor")
+    if here.is_dir():
+        return here
+    from importlib import resources
+
     return Path(str(resources.files("thermaltrack.report").joinpath("vendor")))
 
 

@@ -1,0 +1,175 @@
+"""Output work in forked children (report/background.py; issue 18, ``track``'s speed): the
+same files as the serial run, a child's error raised in the parent as one line, a killed
+child named, no child left behind, and the serial path where forking is not wanted."""
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+
+from _flightdata import flight_file
+from thermaltrack.errors import InputError
+from thermaltrack.report import background
+from thermaltrack.report.background import Background, BackgroundError, Worker
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this platform: the serial path only")
+
+
+def _no_children_left() -> bool:
+    try:
+        os.waitpid(-1, os.WNOHANG)
+    except ChildProcessError:
+        return True
+    return False
+
+
+def _value(x):
+    return {"pid": os.getpid(), "x": x * 2}
+
+
+def _fails():
+    raise InputError("flight.igc line 7: a bad fix")
+
+
+def _killed():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _unpicklable_error():
+    class Local(Exception):  # a class pickle cannot find by name
+        pass
+
+    raise Local("only the text survives")
+
+
+def test_a_background_call_returns_its_value_from_another_process():
+    job = Background("a sum", _value, 21)
+    out = job.result()
+    assert out["x"] == 42 and out["pid"] != os.getpid()
+    assert job.result() == out  # read again: the same answer, no second wait
+    assert _no_children_left()
+
+
+def test_a_childs_error_is_raised_in_the_parent():
+    with pytest.raises(InputError, match="line 7: a bad fix"):
+        Background("a fit", _fails).result()
+    with pytest.raises(BackgroundError, match="only the text survives"):
+        Background("a fit", _unpicklable_error).result()
+    with pytest.raises(BackgroundError, match=r"the plot: its process was killed by signal 9 \(SIGKILL\)"):
+        Background("the plot", _killed).result()
+    assert _no_children_left()
+
+
+def _setup():
+    os.environ["THERMALTRACK_TEST_PREPARED"] = "yes"  # in the child only
+
+
+def _prepared(k):
+    return k, os.environ.get("THERMALTRACK_TEST_PREPARED")
+
+
+def _bad_setup():
+    raise InputError("the setup failed")
+
+
+def test_a_worker_prepares_then_answers_its_jobs_in_order():
+    with Worker("w", _setup) as w:
+        for k in range(3):
+            w.submit(_prepared, k)
+        assert [w.result() for _ in range(3)] == [(k, "yes") for k in range(3)]
+        w.submit(_fails)
+        with pytest.raises(InputError):
+            w.result()
+        w.submit(_prepared, 9)  # an error does not end the worker
+        assert w.result() == (9, "yes")
+    assert "THERMALTRACK_TEST_PREPARED" not in os.environ
+    assert _no_children_left()
+    with Worker("w", _bad_setup) as w:  # the setup's error is every job's answer
+        w.submit(_prepared, 1)
+        with pytest.raises(InputError, match="the setup failed"):
+            w.result()
+    with Worker("the figures") as w:
+        w.submit(_killed)
+        with pytest.raises(BackgroundError, match="the figures: its process was killed by signal 9"):
+            w.result()
+        with pytest.raises(BackgroundError, match="closed"):
+            w.submit(_prepared, 1)
+    assert _no_children_left()
+
+
+def test_a_worker_closed_while_busy_is_waited_for():
+    w = Worker("w")
+    w.submit(_value, 1)  # never read: close still reaps it
+    w.close()
+    w.close()
+    assert _no_children_left()
+
+
+def _two_idle_cpus(monkeypatch):
+    """As if on an idle two-core machine (the tests' own load must not pick the path)."""
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.2, 0.2))
+
+
+def test_serial_when_asked_with_one_cpu_or_none_idle(monkeypatch):
+    _two_idle_cpus(monkeypatch)
+    assert background.available()
+    monkeypatch.setenv(background.SERIAL_ENV, "1")
+    assert not background.available()
+    monkeypatch.setenv(background.SERIAL_ENV, "0")
+    assert background.available()
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.6, 0.2, 0.2))  # both cores busy
+    assert not background.available()
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.2, 0.2))
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert not background.available()
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.delattr(os, "fork")
+    assert not background.available()
+
+
+def _files(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.flightdata
+def test_track_writes_the_same_bytes_in_parallel_and_serially(tmp_path, monkeypatch, capsys):
+    from thermaltrack.cli import main
+
+    igc = flight_file("aerofiles_skytraxx21-2023-04-15.igc")
+    _two_idle_cpus(monkeypatch)  # parallel whatever the machine
+    assert background.available()
+    assert main(["track", str(igc), "--out", str(tmp_path / "par"), "--quiet"]) == 0
+    par_text = capsys.readouterr().out.replace(str(tmp_path / "par"), "OUT")
+    assert _no_children_left()
+    monkeypatch.setenv(background.SERIAL_ENV, "1")
+    assert main(["track", str(igc), "--out", str(tmp_path / "ser"), "--quiet"]) == 0
+    assert capsys.readouterr().out.replace(str(tmp_path / "ser"), "OUT") == par_text
+    par, ser = _files(tmp_path / "par"), _files(tmp_path / "ser")
+    assert {"superlog.csv", "track_energy.png", "altitude_time.png", "altitude_distance.png",
+            "track_summary.json", "flight_map.html"} <= set(par)
+    assert sorted(par) == sorted(ser)
+    for name in par:
+        assert par[name] == ser[name], name
+
+
+@pytest.mark.flightdata
+@pytest.mark.parametrize("where", ["_plot_altitude_time", "_plot_track_energy"])
+def test_a_figure_error_in_a_child_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, where):
+    # the worker draws the track's figure, its own child the altitude figures: an error in
+    # either comes back as the serial run's would, and no process is left
+    from thermaltrack.cli import main
+    from thermaltrack.report import track_figures
+
+    def broken(*args, **kwargs):
+        raise InputError(f"{where} cannot draw this")
+
+    monkeypatch.setattr(track_figures, where, broken)  # the children are forked after this
+    _two_idle_cpus(monkeypatch)
+    igc = flight_file("aerofiles_skytraxx21-2023-04-15.igc")
+    assert main(["track", str(igc), "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"thermaltrack track: error: {where} cannot draw this"]
+    assert _no_children_left()
+    assert not list(tmp_path.glob(".*.tmp"))  # no half-written file
