@@ -512,5 +512,7 @@ class ThermalTracker:
             if progress is not None and (b == e.size or b % chunk == 0):
                 progress(b - done)
                 done = b
+        if len(states) == 1:   # one piece (a whole flight in one call): no copy of its history
+            return states[0], covs[0], resets[0].astype(bool)
         return np.concatenate(states), np.concatenate(covs), np.concatenate(resets).astype(bool)
 
