@@ -58,7 +58,7 @@ def _front_same(flight) -> int:
     assert detect_circling(t, e, n, flight.climb_alt_m, backend="compiled") == ref
     _, ve, vn, _ = chord_velocities(t, e, n)
     turns = _full_turns(ve, vn, ref, 300.0)
-    first, last, swept = _full_turns_compiled(ve, vn, ref, 300.0)
+    first, last, swept = _full_turns_compiled(fk, ve, vn, ref, 300.0)
     assert [(a, b, s) for a, b, s in turns] == list(zip(first.tolist(), last.tolist(), swept.tolist()))
     ws, fits = circling_wind(t, e, n, ref)
     ws_c, fits_c = circling_wind(t, e, n, ref, backend="compiled")
@@ -156,3 +156,34 @@ def test_unknown_backend_is_a_clear_error(archive):
         detect_circling(tel.time_s, tel.east_m, tel.north_m, fl.climb_alt_m, backend="fast")
     with pytest.raises(ConfigurationError, match="front_backend must be numpy or compiled"):
         analyse_flight(fl, front_backend="numba")
+
+
+_KERNELS_RUN = r'''
+import sys
+import numpy as np
+from thermaltrack.flightlog import front_kernels as fk
+x = np.arange(1000.0)
+ro = x.copy()
+ro.setflags(write=False)    # Telemetry's columns are read-only: another numba signature
+c = np.ones(1000, bool)
+kinds = ((x, x), (ro, x), (x, ro), (ro, ro))
+for a, b in kinds[:int(sys.argv[1])]:
+    assert fk._pairwise_sum(a, 0, 1000) == 499500.0 and fk._pairwise_sum(b, 3, 300) == np.sum(x[3:303])
+    assert fk.circling_runs(a, b, b, a, a + 10.0, c, 5.0)[0].tolist() == [0]
+print("ok")
+'''
+
+
+def test_the_kernels_run_from_numbas_cache_for_every_array_kind(tmp_path):
+    """In fresh processes: one signature compiled, then writable and read-only arrays in every
+    combination beside it loaded from numba's cache, then all from the cache. A recursive
+    kernel broke here once (an LLVM 'Symbol not found' abort of the whole process)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+    for kinds in ("1", "4", "4"):   # some signatures compiled, then the others beside them from the cache
+        r = subprocess.run([sys.executable, "-c", _KERNELS_RUN, kinds], capture_output=True, text=True, env=env,
+                           timeout=600)
+        assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-500:]

@@ -393,40 +393,41 @@ def circling_wind(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.Arr
         raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
     t = np.asarray(time_s, float)
     tm, ve, vn, dt = chord_velocities(t, east_m, north_m)
-    turns = _full_turns_compiled(ve, vn, segments, min_coverage_deg) if backend == "compiled" else None
-    if turns is None:
+    fk = _front_kernels() if backend == "compiled" else None
+    if fk is None:
         turns = _full_turns(ve, vn, segments, min_coverage_deg)
         if not turns:
             return WindSeries.zero(), []
         first, last, swept = (np.array(c) for c in zip(*turns))   # chord indices of each turn (inclusive), heading swept
-    else:
-        first, last, swept = turns
+        n_pts = last - first + 1
+        tid = np.repeat(np.arange(first.size), n_pts)
+        legs = np.arange(tid.size) - np.repeat(np.cumsum(n_pts) - n_pts, n_pts) + first[tid]
+        cx, cy, r, res = _fit_circles(ve[legs], vn[legs], tid, n_pts)
+        dt_med = _group_median(dt[legs], tid, n_pts)
+        t_fit = np.bincount(tid, tm[legs], minlength=first.size) / n_pts
+    else:   # the turns and their fits compiled (the same bits): no per-turn index arrays
+        first, last, swept = _full_turns_compiled(fk, ve, vn, segments, min_coverage_deg)
         if not first.size:
             return WindSeries.zero(), []
-    n_pts = last - first + 1
-    tid = np.repeat(np.arange(first.size), n_pts)
-    legs = np.arange(tid.size) - np.repeat(np.cumsum(n_pts) - n_pts, n_pts) + first[tid]
-    cx, cy, r, res = _fit_circles(ve[legs], vn[legs], tid, n_pts)
+        cx, cy, r, res, dt_med, t_fit = fk.fit_turns(ve, vn, dt, tm, first, last)
     span = t[last + 1] - t[first]
     omega = swept / np.maximum(tm[last] - tm[first], 1e-9)
-    half = 0.5 * omega * _group_median(dt[legs], tid, n_pts)
+    half = 0.5 * omega * dt_med
     with np.errstate(invalid="ignore", divide="ignore"):
         shrink = np.where(half > 1e-6, np.sin(half) / half, 1.0)
         v_air = np.where(shrink > 0.2, r / shrink, np.nan)
         ok = np.isfinite(v_air) & (v_air >= 3.0) & (v_air <= 90.0) & (res <= 0.25 * v_air) & (span > 0)
-    t_fit = np.bincount(tid, tm[legs], minlength=first.size) / n_pts
-    fits = [WindFit(float(t_fit[i]), float(cx[i]), float(cy[i]), float(v_air[i]), float(res[i]))
-            for i in np.flatnonzero(ok)]
-    if not fits:
+    kept = np.flatnonzero(ok)
+    if not kept.size:
         return WindSeries.zero(), []
-    order = np.argsort([f.time_s for f in fits])
-    fits = [fits[i] for i in order]
+    ts, e, n = t_fit[kept], cx[kept], cy[kept]
+    if not np.all(np.diff(ts) > 0):   # the turns come in time order: sorted already, as a rule
+        order = np.argsort(ts)
+        kept, ts, e, n = kept[order], ts[order], e[order], n[order]
+    fits = [WindFit(*row) for row in zip(ts.tolist(), e.tolist(), n.tolist(), v_air[kept].tolist(), res[kept].tolist())]
     # robust against a bad turn: each fit replaced by the median of itself and its neighbours
-    e = np.array([f.east_mps for f in fits])
-    n = np.array([f.north_mps for f in fits])
     if len(fits) >= 3:
         e, n = _median_of_neighbours(e), _median_of_neighbours(n)
-    ts = np.array([f.time_s for f in fits])
     keep = np.concatenate([[True], np.diff(ts) > 0])
     return WindSeries(ts[keep], e[keep], n[keep], origin=f"circling drift ({len(fits)} turns)"), fits
 
@@ -455,15 +456,19 @@ def _full_turns(ve: np.ndarray, vn: np.ndarray, segments: Sequence[_Segment],
     return turns
 
 
-def _full_turns_compiled(ve: np.ndarray, vn: np.ndarray, segments: Sequence[_Segment],
-                         min_coverage_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """:func:`_full_turns` as arrays (first chord, last chord, swept) by the compiled search; None
-    without numba. The course of every chord is one numpy ``arctan2`` call (the values
-    ``_full_turns`` takes per segment); the unwrapping and the search are the kernel's."""
+def _front_kernels():
+    """:mod:`thermaltrack.flightlog.front_kernels` when numba is there, else None (the numpy path)."""
     from ..flightlog import front_kernels as fk
 
-    if not fk.NUMBA_AVAILABLE:
-        return None
+    return fk if fk.NUMBA_AVAILABLE else None
+
+
+def _full_turns_compiled(fk, ve: np.ndarray, vn: np.ndarray, segments: Sequence[_Segment],
+                         min_coverage_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_full_turns` as arrays (first chord, last chord, swept) by the compiled search
+    (``fk``: :mod:`thermaltrack.flightlog.front_kernels`). The course of every chord is one
+    numpy ``arctan2`` call (the values ``_full_turns`` takes per segment); the unwrapping and
+    the search are the kernel's."""
     starts = np.array([seg.start for seg in segments], np.int64)
     ends = np.array([seg.end for seg in segments], np.int64)
     return fk.full_turns(np.arctan2(ve, vn), starts, ends, float(np.radians(360.0)), float(min_coverage_deg))
