@@ -12,7 +12,7 @@ import pytest
 from _flightdata import BIN, IGC_FLIGHTS, TLOG, flight_file
 from thermaltrack.errors import ConfigurationError
 from thermaltrack.flightlog import front_kernels as fk
-from thermaltrack.flightlog.circling import detect_circling
+from thermaltrack.flightlog.circling import bearing_rate_deg_s, detect_circling
 from thermaltrack.flightlog.igc_energy import _median_above, guess_polar, netto_from_flight
 from thermaltrack.flightlog.igc_fast import read_igc_fast
 from thermaltrack.flightlog.load import load_flight
@@ -55,6 +55,8 @@ def _front_same(flight) -> int:
     tel = flight.telemetry
     t, e, n = tel.time_s, tel.east_m, tel.north_m
     ref = detect_circling(t, e, n, flight.climb_alt_m)
+    course = np.arctan2(np.diff(e), np.diff(n))
+    _same_arrays(fk.bearing_rate(t, e, n, course, 5.0, 2.0), bearing_rate_deg_s(t, e, n), "bearing rate")
     assert detect_circling(t, e, n, flight.climb_alt_m, backend="compiled") == ref
     _, ve, vn, _ = chord_velocities(t, e, n)
     turns = _full_turns(ve, vn, ref, 300.0)

@@ -69,9 +69,10 @@ def detect_circling(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.A
                     min_ground_speed_mps: float = 2.0, backend: str = "numpy") -> list[CirclingSegment]:
     """Circling segments: |bearing rate| > ``min_rate_deg_s`` held for ``min_duration_s``.
 
-    ``backend``: ``"numpy"`` (the loop below) or ``"compiled"`` (the loop over runs in one
-    numba pass, :func:`.front_kernels.circling_runs`: the same segments, bit for bit; numpy
-    when numba is missing).
+    ``backend``: ``"numpy"`` (the loop below) or ``"compiled"`` (the bearing rate and the loop
+    over runs as numba passes, :func:`.front_kernels.bearing_rate` and
+    :func:`.front_kernels.circling_runs`, for increasing times: the same segments, bit for
+    bit; numpy when numba is missing).
     """
     if backend not in ("numpy", "compiled"):
         raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
@@ -79,16 +80,22 @@ def detect_circling(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.A
     e = np.asarray(east_m, float)
     n = np.asarray(north_m, float)
     h = np.asarray(alt_m, float)
-    rate = bearing_rate_deg_s(t, e, n, min_bearing_dt_s=min_bearing_dt_s, min_ground_speed_mps=min_ground_speed_mps)
-    with np.errstate(invalid="ignore"):
-        circ = np.abs(rate) > min_rate_deg_s
+    fk = None
     if backend == "compiled":
         from . import front_kernels as fk
 
-        if fk.NUMBA_AVAILABLE:
-            runs = fk.circling_runs(t, e, n, h, rate, circ, float(min_duration_s))
-            return [CirclingSegment(a0, b, float(t[a0]), float(t[b]), g / d, g, me, mn, sg)
-                    for a0, b, d, g, me, mn, sg in zip(*(c.tolist() for c in runs))]
+        fk = fk if fk.NUMBA_AVAILABLE else None
+    if fk is None:
+        rate = bearing_rate_deg_s(t, e, n, min_bearing_dt_s=min_bearing_dt_s, min_ground_speed_mps=min_ground_speed_mps)
+    else:   # the bearings' arctan2 numpy's (libm's may differ in the last bit), the rest compiled
+        course = np.arctan2(np.diff(e), np.diff(n)) if t.size >= 3 else np.zeros(0)
+        rate = fk.bearing_rate(t, e, n, course, float(min_bearing_dt_s), float(min_ground_speed_mps))
+    with np.errstate(invalid="ignore"):
+        circ = np.abs(rate) > min_rate_deg_s
+    if fk is not None:
+        runs = fk.circling_runs(t, e, n, h, rate, circ, float(min_duration_s))
+        return [CirclingSegment(a0, b, float(t[a0]), float(t[b]), g / d, g, me, mn, sg)
+                for a0, b, d, g, me, mn, sg in zip(*(c.tolist() for c in runs))]
     out: list[CirclingSegment] = []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], circ.astype(np.int8), [0]])))
     for a, b in zip(edges[::2], edges[1::2] - 1):

@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
-__all__ = ["NUMBA_AVAILABLE", "circling_runs", "full_turns", "fit_turns", "unwrap", "median_above", "lowpass_blocks",
+__all__ = ["NUMBA_AVAILABLE", "bearing_rate", "circling_runs", "full_turns", "fit_turns", "unwrap", "median_above", "lowpass_blocks",
            "lowpass_sums"]
 
 
@@ -143,6 +143,35 @@ def circling_runs(t, e, n, h, rate, circ, min_duration_s):
         sgn[k] = 1 if r > 0 else (-1 if r < 0 else 0)
         k += 1
     return a0s[:k], bs[:k], dur[:k], gain[:k], me[:k], mn[:k], sgn[:k]
+
+
+@_jit
+def bearing_rate(t, e, n, course, min_bearing_dt_s, min_ground_speed_mps):
+    """:func:`.circling.bearing_rate_deg_s` given ``course = arctan2(diff(e), diff(n))`` (numpy's):
+    each leg's bearing (NaN below ``min_ground_speed_mps``), its change against the latest leg
+    at least ``min_bearing_dt_s`` earlier (two pointers: ``np.searchsorted(..., "right") - 1``),
+    wrapped to +-180 deg by numpy's remainder (numba's float ``%`` is CPython's, the same)."""
+    size = t.size
+    rate = np.full(size, np.nan)
+    if size < 3:
+        return rate
+    legs = size - 1
+    bearing = np.empty(legs)
+    to_deg = 180.0 / np.pi        # np.degrees: x * (180 / pi)
+    for k in range(legs):
+        de = e[k + 1] - e[k]
+        dn = n[k + 1] - n[k]
+        speed = np.hypot(de, dn) / (t[k + 1] - t[k])
+        bearing[k] = course[k] * to_deg if speed >= min_ground_speed_mps else np.nan
+    j = -1
+    for k in range(legs):
+        v = t[k + 1] - min_bearing_dt_s
+        while j + 1 < legs and t[j + 2] <= v:
+            j += 1
+        if j >= 0:
+            d = (bearing[k] - bearing[j] + 180.0) % 360.0 - 180.0
+            rate[k + 1] = d / (t[k + 1] - t[j + 1])
+    return rate
 
 
 @_jit
