@@ -134,15 +134,13 @@ def _cost(model, th, e, n, z, inv_sigma, mu0, info0, ex):
 @_jit
 def _normal_equations(model, th, e, n, z, inv_sigma, ex, A, g, resid):
     """A = J^T J (J = jac / sigma), g = J^T r (r = (h - z) / sigma) from the kept exponentials;
-    the raw residuals h - z go to ``resid``."""
+    the raw residuals h - z go to ``resid``. The sums run in scalars (registers, not the
+    arrays' memory), each term and its order as before: the same bits."""
     W, R, x, y = th[0], th[1], th[2], th[3]
     R2 = R * R
     R3 = R2 * R
-    for i in range(4):
-        g[i] = 0.0
-        for j in range(4):
-            A[i, j] = 0.0
-    J = np.empty(4)
+    g0 = g1 = g2 = g3 = 0.0
+    a00 = a01 = a02 = a03 = a11 = a12 = a13 = a22 = a23 = a33 = 0.0
     for k in range(z.size):
         dx = e[k] - x
         dy = n[k] - y
@@ -150,29 +148,44 @@ def _normal_equations(model, th, e, n, z, inv_sigma, ex, A, g, resid):
         q = ex[k]
         if model == 0:      # eq. 3.34 and wharington_jacobian
             h = W * q
-            J[0] = q
-            J[1] = 2.0 * h * d2 / R3
-            J[2] = 2.0 * h * dx / R2
-            J[3] = 2.0 * h * dy / R2
+            J0 = q
+            J1 = 2.0 * h * d2 / R3
+            J2 = 2.0 * h * dx / R2
+            J3 = 2.0 * h * dy / R2
         else:               # eq. 3.35 and gedeon_jacobian
             u = d2 / R2
             h = W * q * (1.0 - u)
             dz_du = W * q * (u - 2.0)
-            J[0] = q * (1.0 - u)
-            J[1] = dz_du * (-2.0 * u / R)
-            J[2] = dz_du * (-2.0 * dx / R2)
-            J[3] = dz_du * (-2.0 * dy / R2)
+            J0 = q * (1.0 - u)
+            J1 = dz_du * (-2.0 * u / R)
+            J2 = dz_du * (-2.0 * dx / R2)
+            J3 = dz_du * (-2.0 * dy / R2)
         rr = h - z[k]
         resid[k] = rr
         r = rr * inv_sigma
-        for i in range(4):
-            Ji = J[i] * inv_sigma
-            g[i] += Ji * r
-            for j in range(i, 4):
-                A[i, j] += Ji * J[j] * inv_sigma
-    for i in range(4):
-        for j in range(i):
-            A[i, j] = A[j, i]
+        j0 = J0 * inv_sigma
+        j1 = J1 * inv_sigma
+        j2 = J2 * inv_sigma
+        j3 = J3 * inv_sigma
+        g0 += j0 * r
+        a00 += j0 * J0 * inv_sigma
+        a01 += j0 * J1 * inv_sigma
+        a02 += j0 * J2 * inv_sigma
+        a03 += j0 * J3 * inv_sigma
+        g1 += j1 * r
+        a11 += j1 * J1 * inv_sigma
+        a12 += j1 * J2 * inv_sigma
+        a13 += j1 * J3 * inv_sigma
+        g2 += j2 * r
+        a22 += j2 * J2 * inv_sigma
+        a23 += j2 * J3 * inv_sigma
+        g3 += j3 * r
+        a33 += j3 * J3 * inv_sigma
+    g[0], g[1], g[2], g[3] = g0, g1, g2, g3
+    A[0, 0], A[0, 1], A[0, 2], A[0, 3] = a00, a01, a02, a03
+    A[1, 0], A[1, 1], A[1, 2], A[1, 3] = a01, a11, a12, a13
+    A[2, 0], A[2, 1], A[2, 2], A[2, 3] = a02, a12, a22, a23
+    A[3, 0], A[3, 1], A[3, 2], A[3, 3] = a03, a13, a23, a33
 
 
 @_jit
