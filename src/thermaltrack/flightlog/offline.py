@@ -176,36 +176,7 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
         used = np.zeros(t_all.size, bool)
         used[idx] = True
         w_all = np.where(used, w_all, np.nan)  # the samples the filter used
-    fitted: list[tuple] = []
-    notes: list[str] = []
-    cands = [c for c in climbs if c.is_thermal]
-    if cands:
-        # every thermal's filter steps (start, end, mid) and its samples with an energy rate,
-        # for the flight at once
-        rt = result.time_s
-        last = rt.size - 1
-        st = np.array([c.start_s for c in cands])
-        en = np.array([c.end_s for c in cands])
-        j0s = np.searchsorted(rt, st).tolist()
-        j1s = np.minimum(np.searchsorted(rt, en), last).tolist()
-        jms = np.minimum(np.searchsorted(rt, 0.5 * (st + en)), last).tolist()
-        n_fin = np.concatenate([[0], np.cumsum(np.isfinite(w_all))])
-        n_w = (n_fin[[c.end + 1 for c in cands]] - n_fin[[c.start for c in cands]]).tolist()
-        noise_sd = math.sqrt(result.preset.measurement_noise)
-    keep = []
-    for i, c in enumerate(cands):
-        if j1s[i] - j0s[i] < 5 or n_w[i] < 6:
-            notes.append(f"climb at {c.start_s:.0f} s: fewer than 6 samples with an energy rate, not fitted")
-        else:
-            keep.append(i)
-    sm.smooth_all([(j0s[i], j1s[i]) for i in keep])   # every piece a fitted climb touches
-    for i in keep:
-        c, j1, jm = cands[i], j1s[i], jms[i]
-        sl = slice(c.start, c.end + 1)
-        fit = fit_thermal(ea[sl], na[sl], w_all[sl], seed=sm.smoothed[jm], circle_centre_m=(c.circle_east_m, c.circle_north_m),
-                          circle_radius_m=c.circle_radius_m, model=result.model, noise_sd_mps=noise_sd,
-                          config=fit_config, backend=backend)
-        fitted.append((c, fit, alt[sl], w_all[sl], sm.x_air[j1], sm.smoothed[jm]))
+    fitted, notes = _fit_climbs(climbs, result, sm, ea, na, alt, w_all, fit_config, backend)
     # the air's displacement at every thermal's start, mid and end time, and the centres
     # there on the ground, in one interpolation and one conversion for the flight
     tq = np.array([(c.start_s, 0.5 * (c.start_s + c.end_s), c.end_s) for c, *_ in fitted]).reshape(-1)
@@ -222,6 +193,48 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     sm_ground[:, 3] += dn_all[idx]
     return OfflineResult(thermals, [c for c in climbs if not c.is_thermal], climbs, segments, climb_config,
                          sm_ground, tuple(notes))
+
+
+def _fit_climbs(climbs: list[Climb], result: TrackResult, sm: _PieceSmoother, ea: np.ndarray, na: np.ndarray,
+                alt: np.ndarray, w_all: np.ndarray, fit_config: ThermalFitConfig,
+                backend: str) -> tuple[list[tuple], list[str]]:
+    """One fit per thermal climb with enough samples (the others a note each): the pieces
+    of the smoothed history they need first, all at once, then each climb's fit started
+    from the smoothed estimate at its mid time. Returns the fitted climbs' (climb, fit,
+    heights, energy rates, filtered state at the end, smoothed state at mid time) and the
+    notes."""
+    fitted: list[tuple] = []
+    notes: list[str] = []
+    cands = [c for c in climbs if c.is_thermal]
+    if not cands:
+        return fitted, notes
+    # every thermal's filter steps (start, end, mid) and its samples with an energy rate,
+    # for the flight at once
+    rt = result.time_s
+    last = rt.size - 1
+    st = np.array([c.start_s for c in cands])
+    en = np.array([c.end_s for c in cands])
+    j0s = np.searchsorted(rt, st).tolist()
+    j1s = np.minimum(np.searchsorted(rt, en), last).tolist()
+    jms = np.minimum(np.searchsorted(rt, 0.5 * (st + en)), last).tolist()
+    n_fin = np.concatenate([[0], np.cumsum(np.isfinite(w_all))])
+    n_w = (n_fin[[c.end + 1 for c in cands]] - n_fin[[c.start for c in cands]]).tolist()
+    noise_sd = math.sqrt(result.preset.measurement_noise)
+    keep = []
+    for i, c in enumerate(cands):
+        if j1s[i] - j0s[i] < 5 or n_w[i] < 6:
+            notes.append(f"climb at {c.start_s:.0f} s: fewer than 6 samples with an energy rate, not fitted")
+        else:
+            keep.append(i)
+    sm.smooth_all([(j0s[i], j1s[i]) for i in keep])   # every piece a fitted climb touches
+    for i in keep:
+        c, j1, jm = cands[i], j1s[i], jms[i]
+        sl = slice(c.start, c.end + 1)
+        fit = fit_thermal(ea[sl], na[sl], w_all[sl], seed=sm.smoothed[jm], circle_centre_m=(c.circle_east_m, c.circle_north_m),
+                          circle_radius_m=c.circle_radius_m, model=result.model, noise_sd_mps=noise_sd,
+                          config=fit_config, backend=backend)
+        fitted.append((c, fit, alt[sl], w_all[sl], sm.x_air[j1], sm.smoothed[jm]))
+    return fitted, notes
 
 
 class _PieceSmoother:
