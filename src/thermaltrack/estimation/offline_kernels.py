@@ -333,6 +333,35 @@ def map_fit(model, e, n, z, starts, mu0, info0, sigma0, lo, hi, max_iter, step_t
 
 
 @_jit
+def _rts_mean_step(m, P, qdiag, drift, ms, k, Pp, Ct, GkT, M, dm):
+    """The RTS backward step ``k`` for the smoothed mean, from ``ms[k + 1]`` into ``ms[k]``;
+    leaves ``Pp`` (the predicted covariance) and ``GkT`` (the gain's transpose) for
+    :func:`rts_backward`'s covariance. One step for both passes, so their means are the same bits."""
+    for i in range(4):
+        for j in range(4):
+            s = 0.5 * (P[k, i, j] + P[k, j, i])     # the sigma points' covariance: sym(P_k)
+            Ct[j, i] = s
+            Pp[j, i] = s
+        Pp[i, i] += qdiag[k + 1, i]
+    # G = C Pp^-1: G^T = solve(Pp^T, C^T) (urts_smooth's solve; Pp, C symmetric)
+    if not _solve4(Pp, Ct, GkT, M):
+        GkT[:, :] = np.nan
+    Gk = GkT.T
+    for i in range(4):
+        mp = m[k, i]
+        if i == 2:
+            mp += drift[k + 1, 0]
+        elif i == 3:
+            mp += drift[k + 1, 1]
+        dm[i] = ms[k + 1, i] - mp
+    for i in range(4):
+        s = 0.0
+        for j in range(4):
+            s += Gk[i, j] * dm[j]
+        ms[k, i] = m[k, i] + s
+
+
+@_jit
 def rts_backward(m, P, qdiag, drift, link, skip, ms, Ps, G):
     """The RTS backward pass for the drift dynamics (module docstring), in place on
     ``ms``/``Ps`` (copies of ``m``/``P``) and ``G`` (zeros). ``qdiag [T, 4]`` is the
@@ -356,28 +385,10 @@ def rts_backward(m, P, qdiag, drift, link, skip, ms, Ps, G):
                     Ps[k, i, j] = Ps[k + 1, i, j]
                 ms[k, i] = ms[k + 1, i]
             continue
-        for i in range(4):
-            for j in range(4):
-                s = 0.5 * (P[k, i, j] + P[k, j, i])     # the sigma points' covariance: sym(P_k)
-                Ct[j, i] = s
-                Pp[j, i] = s
-            Pp[i, i] += qdiag[k + 1, i]
-        # G = C Pp^-1: G^T = solve(Pp^T, C^T) (urts_smooth's solve; Pp, C symmetric)
-        if not _solve4(Pp, Ct, GkT, M):
-            GkT[:, :] = np.nan
+        # the mean (and Pp, G_k^T, which the covariance needs next)
+        _rts_mean_step(m, P, qdiag, drift, ms, k, Pp, Ct, GkT, M, dm)
         Gk = GkT.T
         for i in range(4):
-            mp = m[k, i]
-            if i == 2:
-                mp += drift[k + 1, 0]
-            elif i == 3:
-                mp += drift[k + 1, 1]
-            dm[i] = ms[k + 1, i] - mp
-        for i in range(4):
-            s = 0.0
-            for j in range(4):
-                s += Gk[i, j] * dm[j]
-            ms[k, i] = m[k, i] + s
             for j in range(4):
                 G[k, i, j] = Gk[i, j]
                 D[i, j] = Ps[k + 1, i, j] - Pp[i, j]
@@ -397,32 +408,6 @@ def rts_backward(m, P, qdiag, drift, link, skip, ms, Ps, G):
             for j in range(4):
                 Ps[k, i, j] = 0.5 * (D[i, j] + D[j, i])
     return ms
-
-@_jit
-def _rts_mean_step(m, P, qdiag, drift, ms, k, Pp, Ct, GkT, M, dm):
-    """:func:`rts_backward`'s step ``k`` for the smoothed mean alone (its operations for the
-    mean, in its order), from ``ms[k + 1]`` into ``ms[k]``."""
-    for i in range(4):
-        for j in range(4):
-            s = 0.5 * (P[k, i, j] + P[k, j, i])     # the sigma points' covariance: sym(P_k)
-            Ct[j, i] = s
-            Pp[j, i] = s
-        Pp[i, i] += qdiag[k + 1, i]
-    if not _solve4(Pp, Ct, GkT, M):
-        GkT[:, :] = np.nan
-    Gk = GkT.T
-    for i in range(4):
-        mp = m[k, i]
-        if i == 2:
-            mp += drift[k + 1, 0]
-        elif i == 3:
-            mp += drift[k + 1, 1]
-        dm[i] = ms[k + 1, i] - mp
-    for i in range(4):
-        s = 0.0
-        for j in range(4):
-            s += Gk[i, j] * dm[j]
-        ms[k, i] = m[k, i] + s
 
 
 @_jit

@@ -27,6 +27,8 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
+from .numpy_sums import add_reduce as _sum   # a[lo:lo + n].sum(), numpy's pairwise sum
+
 __all__ = ["NUMBA_AVAILABLE", "climb_runs", "climb_pieces", "centred_median", "ground_pass", "segment_rows"]
 
 
@@ -39,92 +41,6 @@ def _jit(f):
 #: 2 pi and 1.5 pi as the references compute them (``2 * np.pi``, ``1.5 * np.pi``)
 _TWO_PI = 2.0 * math.pi
 _ONE_HALF_PI = 1.5 * math.pi
-
-
-@_jit
-def _block_sum(a, lo, n):
-    """numpy's pairwise sum of ``a[lo:lo + n]`` for ``n <= 128``: a plain loop below 8
-    values, else 8 accumulators, combined as a tree, and the rest added in order."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[lo + i]
-        return res
-    r0 = a[lo]
-    r1 = a[lo + 1]
-    r2 = a[lo + 2]
-    r3 = a[lo + 3]
-    r4 = a[lo + 4]
-    r5 = a[lo + 5]
-    r6 = a[lo + 6]
-    r7 = a[lo + 7]
-    i = 8
-    m = n - (n % 8)
-    while i < m:
-        r0 += a[lo + i]
-        r1 += a[lo + i + 1]
-        r2 += a[lo + i + 2]
-        r3 += a[lo + i + 3]
-        r4 += a[lo + i + 4]
-        r5 += a[lo + i + 5]
-        r6 += a[lo + i + 6]
-        r7 += a[lo + i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[lo + i]
-        i += 1
-    return res
-
-
-@_jit
-def _pairwise_sum(a, lo, n):
-    """``np.add.reduce``'s pairwise summation of ``a[lo:lo + n]``: blocks of up to 128
-    (:func:`_block_sum`), above them the two halves' sum, the first a multiple of 8 long; the
-    halving on an explicit stack (numba's cache does not reload recursive functions)."""
-    if n <= 128:
-        return _block_sum(a, lo, n)
-    s_lo = np.empty(64, np.int64)
-    s_n = np.empty(64, np.int64)
-    s_phase = np.empty(64, np.int64)
-    s_left = np.empty(64)
-    s_lo[0] = lo
-    s_n[0] = n
-    s_phase[0] = 0
-    depth = 1
-    ret = 0.0
-    while depth > 0:
-        top = depth - 1
-        nn = s_n[top]
-        if s_phase[top] == 0 and nn <= 128:
-            ret = _block_sum(a, s_lo[top], nn)
-            depth -= 1
-            continue
-        n2 = nn // 2
-        n2 -= n2 % 8
-        if s_phase[top] == 0:        # the first half
-            s_phase[top] = 1
-            s_lo[depth] = s_lo[top]
-            s_n[depth] = n2
-            s_phase[depth] = 0
-            depth += 1
-        elif s_phase[top] == 1:      # the second half
-            s_left[top] = ret
-            s_phase[top] = 2
-            s_lo[depth] = s_lo[top] + n2
-            s_n[depth] = nn - n2
-            s_phase[depth] = 0
-            depth += 1
-        else:
-            ret = s_left[top] + ret
-            depth -= 1
-    return ret
-
-
-@_jit
-def _sum(a, lo, n):
-    """``a[lo:lo + n].sum()`` bit for bit (numpy starts the reduction from 0.0)."""
-    return 0.0 + _pairwise_sum(a, lo, n)
 
 
 @_jit
