@@ -16,7 +16,6 @@ Writes every round, the per-round ratios B / A and their median, and the load av
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -26,7 +25,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
-from _ab import machine_record, save_json  # noqa: E402  (this folder, first on the path of a script)
+from _ab import (interleaved, machine_record, paired_summary, save_json,  # noqa: E402  (this folder, first on the path)
+                 tree_arguments)
 
 STAGES = ("read", "circling", "wind", "preset", "polar", "netto")
 
@@ -75,36 +75,17 @@ def one_round(src: str, archive: str) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--a", required=True, help="the source tree before (its src/ folder)")
-    ap.add_argument("--b", default=str(HERE.parent / "src"), help="the source tree after (default: this one)")
-    ap.add_argument("--rounds", type=int, default=6)
+    ap = tree_arguments(__doc__.split("\n\n")[0], str(HERE.parent / "src"), str(HERE / "ab_front.json"))
     ap.add_argument("--flights", type=int, default=50)
-    ap.add_argument("--out", default=str(HERE / "ab_front.json"))
     args = ap.parse_args(argv)
     sys.path.insert(0, args.b)
     from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
 
-    rounds = []
     load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as d:
         generate_archive(d, ArchiveConfig(n_flights=args.flights, n_hotspots=20, seed=1, hotspots_per_flight=(4, 8)))
-        for r in range(args.rounds):
-            res = {}
-            for arm in (("a", "b") if r % 2 == 0 else ("b", "a")):
-                res[arm] = one_round(getattr(args, arm), d)
-                print(r, arm, json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in res[arm].items()}),
-                      flush=True)
-            rounds.append(res)
-    summary = {}
-    for k in STAGES + ("front_us",):
-        a = [x["a"][k] for x in rounds]
-        b = [x["b"][k] for x in rounds]
-        ratios = sorted(y / x for x, y in zip(a, b))
-        mid = len(ratios) // 2
-        med = ratios[mid] if len(ratios) % 2 else 0.5 * (ratios[mid - 1] + ratios[mid])
-        summary[k] = {"a_min_us_per_fix": min(a), "b_min_us_per_fix": min(b), "ratio_b_over_a_median": med,
-                      "ratios": ratios}
+        rounds = interleaved(args.rounds, lambda arm: one_round(getattr(args, arm), d))
+    summary = paired_summary(rounds, STAGES + ("front_us",), suffix="_us_per_fix")
     save_json(args.out, {"a": args.a, "b": args.b, "flights": args.flights, "fixes": rounds[0]["a"]["fixes"],
                          "rounds": rounds, "summary": summary, **machine_record(load0)})
     print(json.dumps({k: {kk: round(vv, 3) for kk, vv in v.items() if kk != "ratios"} for k, v in summary.items()},

@@ -12,7 +12,6 @@ median, and the load average.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -21,7 +20,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
-from _ab import machine_record, save_json  # noqa: E402  (this folder, first on the path of a script)
+from _ab import (interleaved, machine_record, paired_summary, save_json,  # noqa: E402  (this folder, first on the path)
+                 tree_arguments)
 
 ROUND = r'''
 import json, os, sys, time
@@ -80,28 +80,10 @@ def one_round(src: str) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--a", required=True, help="the source tree before (its src/ folder)")
-    ap.add_argument("--b", default=str(HERE.parent / "src"), help="the source tree after (default: this one)")
-    ap.add_argument("--rounds", type=int, default=6)
-    ap.add_argument("--out", default=str(HERE / "ab_kernels.json"))
-    args = ap.parse_args(argv)
-    rounds = []
+    args = tree_arguments(__doc__.split("\n\n")[0], str(HERE.parent / "src"), str(HERE / "ab_kernels.json")).parse_args(argv)
     load0 = os.getloadavg()
-    for r in range(args.rounds):
-        res = {}
-        for arm in (("a", "b") if r % 2 == 0 else ("b", "a")):
-            res[arm] = one_round(getattr(args, arm))
-            print(r, arm, res[arm], flush=True)
-        rounds.append(res)
-    summary = {}
-    for k in KEYS:
-        a = [x["a"][k] for x in rounds]
-        b = [x["b"][k] for x in rounds]
-        ratios = sorted(y / x for x, y in zip(a, b))
-        mid = len(ratios) // 2
-        med = ratios[mid] if len(ratios) % 2 else 0.5 * (ratios[mid - 1] + ratios[mid])
-        summary[k] = {"a_min": min(a), "b_min": min(b), "ratio_b_over_a_median": med, "ratios": ratios}
+    rounds = interleaved(args.rounds, lambda arm: one_round(getattr(args, arm)))
+    summary = paired_summary(rounds, KEYS)
     save_json(args.out, {"a": args.a, "b": args.b, "rounds": rounds, "summary": summary, **machine_record(load0)})
     print(json.dumps(summary, indent=1))
     return 0

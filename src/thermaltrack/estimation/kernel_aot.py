@@ -46,7 +46,7 @@ __all__ = ["build", "load", "run_one", "offline_kernels", "module_path"]
 #: the extension's module name (its ``PyInit_`` symbol); the file name carries the key
 MODULE_NAME = "_thermaltrack_kernels"
 #: the kernels' inputs whose change needs a new build (numba freezes their constants)
-_SOURCES = ("kernels.py", "kernel_layout.py", "kernel_aot.py", "offline_kernels.py", "offline_passes.py", "numpy_sums.py", "contract.py",
+_SOURCES = ("kernels.py", "kernel_layout.py", "kernel_aot.py", "offline_kernels.py", "offline_passes.py", "numpy_twins.py", "contract.py",
             "thermal_step.py", "../constants.py", "../models/filter_models.py")
 #: the exported loop's signature: p, s, e, n, z, dt, we, wn, windy, keep, and the outputs
 _SIGNATURE = ("void(f8[:], f8[:], f8[:,:], f8[:,:], f8[:,:], f8[:,:], f8[:,:], f8[:,:], b1, i8, "

@@ -27,7 +27,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
-from .numpy_sums import add_reduce as _sum   # a[lo:lo + n].sum(), numpy's pairwise sum
+from .numpy_twins import add_reduce as _sum, unwrap as _unwrap   # a[lo:lo + n].sum(); np.unwrap
 
 __all__ = ["NUMBA_AVAILABLE", "climb_runs", "climb_pieces", "centred_median", "ground_pass", "segment_rows"]
 
@@ -282,6 +282,17 @@ def climb_pieces(t, ea, na, h, hd, runs, min_turns, core_jump_factor, min_core_j
 
 
 @_jit
+def _insert_sorted(win, k, v):
+    """``v`` into the sorted ``win[:k]`` (after any equal values); returns the new count."""
+    q = k
+    while q > 0 and win[q - 1] > v:
+        win[q] = win[q - 1]
+        q -= 1
+    win[q] = v
+    return k + 1
+
+
+@_jit
 def centred_median(x, half, out):
     """segments._centred_median's window pass: the median of ``x`` over ``2 half + 1`` fixes
     centred on each (the ends padded with the end values, ``np.pad(mode="edge")``), NaN
@@ -298,12 +309,7 @@ def centred_median(x, half, out):
         if math.isnan(v):
             nn += 1
         else:
-            q = k
-            while q > 0 and win[q - 1] > v:
-                win[q] = win[q - 1]
-                q -= 1
-            win[q] = v
-            k += 1
+            k = _insert_sorted(win, k, v)
     for i in range(n):
         if i > 0:
             v_out = x[min(max(i - 1 - half, 0), n - 1)]
@@ -320,12 +326,7 @@ def centred_median(x, half, out):
             if math.isnan(v_in):
                 nn += 1
             else:
-                q = k
-                while q > 0 and win[q - 1] > v_in:
-                    win[q] = win[q - 1]
-                    q -= 1
-                win[q] = v_in
-                k += 1
+                k = _insert_sorted(win, k, v_in)
         out[i] = math.nan if nn > 0 else win[half]
     return out
 
@@ -497,20 +498,5 @@ def climb_runs(t, east_m, north_m, course_rad, course_air_rad, min_bearing_dt_s,
             runs[k, 0] = a
             runs[k, 1] = b
             k += 1
-    # np.unwrap (period 2 pi): its remainder, its boundary rule, its cumulative sum in order
-    pi = math.pi
-    two_pi = 2.0 * math.pi
-    if legs > 0:
-        hd[0] = course_air_rad[0]
-    cum = 0.0
-    for i in range(1, legs):
-        dd = course_air_rad[i] - course_air_rad[i - 1]
-        ddmod = (dd - (-pi)) % two_pi + (-pi)
-        if ddmod == -pi and dd > 0:
-            ddmod = pi
-        corr = ddmod - dd
-        if abs(dd) < pi:
-            corr = 0.0
-        cum = corr if i == 1 else cum + corr
-        hd[i] = course_air_rad[i] + cum
+    hd[:legs] = _unwrap(course_air_rad[:legs])
     return k

@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
-from ..estimation.numpy_sums import pairwise_sum as _pairwise_sum
+from ..estimation.numpy_twins import pairwise_sum as _pairwise_sum, unwrap  # noqa: F401 (unwrap: re-exported)
 
 __all__ = ["NUMBA_AVAILABLE", "bearing_rate", "circling_runs", "full_turns", "fit_turns", "unwrap", "median_above", "lowpass_blocks",
            "lowpass_sums"]
@@ -160,33 +160,6 @@ def full_turns(course, seg_start, seg_end, full_rad, min_coverage_deg):
                 k += 1
             k0 = k1
     return first[:k], last[:k], swept[:k]
-
-
-@_jit
-def unwrap(p):
-    """``np.unwrap(p)`` (period 2 pi) of a 1-D float64 array, bit for bit: numpy's remainder
-    (numba's float ``%`` is CPython's, ``fmod`` then the divisor's sign, as ``np.mod``), its
-    rule at the boundary (a step of exactly -pi after a positive one), and the cumulative
-    sum of the corrections in order."""
-    m = p.size
-    out = np.empty(m)
-    if m == 0:
-        return out
-    pi = np.pi
-    two_pi = 2.0 * np.pi
-    out[0] = p[0]
-    cum = 0.0
-    for j in range(1, m):
-        dd = p[j] - p[j - 1]
-        ddmod = (dd + pi) % two_pi - pi
-        if ddmod == -pi and dd > 0:
-            ddmod = pi
-        corr = ddmod - dd
-        if abs(dd) < pi:
-            corr = 0.0
-        cum = corr if j == 1 else cum + corr
-        out[j] = p[j] + cum
-    return out
 
 
 @_jit

@@ -1,11 +1,13 @@
-"""numpy's pairwise summation for compiled kernels, bit for bit.
+"""numba twins of the numpy functions the compiled kernels reproduce, bit for bit.
 
 The kernels that replace numpy code on the archive path (:mod:`thermaltrack.flightlog.front_kernels`,
-:mod:`.offline_passes`) must give the references' numbers exactly, and ``np.sum``/``np.mean``
+:mod:`.offline_passes`) must give the references' numbers exactly: ``np.sum``/``np.mean``
 of float64 add pairwise (numpy's ``loops_utils.h``: blocks of up to 128 values, eight
-accumulators in a block, the halves above), not left to right. One implementation serves
-both. Not recursive: numba's cache cannot reload a recursive function (a second process
-aborted in LLVM loading one; tests/test_front_kernels.py).
+accumulators in a block, the halves above), not left to right (:func:`pairwise_sum`,
+:func:`add_reduce`), and ``np.unwrap`` has its own remainder and boundary rule
+(:func:`unwrap`). One implementation serves both. Nothing here is recursive: numba's cache
+cannot reload a recursive function (a second process aborted in LLVM loading one;
+tests/test_front_kernels.py).
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ try:
 except ImportError:  # pragma: no cover - exercised only without the 'fast' extra
     _numba = None
 
-__all__ = ["pairwise_sum", "add_reduce"]
+__all__ = ["pairwise_sum", "add_reduce", "unwrap"]
 
 
 def _jit(f):
@@ -95,3 +97,30 @@ def add_reduce(a, lo, n):
     """``a[lo:lo + n].sum()`` bit for bit: numpy starts the reduction from its identity 0.0
     (so a sum of negative zeros is 0.0)."""
     return 0.0 + pairwise_sum(a, lo, n)
+
+
+@_jit
+def unwrap(p):
+    """``np.unwrap(p)`` (period 2 pi) of a 1-D float64 array, bit for bit: numpy's remainder
+    (numba's float ``%`` is CPython's, ``fmod`` then the divisor's sign, as ``np.mod``), its
+    rule at the boundary (a step of exactly -pi after a positive one), and the cumulative
+    sum of the corrections in order."""
+    m = p.size
+    out = np.empty(m)
+    if m == 0:
+        return out
+    pi = np.pi
+    two_pi = 2.0 * np.pi
+    out[0] = p[0]
+    cum = 0.0
+    for j in range(1, m):
+        dd = p[j] - p[j - 1]
+        ddmod = (dd + pi) % two_pi - pi
+        if ddmod == -pi and dd > 0:
+            ddmod = pi
+        corr = ddmod - dd
+        if abs(dd) < pi:
+            corr = 0.0
+        cum = corr if j == 1 else cum + corr
+        out[j] = p[j] + cum
+    return out
