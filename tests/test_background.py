@@ -109,7 +109,7 @@ def test_a_worker_closed_while_busy_is_waited_for():
 def _two_idle_cpus(monkeypatch):
     """As if on an idle two-core machine (the tests' own load must not pick the path)."""
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.2, 0.2))
+    monkeypatch.setattr(background, "others_running", lambda: (0.0, True))
 
 
 def test_serial_when_asked_with_one_cpu_or_none_idle(monkeypatch):
@@ -119,14 +119,27 @@ def test_serial_when_asked_with_one_cpu_or_none_idle(monkeypatch):
     assert not background.available()
     monkeypatch.setenv(background.SERIAL_ENV, "0")
     assert background.available()
-    monkeypatch.setattr(os, "getloadavg", lambda: (1.6, 0.2, 0.2))  # both cores busy
+    monkeypatch.setattr(background, "others_running", lambda: (1.0, True))  # one other process running now
+    assert background.available()
+    monkeypatch.setattr(background, "others_running", lambda: (2.0, True))  # two: both cores busy
     assert not background.available()
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.2, 0.2, 0.2))
+    monkeypatch.setattr(background, "others_running", lambda: (1.2, False))  # a load average: a core mostly idle
+    assert background.available()
+    monkeypatch.setattr(background, "others_running", lambda: (1.6, False))
+    assert not background.available()
+    monkeypatch.setattr(background, "others_running", lambda: (0.0, True))
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
     assert not background.available()
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
     monkeypatch.delattr(os, "fork")
     assert not background.available()
+
+
+def test_the_running_count_is_this_machines():
+    others, instant = background.others_running()
+    assert others >= 0.0
+    if os.path.exists("/proc/loadavg"):
+        assert instant and others == int(others)  # a count: this process is running, and is not counted
 
 
 def _files(folder):
@@ -155,10 +168,10 @@ def test_track_writes_the_same_bytes_in_parallel_and_serially(tmp_path, monkeypa
 
 
 @pytest.mark.flightdata
-@pytest.mark.parametrize("where", ["_plot_altitude_time", "_plot_track_energy"])
+@pytest.mark.parametrize("where", ["_plot_altitude_time", "_plot_altitude_distance", "_plot_track_energy"])
 def test_a_figure_error_in_a_child_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, where):
-    # the worker draws the track's figure, its own child the altitude figures: an error in
-    # either comes back as the serial run's would, and no process is left
+    # the worker draws the track's figure, a child of it each altitude figure: an error in
+    # any comes back as the serial run's would, and no process is left
     from thermaltrack.cli import main
     from thermaltrack.report import track_figures
 
@@ -173,3 +186,25 @@ def test_a_figure_error_in_a_child_is_one_line_and_exit_2(tmp_path, monkeypatch,
     assert err == [f"thermaltrack track: error: {where} cannot draw this"]
     assert _no_children_left()
     assert not list(tmp_path.glob(".*.tmp"))  # no half-written file
+
+
+@pytest.mark.flightdata
+def test_several_flights_share_one_figure_worker_and_write_the_serial_bytes(tmp_path, monkeypatch, capsys):
+    # a folder of flights: one worker draws every flight's figures, one job each, in order
+    from thermaltrack.cli import main
+
+    src = tmp_path / "in"
+    src.mkdir()
+    for k, name in enumerate(("aerofiles_skytraxx21-2023-04-15.igc", "igc_lib_olsztyn.igc")):
+        (src / f"f{k}.igc").write_bytes(flight_file(name).read_bytes())
+    _two_idle_cpus(monkeypatch)
+    assert main(["track", str(src), "--out", str(tmp_path / "par"), "--quiet"]) == 0
+    assert _no_children_left()
+    monkeypatch.setenv(background.SERIAL_ENV, "1")
+    assert main(["track", str(src), "--out", str(tmp_path / "ser"), "--quiet"]) == 0
+    capsys.readouterr()
+    par, ser = _files(tmp_path / "par"), _files(tmp_path / "ser")
+    assert {"f0/track_energy.png", "f1/track_energy.png", "f1/altitude_distance.png"} <= set(par)
+    assert sorted(par) == sorted(ser)
+    for name in par:
+        assert par[name] == ser[name], name

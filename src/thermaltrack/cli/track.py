@@ -194,14 +194,15 @@ _PRESTARTED: list = []
 def prestart(argv: list[str]):
     """Called by ``thermaltrack``'s entry with ``track``'s arguments before they are
     parsed: when they ask for figures (no ``--no-figures``, ``--help`` or ``--polar``;
-    any abbreviation counts), the figure worker starts now, so that matplotlib's import
-    overlaps numpy's and the parser's too (0.1 s of the figures' path). Returns what
-    ends it if :func:`run` did not take it (a parse error), or None."""
+    any abbreviation counts), the figure worker starts now, before numpy is imported, so
+    that its numpy and matplotlib imports overlap this process's numpy, parser and
+    analysis (numpy imported here first put 0.08 s more on the figures' path, measured:
+    experiments/track_timeline.py). Returns what ends it if :func:`run` did not take it
+    (a parse error), or None."""
     from ..report import background
 
     if any(a in ("-h", "--help") or a.startswith(("--no-f", "--po")) for a in argv) or not background.available():
         return None
-    import numpy  # noqa: F401 -- both processes need it: imported once, before the fork
     worker = background.start_worker("the figures", _prepare_figures)
     if worker is None:
         return None
@@ -234,7 +235,7 @@ def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, paral
     from ..flightlog.load import load_flight
     from ..flightlog.pipeline import analyse_flight
     from ..flightlog.statistics import flight_statistics
-    from ..report.exports import thermals_json, write_exports
+    from ..report.exports import thermals_json
 
     from ..errors import ConfigurationError
 
@@ -256,34 +257,9 @@ def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, paral
     finally:
         if bar is not None:
             bar.close()
-    from ..report.flight_map import write_flight_map
-
-    superlog = None
-    # the longest export (its float-to-text) beside the others; not while a figure worker
-    # imports matplotlib: the exports end before it does, and a third process would slow it
-    if parallel and figures is None:
-        from ..flightlog.superlog import write_superlog
-        from ..report.background import start_background
-
-        out.mkdir(parents=True, exist_ok=True)
-        superlog = start_background("superlog.csv", write_superlog, out / "superlog.csv", analysis.result.superlog_table())
-    try:
-        paths = write_exports(analysis.result, out, offline=analysis.offline, superlog=superlog is None)
-        paths["map"] = write_flight_map(analysis.result, out)   # flight_map.html: offline, the thermal map's component
-        if superlog is not None:
-            paths["superlog"] = superlog.result()
-    finally:
-        if superlog is not None:
-            superlog.close()
+    paths = _write_outputs(analysis, out, parallel=parallel and figures is None)
     if not args.no_figures:
-        from ..report.track_figures import draw_figures, figure_data
-
-        data = figure_data(analysis.result, w_hat_mps=analysis.w_hat_mps, thermals=analysis.thermals)
-        if figures is None:
-            paths.update(draw_figures(data, out))
-        else:  # plain data: the worker imports none of the pipeline to read it
-            figures.submit(draw_figures, data, out, split=True)
-            paths.update(figures.result())
+        paths.update(_figures(analysis, out, figures))
     off = analysis.offline
     stats = None
     if off is not None:
@@ -316,3 +292,41 @@ def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, paral
         print(_fmt_table(analysis, units))
     print(f"wrote {len(paths)} files to {out}")
     return doc
+
+
+def _write_outputs(analysis, out: Path, *, parallel: bool) -> dict[str, Path]:
+    """The exports and the map page into ``out``; ``parallel``: the superlog, the longest
+    export (its float-to-text), written by a forked child beside the others (not while a
+    figure worker imports matplotlib: the exports end before it does, and a third process
+    would only slow it)."""
+    from ..report.exports import write_exports
+    from ..report.flight_map import write_flight_map
+
+    superlog = None
+    if parallel:
+        from ..flightlog.superlog import write_superlog
+        from ..report.background import start_background
+
+        out.mkdir(parents=True, exist_ok=True)
+        superlog = start_background("superlog.csv", write_superlog, out / "superlog.csv", analysis.result.superlog_table())
+    try:
+        paths = write_exports(analysis.result, out, offline=analysis.offline, superlog=superlog is None)
+        paths["map"] = write_flight_map(analysis.result, out)   # flight_map.html: offline, the thermal map's component
+        if superlog is not None:
+            paths["superlog"] = superlog.result()
+    finally:
+        if superlog is not None:
+            superlog.close()
+    return paths
+
+
+def _figures(analysis, out: Path, figures) -> dict[str, Path]:
+    """The figures and track_summary.json into ``out``: by the figure worker ``figures``
+    (sent plain data: it imports none of the pipeline to read it), else here."""
+    from ..report.track_figures import draw_figures, figure_data
+
+    data = figure_data(analysis.result, w_hat_mps=analysis.w_hat_mps, thermals=analysis.thermals)
+    if figures is None:
+        return draw_figures(data, out)
+    figures.submit(draw_figures, data, out, split=True)
+    return figures.result()

@@ -33,7 +33,7 @@ from typing import Any
 
 from ..errors import ThermaltrackError
 
-__all__ = ["available", "Background", "Worker", "BackgroundError", "start_background", "start_worker"]
+__all__ = ["available", "others_running", "Background", "Worker", "BackgroundError", "start_background", "start_worker"]
 
 #: set (to anything but "" or "0") to run every output step in the main process
 SERIAL_ENV = "THERMALTRACK_SERIAL"
@@ -47,20 +47,39 @@ class BackgroundError(ThermaltrackError):
 
 def available() -> bool:
     """Whether output work may go to forked children: ``os.fork`` exists, at least two CPUs
-    are usable by this process, one of them idle by the load average (below the CPUs
-    less a half: on a busy machine a child only adds the fork's cost), and
-    ``THERMALTRACK_SERIAL`` is unset (or "" or "0")."""
+    are usable by this process, the machine is not busy (:func:`others_running`: on a
+    busy machine a child only adds the fork's cost), and ``THERMALTRACK_SERIAL`` is unset
+    (or "" or "0")."""
     if os.environ.get(SERIAL_ENV, "") not in ("", "0") or not hasattr(os, "fork"):
         return False
     try:
         n_cpu = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         n_cpu = os.cpu_count() or 1
+    if n_cpu < 2:
+        return False
+    others, instant = others_running()
+    # now: at most n_cpu - 1 others (one other process on two cores: this command's two
+    # processes then have 4/3 of the cores instead of one; a count of now is noisy, and
+    # a single other process running at that instant is common on an idle machine); the
+    # 1-minute average (where there is no count of now) below n_cpu - 1/2
+    return others <= n_cpu - 1 if instant else others < n_cpu - 0.5
+
+
+def others_running() -> tuple[float, bool]:
+    """``(how many other processes run or wait for a CPU, whether that is a count of now)``:
+    on Linux the running count of ``/proc/loadavg`` less this process (a count of this
+    instant: the 1-minute load average lags, and a benchmark running ``track`` after
+    ``track`` raises it itself), elsewhere the 1-minute load average (0 if unknown)."""
     try:
-        load = os.getloadavg()[0]
+        with open("/proc/loadavg", "rb") as fh:
+            return float(int(fh.read().split()[3].split(b"/")[0]) - 1), True
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.getloadavg()[0], False
     except (AttributeError, OSError):
-        load = 0.0
-    return n_cpu >= 2 and load < n_cpu - 0.5
+        return 0.0, False
 
 
 def _write_all(fd: int, data: bytes) -> None:

@@ -224,12 +224,14 @@ def thermals_kml(thermals: list[ThermalRecord], *, track: tuple | None = None, n
                 raise ValueError(f"track_epoch_s has {t.shape[0]} times for {lat.shape[0]} fixes")
             ok &= np.isfinite(t)
             whens = "".join(["<when>" + "</when><when>".join(_kml_when(t[ok])) + "</when>"] if ok.any() else [])
+            # Python floats (tolist) format as the numpy scalars do, in half the time
             coords = "".join(f"<gx:coord>{lo:.6f} {la:.6f} {al:.1f}</gx:coord>"
-                             for la, lo, al in zip(lat[ok], lon[ok], alt[ok]))
+                             for la, lo, al in zip(lat[ok].tolist(), lon[ok].tolist(), alt[ok].tolist()))
             out.append("<Placemark><name>flight</name><styleUrl>#track</styleUrl><gx:Track><altitudeMode>absolute"
                        f"</altitudeMode>{whens}{coords}</gx:Track></Placemark>")
         else:
-            coords = " ".join(f"{lo:.6f},{la:.6f},{al:.1f}" for la, lo, al in zip(lat[ok], lon[ok], alt[ok]))
+            coords = " ".join(f"{lo:.6f},{la:.6f},{al:.1f}"
+                              for la, lo, al in zip(lat[ok].tolist(), lon[ok].tolist(), alt[ok].tolist()))
             out.append("<Placemark><name>flight</name><styleUrl>#track</styleUrl><LineString><altitudeMode>absolute"
                        f"</altitudeMode><coordinates>{coords}</coordinates></LineString></Placemark>")
     out += ["</Document>", "</kml>"]

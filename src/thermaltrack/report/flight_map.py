@@ -53,7 +53,7 @@ def write_flight_map(result: TrackResult, out_dir: str | os.PathLike[str], *, na
     edges = np.flatnonzero(np.diff(cls)) + 1
     for a, b in zip(np.concatenate([[0], edges]), np.concatenate([edges, [cls.size]])):
         seg = slice(a, min(b + 1, cls.size))     # overlap one point so the line is continuous
-        lines.append({"coords": [[round(float(x), 6), round(float(y), 6)] for x, y in zip(lat[seg], lon[seg])],
+        lines.append({"coords": [[round(x, 6), round(y, 6)] for x, y in zip(lat[seg].tolist(), lon[seg].tolist())],
                       "color": _climb_colour(int(cls[a]))})
     features = []
     points = []

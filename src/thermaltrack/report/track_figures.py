@@ -125,29 +125,30 @@ def draw_figures(data: FigureData, out_dir: str | os.PathLike[str], *, split: bo
     """Write track_energy.png, altitude_time.png, altitude_distance.png and
     track_summary.json into ``out_dir``.
 
-    ``split``: draw the two altitude figures in a forked child (report/background.py)
-    while this process draws the track's, when :func:`~.background.available`; the same
-    files either way."""
+    ``split``: draw each altitude figure in a forked child of its own (report/background.py)
+    while this process draws the track's (about 0.17, 0.1 and 0.1 CPU s: on two idle
+    cores about 0.2 s instead of 0.28 with both altitude figures in one child), when
+    :func:`~.background.available`; the same files either way."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    altitude = None
+    children: list = []
     if split:
         from . import background
 
-        if background.available():
-            altitude = background.start_background("the altitude figures", _plot_altitude_figures, data, out)
+        for name, draw in (("altitude_time", _plot_altitude_time), ("altitude_distance", _plot_altitude_distance)):
+            if background.available():
+                child = background.start_background(f"{name}.png", draw, data, out / f"{name}.png")
+                if child is not None:
+                    children.append((name, child))
     try:
-        energy = _plot_track_energy(data, out / "track_energy.png")
-        alt = _plot_altitude_figures(data, out) if altitude is None else altitude.result()
+        paths = {"track_energy": _plot_track_energy(data, out / "track_energy.png")}
+        drawn = {name: child.result() for name, child in children}
+        for name, draw in (("altitude_time", _plot_altitude_time), ("altitude_distance", _plot_altitude_distance)):
+            paths[name] = drawn[name] if name in drawn else draw(data, out / f"{name}.png")
     finally:
-        if altitude is not None:
-            altitude.close()
-    return {"track_energy": energy, **alt, "summary": write_json(out / "track_summary.json", data.summary)}
-
-
-def _plot_altitude_figures(data: FigureData, out: Path) -> dict[str, Path]:
-    return {"altitude_time": _plot_altitude_time(data, out / "altitude_time.png"),
-            "altitude_distance": _plot_altitude_distance(data, out / "altitude_distance.png")}
+        for _, child in children:
+            child.close()
+    return paths | {"summary": write_json(out / "track_summary.json", data.summary)}
 
 
 def prepare_figures() -> None:
