@@ -454,28 +454,31 @@ def main(argv=None) -> int:
     }  # fmt: skip
     print(f"thermaltrack benchmarks on {meta['cpu']} ({meta['cpu_count']} cores)")
     out = Path(args.out) if args.out else HERE / "results.json"
-    doc: dict = {}
-    if args.archive_only and out.exists():
-        doc = json.loads(out.read_text())       # keep the filter rows of the last full run
+    before: dict = json.loads(out.read_text()) if out.exists() else {}
+    # the tables docs/ quotes stay: an --archive-only run keeps the filter rows of the last
+    # full run; a full run keeps the last one's as previous_make_bench, and every other key
+    doc: dict = {k: v for k, v in before.items() if args.archive_only or k not in ("meta", "rows", "markdown")}
     if not args.archive_only:
         rows = bench(args.quick)
         meta["load_average_at_end"] = list(os.getloadavg())
         table = markdown(rows, meta)
         print()
         print(table)
+        if before.get("rows"):
+            doc["previous_make_bench"] = {k: before[k] for k in ("meta", "rows", "markdown") if k in before}
         doc.update({"meta": meta, "rows": rows, "markdown": table})
     if args.archive or args.archive_only:
         from archive import bench_archive
         from archive import markdown as archive_markdown
 
+        partial = out.with_name(out.stem + ".archive-partial.json")   # what a run stopped early measured
         res = bench_archive(Path(args.archive_dir), args.archive_flights, big=args.archive_big, quick=args.quick,
-                            save=out.with_name(out.stem + ".archive-partial.json"), subset=args.archive_subset,
-                            speed_only=args.archive_speed_only)
+                            save=partial, subset=args.archive_subset, speed_only=args.archive_speed_only)
         res["meta"] = {**meta, "load_average_at_end": list(os.getloadavg())}
         res["markdown"] = archive_markdown(res)
         print()
         print(res["markdown"])
-        old = doc.get("archive") or (json.loads(out.read_text()).get("archive") or {} if out.exists() else {})
+        old = doc.get("archive") or {}
         if old.get("rows"):   # the runs docs/maps.md quotes stay, the last make bench as previous_make_bench
             res["previous_make_bench"] = {k: old[k] for k in ("rows", "meta", "note", "accuracy") if k in old}
             for k, v in old.items():
@@ -486,6 +489,8 @@ def main(argv=None) -> int:
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(doc, indent=2, default=str) + "\n")
     os.replace(tmp, out)
+    if args.archive or args.archive_only:
+        partial.unlink(missing_ok=True)    # all of it is in ``out`` now
     print(f"\nwrote {out}")
     return 0
 
