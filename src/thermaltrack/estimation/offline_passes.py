@@ -282,6 +282,15 @@ def climb_pieces(t, ea, na, h, hd, runs, min_turns, core_jump_factor, min_core_j
 
 
 @_jit
+def _run_end(mask, i, value):
+    """The last index of the run of ``value`` in ``mask`` that starts at ``i``."""
+    m = mask.size
+    while i + 1 < m and mask[i + 1] == value:
+        i += 1
+    return i
+
+
+@_jit
 def _insert_sorted(win, k, v):
     """``v`` into the sorted ``win[:k]`` (after any equal values); returns the new count."""
     q = k
@@ -411,9 +420,7 @@ def segment_rows(t, h, ground, window_s, min_ground_s, min_flight_s, min_height_
             i += 1
             continue
         a = i
-        while i + 1 < m and ground[i + 1]:
-            i += 1
-        b = i
+        b = i = _run_end(ground, i, True)
         at_edge = a == 0 or b == m - 1
         if t[b] - t[a] >= min_ground_s or (at_edge and t[b] - t[a] >= 0.5 * window_s):
             for j in range(a, b + 1):
@@ -426,9 +433,7 @@ def segment_rows(t, h, ground, window_s, min_ground_s, min_flight_s, min_height_
             i += 1
             continue
         a = i
-        while i + 1 < m and not real[i + 1]:
-            i += 1
-        b = i
+        b = i = _run_end(real, i, False)
         i += 1
         if t[b] - t[a] < min_flight_s:
             continue
@@ -487,9 +492,7 @@ def climb_runs(t, east_m, north_m, course_rad, course_air_rad, min_bearing_dt_s,
             i += 1
             continue
         a = i
-        while i + 1 < m and circ[i + 1]:
-            i += 1
-        b = i
+        b = i = _run_end(circ, i, True)
         i += 1
         a = max(a - 1, 0)                       # the rate at a was measured over the leg into a
         if k > 0 and t[a] - t[runs[k - 1, 1]] <= max_straight_s:
