@@ -12,6 +12,10 @@ would); :func:`available` says whether to use them (``os.fork`` exists, at least
 CPUs are usable, and ``THERMALTRACK_SERIAL`` is not set), and the callers run serially
 otherwise.
 
+Why not :mod:`multiprocessing`: importing ``multiprocessing.pool`` alone takes 23-30 ms here
+(``python -X importtime``, idle), a tenth of ``track``'s 0.3 s budget without figures, and its
+pool's threads are more than one child per job needs; a fork, two pipes and pickle do it.
+
 Robustness: a child's exception comes back to the parent and is raised there (the same
 exception when it can be pickled, else a :class:`BackgroundError` with the child's
 traceback), so the command still prints one line and exits non-zero; a child that dies
