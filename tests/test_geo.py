@@ -63,3 +63,18 @@ def test_bad_home_refused(bad):
 
 def test_two_value_home_defaults_altitude():
     assert as_home((10.0, 20.0)) == HomePoint(10.0, 20.0, 0.0)
+
+
+def test_a_home_per_point_is_each_points_own_conversion():
+    # geo's conversions with an origin per point (maps' batches of flights) give, bit for bit,
+    # what each point's conversion about its own home gives, both ways
+    homes = np.array([[47.0, 11.0, 600.0], [-33.9, 18.4, 20.0], [64.1, -21.9, 50.0]])
+    lat, lon, alt = homes[:, 0] + 0.01, homes[:, 1] - 0.02, np.array([1500.0, 900.0, 0.0])
+    e, n, u = geodetic_to_enu(lat, lon, alt, homes)
+    la, lo, al = enu_to_geodetic(e, n, u, homes)
+    for k, home in enumerate(homes):
+        ek, nk, uk = geodetic_to_enu(lat[k:k + 1], lon[k:k + 1], alt[k:k + 1], tuple(home))
+        assert (e[k], n[k], u[k]) == (ek[0], nk[0], uk[0])
+        lk, ok, ak = enu_to_geodetic(ek, nk, uk, tuple(home))
+        assert (la[k], lo[k], al[k]) == (lk[0], ok[0], ak[0])
+    assert np.allclose(la, lat, atol=1e-9) and np.allclose(lo, lon, atol=1e-9) and np.allclose(al, alt, atol=1e-6)

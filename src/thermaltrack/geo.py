@@ -73,7 +73,7 @@ def geodetic_to_enu(
     lat_deg: ArrayLike,
     lon_deg: ArrayLike,
     alt_m: ArrayLike,
-    home: HomePoint | tuple[float, ...],
+    home: HomePoint | tuple[float, ...] | np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Geodetic coordinates to local ENU about ``home`` (WGS-84, pymap3d.geodetic2enu).
 
@@ -83,8 +83,8 @@ def geodetic_to_enu(
         Latitude and longitude [deg].
     alt_m : array_like
         Altitude [m], same datum as ``home.alt_m``.
-    home : HomePoint or (lat_deg, lon_deg, alt_m)
-        Origin of the local frame.
+    home : HomePoint or (lat_deg, lon_deg, alt_m), or ndarray [n, 3]
+        Origin of the local frame, or one origin per point (lat_deg, lon_deg, alt_m rows).
 
     Returns
     -------
@@ -98,7 +98,7 @@ def enu_to_geodetic(
     east_m: ArrayLike,
     north_m: ArrayLike,
     up_m: ArrayLike,
-    home: HomePoint | tuple[float, ...],
+    home: HomePoint | tuple[float, ...] | np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Local ENU about ``home`` to geodetic coordinates (WGS-84, pymap3d.enu2geodetic).
 
@@ -106,8 +106,8 @@ def enu_to_geodetic(
     ----------
     east_m, north_m, up_m : array_like
         Local coordinates [m]; x east, y north, z up.
-    home : HomePoint or (lat_deg, lon_deg, alt_m)
-        Origin of the local frame.
+    home : HomePoint or (lat_deg, lon_deg, alt_m), or ndarray [n, 3]
+        Origin of the local frame, or one origin per point (lat_deg, lon_deg, alt_m rows).
 
     Returns
     -------
@@ -118,11 +118,16 @@ def enu_to_geodetic(
 
 
 def _about_home(transform: Any, coords: tuple[ArrayLike, ArrayLike, ArrayLike],
-                home: HomePoint | tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A pymap3d transform between geodetic and ENU about ``home`` (degrees), float arrays in and out."""
-    hp = as_home(home)
+                home: HomePoint | tuple[float, ...] | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A pymap3d transform between geodetic and ENU about ``home`` (degrees), float arrays in and out;
+    ``home`` one origin, or an array ``[n, 3]`` of one (lat_deg, lon_deg, alt_m) per point."""
+    if isinstance(home, np.ndarray) and home.ndim == 2:   # an origin per point [n, 3] (a batch of flights)
+        lat0, lon0, h0 = home[:, 0], home[:, 1], home[:, 2]
+    else:
+        hp = as_home(home)
+        lat0, lon0, h0 = hp.lat_deg, hp.lon_deg, hp.alt_m
     a, b, c = (np.asarray(x, dtype=float) for x in coords)
-    out = transform(a, b, c, hp.lat_deg, hp.lon_deg, hp.alt_m, deg=True)
+    out = transform(a, b, c, lat0, lon0, h0, deg=True)
     return np.asarray(out[0], dtype=float), np.asarray(out[1], dtype=float), np.asarray(out[2], dtype=float)
 
 

@@ -167,9 +167,9 @@ def _analyse(name: str, data: bytes | str | ByReference, cfg: FlightWorkConfig) 
 def _ground_sources(done: list[_Analysed]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Every thermal's ground source (module docstring), ``(lat_deg, lon_deg)`` per flight: the
     base centre carried upwind by drift * rise time, for all the flights' thermals in one pair of
-    conversions (pymap3d takes a home per point; each point's arithmetic is that of a
+    conversions (``geo``'s, with a home per point; each point's arithmetic is that of a
     conversion per flight, bit for bit: tests/test_maps_records.py)."""
-    import pymap3d
+    from ..geo import enu_to_geodetic, geodetic_to_enu
 
     recs = [th for d in done for th in d.analysis.thermals]
     counts = [len(d.analysis.thermals) for d in done]
@@ -177,18 +177,16 @@ def _ground_sources(done: list[_Analysed]) -> list[tuple[np.ndarray, np.ndarray]
         return [(np.zeros(0), np.zeros(0)) for _ in done]
     homes = np.repeat(np.array([tuple(d.flight.telemetry.home)[:3] for d in done], float).reshape(-1, 3), counts, axis=0)
     ground_m = np.repeat(np.array([d.ground_m for d in done], float), counts)
-    lat0, lon0, h0 = homes[:, 0], homes[:, 1], homes[:, 2]
     cols = np.array([(r.base_lat_deg, r.base_lon_deg, r.strength_mps, r.mean_climb_mps, r.base_m, r.drift_east_mps,
                       r.drift_north_mps) for r in recs], float)
     base_lat, base_lon, w_fit, climb, base_m, drift_e, drift_n = cols.T
     zero = np.zeros(len(recs))
-    b_e, b_n, _ = pymap3d.geodetic2enu(base_lat, base_lon, zero, lat0, lon0, h0, deg=True)
+    b_e, b_n, _ = geodetic_to_enu(base_lat, base_lon, zero, homes)
     # the air's rise speed: the fit's W; where W is not determined, the climb plus 1 m/s
     # (a circling glider's sink), a lower bound of the core's speed
     w = np.clip(np.where(np.isfinite(w_fit), w_fit, climb + 1.0), 0.5, 8.0)
     rise_s = np.maximum(base_m - ground_m, 0.0) / w
-    g_lat, g_lon, _ = pymap3d.enu2geodetic(b_e - drift_e * rise_s, b_n - drift_n * rise_s, zero, lat0, lon0, h0,
-                                           deg=True)
+    g_lat, g_lon, _ = enu_to_geodetic(b_e - drift_e * rise_s, b_n - drift_n * rise_s, zero, homes)
     cuts = np.cumsum(counts)[:-1]
     return list(zip(np.split(np.asarray(g_lat, float), cuts), np.split(np.asarray(g_lon, float), cuts)))
 
