@@ -144,7 +144,7 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
     calm = ws.is_calm_assumption
     result = track_flight(flight, w, wind=None if calm else ws, preset=preset, model=model,
                           progress=progress, wind_source="none" if calm else wind_source, backend=backend,
-                          memory=memory)
+                          memory=memory, run_backend=front_backend)
     climbs = [c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS]
     off = offline_thermals(flight, result, w_fit_mps=w_raw) if offline else None
     return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result, match_climbs(climbs, result),

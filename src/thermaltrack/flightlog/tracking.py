@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ConfigurationError
 from ..estimation.contract import STATE_FIELDS, ThermalEstimate
 from ..geo import enu_to_geodetic
 from ..presets import RECORDED_FLIGHT, RECORDED_FLIGHT_SLOW, ThermalFilterPreset, get_preset
@@ -214,7 +215,8 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
                  min_duration_s: float = 45.0, min_strength_mps: float = 0.3, near_distance_m: float | None = None,
                  max_gap_s: float = 20.0, min_turn_deg: float = 360.0,
                  progress: Callable[[int], None] | None = None, chunk: int = 1000,
-                 wind_source: str | None = None, backend: str = "auto", memory=None) -> TrackResult:
+                 wind_source: str | None = None, backend: str = "auto", memory=None,
+                 run_backend: str = "numpy") -> TrackResult:
     """Run the thermal tracker over a flight and cut thermal records (module docstring).
 
     Parameters
@@ -234,6 +236,12 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
     memory : :class:`~thermaltrack.estimation.memory.MemoryParams`, optional
         Run the thermal memory in the same pipeline (``ThermalTracker(memory=...)``): the
         result's ``memory`` holds what it remembered, merged, disproved and returned to.
+    run_backend : ``"numpy"`` (the reference: :meth:`ThermalTracker.run` and the numpy record
+        cutting; ``track``'s) or ``"compiled"`` (the archive path's: the filter straight in its
+        compiled loop, :func:`~thermaltrack.control.tracker.run_recorded_compiled`, and the
+        records' spans in one compiled pass, :mod:`.track_kernels`; the same result bit for
+        bit, tests/test_track_kernels.py). A run with a memory or a progress bar, the numpy
+        filter, or a model the kernels do not have takes the reference.
     """
     from ..control.tracker import ThermalTracker
 
@@ -249,26 +257,144 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
         raise ValueError(f"{tel.source}: fewer than 3 samples with an energy rate: nothing to track")
     if idx.size < len(tel):
         notes.append(f"{len(tel) - idx.size} samples without an energy rate left out (not flying, engine, or NaN)")
+    if run_backend not in ("numpy", "compiled"):
+        raise ConfigurationError(f"run_backend must be numpy or compiled, got {run_backend!r}")
     source = wind_source if wind_source is not None else _wind_source_of(wind)
     wind = wind if wind is not None else WindSeries.zero()
-    tracker = ThermalTracker(preset, model, wind_source=source, backend=backend, memory=memory)
-    # without a progress bar the chunks only split the kernel calls (the same numbers; each call
-    # costs its wrappers ~0.1 ms): one call a flight, below the JIT's threshold (kernel_aot.py)
-    run = tracker.run(tel, w_hat_mps=w, wind_mps=_step_wind(tel.time_s, idx, wind), progress=progress,
-                      chunk=chunk if progress is not None else max(chunk, min(idx.size, _ONE_CALL_STEPS)))
-    est = run.estimate
-    dist = est.distance_m(tel.east_m[idx], tel.north_m[idx])
     if near_distance_m is None:
         near_distance_m = 0.5 * preset.reset_min_distance_m if preset.reset_min_distance_m else 150.0
-    near = dist <= np.maximum(2.0 * est.radius_m, near_distance_m)
-    first, last = _near_span_bounds(run.time_s, near, run.soft_reset, max_gap_s)
     rules = (min_duration_s, min_strength_mps, min_turn_deg)
-    records, in_thermal = _cut_records_fast(flight, idx, run, first, last, wind, rules)
+    if run_backend == "compiled" and _compiled_run_fits(memory, progress, backend, model, idx.size):
+        from ..control.tracker import WIND_SOURCES
+
+        if source not in WIND_SOURCES:   # ThermalTracker's own check
+            raise ConfigurationError(f"ThermalTracker: wind_source must be one of {', '.join(WIND_SOURCES)}, "
+                                     f"got {source!r}")
+        run, steps = _run_compiled(preset, model, tel, w, wind, source)
+        records, in_thermal = _cut_records_compiled(flight, run, steps, wind, near_distance_m, max_gap_s, rules)
+    else:
+        tracker = ThermalTracker(preset, model, wind_source=source, backend=backend, memory=memory)
+        # without a progress bar the chunks only split the kernel calls (the same numbers; each call
+        # costs its wrappers ~0.1 ms): one call a flight, below the JIT's threshold (kernel_aot.py)
+        run = tracker.run(tel, w_hat_mps=w, wind_mps=_step_wind(tel.time_s, idx, wind), progress=progress,
+                          chunk=chunk if progress is not None else max(chunk, min(idx.size, _ONE_CALL_STEPS)))
+        est = run.estimate
+        dist = est.distance_m(tel.east_m[idx], tel.north_m[idx])
+        near = dist <= np.maximum(2.0 * est.radius_m, near_distance_m)
+        first, last = _near_span_bounds(run.time_s, near, run.soft_reset, max_gap_s)
+        records, in_thermal = _cut_records_fast(flight, idx, run, first, last, wind, rules)
     return TrackResult(flight=flight, index=idx, time_s=run.time_s, w_hat_mps=run.w_hat_mps, state=run.state,
                        covariance=run.covariance, soft_reset=run.soft_reset, in_thermal=in_thermal, thermals=records,
                        wind=wind, preset=preset, model=str(model), notes=tuple(notes), wind_source=run.wind_source,
                        drift_mps=np.column_stack([run.wind_east_mps, run.wind_north_mps]),
                        memory=run.memory, memory_count=run.memory_count)
+
+
+def _compiled_run_fits(memory, progress, backend: str, model, n_steps: int) -> bool:
+    """Whether ``track_flight(run_backend="compiled")`` can take the compiled run: no memory,
+    no progress bar, one kernel call (the reference's chunking), the compiled filter
+    available for the model (else the reference runs, with its own choice of backend)."""
+    if memory is not None or progress is not None or backend == "numpy" or n_steps > _ONE_CALL_STEPS:
+        return False
+    if model not in ("wharington", "gedeon"):
+        return False
+    from .track_kernels import NUMBA_AVAILABLE
+
+    return NUMBA_AVAILABLE
+
+
+#: per (preset, model): the compiled filter's parameter vector, a fresh row and its model code
+_RECORDED_FILTERS: dict[tuple[int, str], tuple[ThermalFilterPreset, np.ndarray, np.ndarray, int]] = {}
+
+
+def _recorded_filter(preset: ThermalFilterPreset, model: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(params, fresh row, model code)`` of the compiled filter for ``preset`` and ``model``,
+    from a :class:`~thermaltrack.estimation.ThermalUKF` made once (making one costs more than
+    a flight's filter loop)."""
+    key = (id(preset), str(model))
+    hit = _RECORDED_FILTERS.get(key)
+    if hit is None or hit[0] is not preset:
+        from ..estimation.kernel_layout import _MODEL
+        from ..estimation.thermal_ukf import ThermalUKF
+
+        f = ThermalUKF(preset=preset, model=model, backend="numba")
+        params = np.array(f._params, dtype=np.float64)
+        hit = (preset, params, f._S[0].copy(), int(params[_MODEL] != 0.0))
+        _RECORDED_FILTERS[key] = hit
+    return hit[1], hit[2], hit[3]
+
+
+def _run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wind: WindSeries, source: str):
+    """``ThermalTracker(preset, model, wind_source=source).run(tel, w_hat_mps=w,
+    wind_mps=_step_wind(...))`` (track_flight's reference) without the tracker's and the
+    filter's objects, whose construction and argument handling were most of a 1,800-fix
+    flight's filter run (docs/maps.md): the steps, gaps, drift and input gating in one
+    compiled pass (:func:`.track_kernels.recorded_steps`), the filter restarted at each gap
+    as ``ThermalUKF.reset`` places it, straight in its compiled one-filter loop
+    (:mod:`thermaltrack.estimation.kernels`, the loop ``ThermalUKF.run`` calls). The same
+    numbers, bit for bit (tests/test_track_kernels.py). Returns the run and the steps."""
+    from ..constants import MAX_DT_S, MAX_POSITION_M, MAX_W_HAT_MPS
+    from ..control.tracker import TrackerRun
+    from ..estimation import kernels
+    from ..estimation.kernel_layout import _EMPTY_1, _P0, _R0, _RHI, _RLO, _W0, _WHI, _WLO, INIT, P0, REP, X0
+    from .track_kernels import recorded_steps
+
+    params, row, gedeon = _recorded_filter(preset, model)
+    windy = not wind.is_calm_assumption
+    if windy:
+        de_all, dn_all = wind.displacement(tel.time_s)
+    else:
+        de_all = dn_all = np.zeros(0)
+    steps = recorded_steps(np.asarray(tel.time_s, float), np.asarray(tel.east_m, float), np.asarray(tel.north_m, float),
+                           w, np.asarray(tel.alt_m, float), np.asarray(de_all, float), np.asarray(dn_all, float), windy,
+                           MAX_W_HAT_MPS, MAX_POSITION_M, MAX_DT_S)
+    idx, t, e, n, z, alt, dt, gap, we, wn, known, g, _, _ = steps
+    m = idx.size
+    ge, gn, gz, gdt = (g[i].reshape(m, 1) for i in range(4))
+    X = np.empty((m, 1, 4))
+    PP = np.empty((m, 1, 4, 4))
+    innov = np.empty((m, 1))
+    resets = np.empty((m, 1), dtype=np.bool_)
+    skipped = np.empty((m, 1), dtype=np.bool_)
+    s = row.copy()
+    w0, r0 = float(params[_W0]), float(params[_R0])
+    p_diag = params[_P0:_P0 + 4]
+    wlo, whi, rlo, rhi = (float(params[i]) for i in (_WLO, _WHI, _RLO, _RHI))
+    run_one = kernels._RUN_ONE[gedeon]
+    cuts = np.flatnonzero(gap).tolist() + [m]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        # ThermalUKF.reset at the piece's first sample: the preset's W0, R0 there, P0, the clamped report
+        s[X0:X0 + 4] = (w0, r0, e[a], n[a])
+        s[P0:P0 + 16] = 0.0
+        s[P0:P0 + 16:5] = p_diag
+        s[REP:REP + 4] = (min(max(w0, wlo), whi), min(max(r0, rlo), rhi), e[a], n[a])
+        s[INIT] = 1.0
+        if windy and (np.any(we[a:b]) or np.any(wn[a:b])):
+            wind_e, wind_n, piece_windy = we[a:b].reshape(-1, 1), wn[a:b].reshape(-1, 1), True
+        else:
+            wind_e = wind_n = _EMPTY_1
+            piece_windy = False
+        run_one(params, s, ge[a:b], gn[a:b], gz[a:b], gdt[a:b], wind_e, wind_n, piece_windy, 2,
+                X[a:b], PP[a:b], innov[a:b], resets[a:b], skipped[a:b])
+    run = TrackerRun(idx, t, dt, z, X.reshape(m, 4), PP.reshape(m, 4, 4), resets.reshape(m), gap, we, wn, known,
+                     source, None, None)
+    return run, steps
+
+
+def _cut_records_compiled(flight: Flight, run, steps, wind: WindSeries, near_distance_m: float,
+                          max_gap_s: float, rules: tuple[float, float, float]) -> tuple[list[ThermalRecord], np.ndarray]:
+    """:func:`_near_span_bounds` and :func:`_cut_records_fast` in one compiled pass
+    (:func:`.track_kernels.record_spans`), then the records (:func:`_records_of`)."""
+    from .track_kernels import record_spans, turns
+
+    min_duration_s, min_strength_mps, min_turn_deg = rules
+    _, t, e, n, z, alt, _, _, _, _, _, _, d_east, d_north = steps
+    # _cut_records' turns: numpy's arctan2 over the flight (its last bit is numpy's, not libm's)
+    dpsi = turns(np.arctan2(d_east, d_north))
+    s0, s1, gain, mean_w, base, top, in_thermal, k = record_spans(
+        t, z, e, n, run.state, run.soft_reset, alt, dpsi, float(near_distance_m), float(max_gap_s),
+        float(min_duration_s), float(min_strength_mps), float(np.radians(min_turn_deg)))
+    return _records_of(flight, run, s0[:k], s1[:k], gain[:k], mean_w[:k], base[:k], top[:k], wind), in_thermal
 
 
 def _step_wind(time_s: np.ndarray, idx: np.ndarray, wind: WindSeries) -> np.ndarray | None:
@@ -355,29 +481,41 @@ def _records(flight: Flight, idx: np.ndarray, run, kept: list[tuple[int, int, fl
     records' arrays, then the records built from plain floats."""
     if not kept:
         return []
-    tel = flight.telemetry
-    pts_e, pts_n = _record_points(run, kept)
-    lat, lon, _ = enu_to_geodetic(pts_e, pts_n, np.zeros(pts_e.shape), tel.home)
-    t, state, cov = run.time_s, np.asarray(run.state, float), run.covariance
+    alt = np.asarray(flight.telemetry.alt_m)
     s0 = np.array([k[0] for k in kept], dtype=np.int64)
     s1 = np.array([k[1] for k in kept], dtype=np.int64)
-    Pc = cov[s1]
-    we, wn = wind.at(0.5 * (t[s0] + t[s1]))
-    alt = np.asarray(tel.alt_m)
     base = [float(np.min(alt[idx[a:b + 1]])) for a, b in zip(s0.tolist(), s1.tolist())]
     top = [float(np.max(alt[idx[a:b + 1]])) for a, b in zip(s0.tolist(), s1.tolist())]
+    return _records_of(flight, run, s0, s1, [k[2] for k in kept], [k[3] for k in kept], base, top, wind)
+
+
+def _records_of(flight: Flight, run, s0: np.ndarray, s1: np.ndarray, gain, mean_w, base, top,
+                wind: WindSeries) -> list[ThermalRecord]:
+    """The records of steps ``s0[k]..s1[k]`` with their height gain, mean energy rate, base and
+    top (:func:`_records`, :func:`_cut_records_compiled`): every number from the records'
+    arrays, then the records built from plain floats."""
+    if len(s0) == 0:
+        return []
+    tel = flight.telemetry
+    s0, s1 = np.asarray(s0, np.int64), np.asarray(s1, np.int64)
+    pts_e, pts_n = _record_points_at(run, s0, s1)
+    lat, lon, _ = enu_to_geodetic(pts_e, pts_n, np.zeros(pts_e.shape), tel.home)
+    t, state, cov = run.time_s, np.asarray(run.state, float), run.covariance
+    Pc = cov[s1]
+    we, wn = wind.at(0.5 * (t[s0] + t[s1]))
+    as_list = (lambda v: v.tolist() if isinstance(v, np.ndarray) else list(v))
     cols = zip(t[s0].tolist(), t[s1].tolist(), lat.tolist(), lon.tolist(), pts_e[:, 1].tolist(), pts_n[:, 1].tolist(),
                state[s1, 0].tolist(), state[s1, 1].tolist(), np.sqrt(Pc[:, 0, 0]).tolist(), np.sqrt(Pc[:, 1, 1]).tolist(),
-               Pc[:, 2, 2].tolist(), Pc[:, 3, 3].tolist(), Pc[:, 2, 3].tolist(), base, top, we.tolist(), wn.tolist())
+               Pc[:, 2, 2].tolist(), Pc[:, 3, 3].tolist(), Pc[:, 2, 3].tolist(), as_list(base), as_list(top), we.tolist(),
+               wn.tolist(), s0.tolist(), s1.tolist(), as_list(gain), as_list(mean_w))
     out = []
-    for k, ((a, b, gain, mean_w), (t0, t1, la, lo, e_m, n_m, W, R, sw, sr, ve, vn, c, lo_m, hi_m, w_e, w_n)) in \
-            enumerate(zip(kept, cols)):
+    for k, (t0, t1, la, lo, e_m, n_m, W, R, sw, sr, ve, vn, c, lo_m, hi_m, w_e, w_n, a, b, g, mw) in enumerate(cols):
         out.append(ThermalRecord(
             index=k + 1, start_s=t0, end_s=t1, start_utc=flight.utc(t0), end_utc=flight.utc(t1),
             lat_deg=la[1], lon_deg=lo[1], base_lat_deg=la[0], base_lon_deg=lo[0], top_lat_deg=la[2], top_lon_deg=lo[2],
             east_m=e_m, north_m=n_m, strength_mps=W, radius_m=R, strength_sd_mps=sw, radius_sd_m=sr,
-            centre_cov_m2=(ve, vn, c), mean_climb_mps=gain / (t1 - t0), height_gain_m=gain, base_m=lo_m, top_m=hi_m,
-            mean_w_hat_mps=mean_w, drift_east_mps=w_e, drift_north_mps=w_n, n_samples=b - a + 1,
+            centre_cov_m2=(ve, vn, c), mean_climb_mps=g / (t1 - t0), height_gain_m=g, base_m=lo_m, top_m=hi_m,
+            mean_w_hat_mps=mw, drift_east_mps=w_e, drift_north_mps=w_n, n_samples=b - a + 1,
             wind_source=run.wind_source))
     return out
 
@@ -422,10 +560,15 @@ def _cut_records(flight: Flight, idx: np.ndarray, run, spans: list[tuple[int, in
 def _record_points(run, kept: list[tuple[int, int, float, float]]) -> tuple[np.ndarray, np.ndarray]:
     """``[k, 3]`` east and north [m] of each record's centre at its start, mid time and end: the
     filter's estimate at the end, in the air-mass frame, moved by the drift to those times."""
+    return _record_points_at(run, np.array([k[0] for k in kept], dtype=np.int64),
+                             np.array([k[1] for k in kept], dtype=np.int64))
+
+
+def _record_points_at(run, s0: np.ndarray, s1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_record_points` of the records of steps ``s0[k]..s1[k]``."""
     t, est = run.time_s, run.estimate
-    de, dn = run.drift_m[:, 0], run.drift_m[:, 1]  # the air mass's displacement since the first fix [m]
-    s0 = np.array([k[0] for k in kept], dtype=np.int64)
-    s1 = np.array([k[1] for k in kept], dtype=np.int64)
+    drift = run.drift_m
+    de, dn = drift[:, 0], drift[:, 1]  # the air mass's displacement since the first fix [m]
     ge, gn = np.asarray(est.east_m, float)[s1], np.asarray(est.north_m, float)[s1]
     ce, cn = ge - de[s1], gn - dn[s1]  # the centre in the air-mass frame, moved to the record's times
     tm = 0.5 * (t[s0] + t[s1])

@@ -1,0 +1,125 @@
+"""``track_flight(run_backend="compiled")`` (the archive path's: the filter's steps in one compiled
+pass, the filter straight in its compiled loop, the record spans in another pass;
+flightlog/track_kernels.py) gives the reference's result bit for bit: every array of the
+TrackResult (steps, state, covariance, resets, in-thermal flags, drift) and every record, on
+synthetic flights, on every shared real flight, and on flights with the cases the reference
+handles step by step (gaps and restarts, samples without an energy rate, samples outside the
+physical bounds, calm air)."""
+from __future__ import annotations
+
+import copy
+import dataclasses
+
+import numpy as np
+import pytest
+
+from _flightdata import IGC_FLIGHTS, TLOG, flight_file
+from thermaltrack.errors import ConfigurationError
+from thermaltrack.flightlog import track_kernels
+from thermaltrack.flightlog.igc_fast import read_igc_fast
+from thermaltrack.flightlog.load import load_flight
+from thermaltrack.flightlog.pipeline import analyse_flight
+from thermaltrack.flightlog.tracking import track_flight
+from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
+
+pytestmark = pytest.mark.skipif(not track_kernels.NUMBA_AVAILABLE, reason="numba not installed")
+
+
+def _same(x, y, what: str = "") -> None:
+    """Arrays, floats, records and sequences equal bit for bit (NaN equal to NaN, the sign of zero too)."""
+    if isinstance(x, np.ndarray):
+        assert isinstance(y, np.ndarray) and x.shape == y.shape and x.dtype == y.dtype, what
+        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), what
+        if x.dtype.kind == "f":
+            assert np.array_equal(np.signbit(x), np.signbit(y)), what
+    elif isinstance(x, float):
+        assert isinstance(y, float) and (x == y or (x != x and y != y)) and np.signbit(x) == np.signbit(y), (what, x, y)
+    elif dataclasses.is_dataclass(x) and not isinstance(x, type):
+        assert type(x) is type(y), what
+        for f in dataclasses.fields(x):
+            if f.name not in ("flight", "wind", "preset"):   # the inputs, the same objects
+                _same(getattr(x, f.name), getattr(y, f.name), f"{what}.{f.name}")
+    elif isinstance(x, (list, tuple)):
+        assert isinstance(y, type(x)) and len(x) == len(y), (what, len(x), len(y))
+        for i, (u, v) in enumerate(zip(x, y)):
+            _same(u, v, f"{what}[{i}]")
+    else:
+        assert x == y, (what, x, y)
+
+
+def _both(flight, w, **kw):
+    """The reference's and the compiled run's results, compared; returns the reference's."""
+    ref = track_flight(flight, w, **kw, run_backend="numpy")
+    fast = track_flight(flight, w, **kw, run_backend="compiled")
+    _same(ref, fast, flight.telemetry.source)
+    return ref
+
+
+def _inputs(flight):
+    """What analyse_flight gives track_flight: the energy rate, the wind, the preset."""
+    a = analyse_flight(flight, offline=False, front_backend="compiled")
+    r = a.result
+    return a.w_hat_mps, dict(wind=None if r.wind.is_calm_assumption else r.wind, preset=r.preset,
+                             wind_source=r.wind_source)
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    """Eight synthetic flights (sailplanes, hang gliders, paragliders; 1-4 s fixes)."""
+    d = tmp_path_factory.mktemp("track_kernels")
+    generate_archive(d, ArchiveConfig(n_flights=8, n_hotspots=6, area_radius_m=9000.0, min_spacing_m=5000.0, seed=5))
+    return [read_igc_fast(p.name, data=p.read_bytes()) for p in sorted(d.glob("*.igc"))]
+
+
+def test_compiled_run_equals_the_reference_on_synthetic_flights(synthetic):
+    n_records = 0
+    for fl in synthetic:
+        w, kw = _inputs(fl)
+        n_records += len(_both(fl, w, **kw).thermals)
+        _both(fl, w, **dict(kw, wind=None, wind_source=None))   # calm air: no drift
+    assert n_records >= 8   # the flights have thermals to cut (4-8 hotspots a flight)
+
+
+@pytest.mark.parametrize("name", sorted(IGC_FLIGHTS) + [TLOG])
+def test_compiled_run_equals_the_reference_on_real_flights(name):
+    p = flight_file(name)
+    fl = read_igc_fast(str(p), data=p.read_bytes()) if name.endswith(".igc") else load_flight(p)
+    w, kw = _inputs(fl)
+    _both(fl, w, **kw)
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")   # the reference's wind at dt 0
+def test_compiled_run_equals_the_reference_on_gaps_skips_and_bad_samples(synthetic):
+    """Restarts where time does not increase, NaN energy rates (left out), energy rates beyond
+    MAX_W_HAT_MPS (gated to NaN inside the filter), with and without wind."""
+    fl = synthetic[0]
+    w, kw = _inputs(fl)
+    tel = fl.telemetry
+    n = len(tel)
+    t = np.array(tel.time_s, float)
+    for k in (n // 5, n // 2):   # the same time twice (dt 0: a gap), then one step back in time
+        t[k] = t[k - 1]
+    t[2 * n // 3] = t[2 * n // 3 - 1] - 0.5
+    w2 = np.array(w, float)
+    w2[n // 7: n // 7 + 40] = np.nan
+    w2[[n // 3, n // 3 + 5, 3 * n // 4]] = [60.0, -75.0, 1e3]
+    # Telemetry refuses such times; the filter's restart rule is for callers that bypass it (a
+    # rebooted logger's concatenated log): the column set without re-validation
+    tel2 = copy.copy(tel)
+    object.__setattr__(tel2, "time_s", t)
+    bad = dataclasses.replace(fl, telemetry=tel2)
+    ref = _both(bad, w2, **kw)
+    assert np.count_nonzero(np.diff(ref.time_s) <= 0) == 3   # the three restarts are in the run
+    _both(bad, w2, **dict(kw, wind=None, wind_source=None))
+
+
+def test_compiled_run_falls_back_where_it_cannot_run(synthetic):
+    """A progress bar or the numpy filter takes the reference (the same result); a bad name is refused."""
+    fl = synthetic[1]
+    w, kw = _inputs(fl)
+    ref = track_flight(fl, w, **kw)
+    seen = []
+    _same(ref, track_flight(fl, w, **kw, run_backend="compiled", progress=seen.append))
+    assert sum(seen) == ref.index.size
+    with pytest.raises(ConfigurationError, match="run_backend"):
+        track_flight(fl, w, **kw, run_backend="fast")
