@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from _flightdata import IGC_FLIGHTS, TLOG, flight_file
+from _flightdata import FLIGHTDATA, IGC_FLIGHTS, TLOG, flight_file
 from thermaltrack.errors import ConfigurationError
 from thermaltrack.flightlog import track_kernels
 from thermaltrack.flightlog.igc_fast import read_igc_fast
@@ -123,3 +123,37 @@ def test_compiled_run_falls_back_where_it_cannot_run(synthetic):
     assert sum(seen) == ref.index.size
     with pytest.raises(ConfigurationError, match="run_backend"):
         track_flight(fl, w, **kw, run_backend="fast")
+
+
+def test_compiled_circle_radius_equals_the_reference(synthetic):
+    """The median circling radius (the preset's choice) from the compiled loop, bit for bit, on
+    every flight's circling (with its wind and in still air) and on random segments (short ones,
+    the whole flight), and the preset chosen from it."""
+    from thermaltrack.flightlog.circling import detect_circling
+    from thermaltrack.flightlog.tracking import circle_radius_m, recorded_flight_preset
+
+    rng = np.random.default_rng(11)
+    real = [FLIGHTDATA / n for n in sorted(IGC_FLIGHTS) if (FLIGHTDATA / n).exists()]   # those there are
+    flights = list(synthetic) + [read_igc_fast(str(p), data=p.read_bytes()) for p in real]
+    slow = 0
+    for fl in flights:
+        tel = fl.telemetry
+        a = analyse_flight(fl, offline=False, front_backend="compiled")
+        wind = None if a.wind.is_calm_assumption else a.wind
+        segs = detect_circling(tel.time_s, tel.east_m, tel.north_m, fl.climb_alt_m)
+        for w in (wind, None):
+            ref = circle_radius_m(tel.time_s, tel.east_m, tel.north_m, segs, w)
+            _same(ref, circle_radius_m(tel.time_s, tel.east_m, tel.north_m, segs, w, backend="compiled"), tel.source)
+        p_ref = recorded_flight_preset(fl, segs, wind)
+        assert recorded_flight_preset(fl, segs, wind, backend="compiled") == p_ref
+        slow += p_ref[0].name != recorded_flight_preset(fl, [], wind)[0].name
+        n = len(tel)
+        for _ in range(10):
+            starts = np.sort(rng.integers(0, n - 1, rng.integers(0, 9)))
+            rand = [dataclasses.replace(segs[0], start=int(s), end=int(min(n - 1, s + rng.integers(0, 300))))
+                    for s in starts] if segs else []
+            _same(circle_radius_m(tel.time_s, tel.east_m, tel.north_m, rand, wind),
+                  circle_radius_m(tel.time_s, tel.east_m, tel.north_m, rand, wind, backend="compiled"), tel.source)
+    assert slow >= 1   # some flights circle tighter than 60 m (paragliders, hang gliders): both presets seen
+    with pytest.raises(ConfigurationError, match="backend"):
+        circle_radius_m(tel.time_s, tel.east_m, tel.north_m, segs, None, backend="fast")

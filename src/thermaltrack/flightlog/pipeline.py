@@ -103,7 +103,8 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
         wind_source = "estimated"  # our estimate from the circling drift
 
     if preset is None:
-        preset, preset_reason = recorded_flight_preset(flight, circ, None if ws.is_calm_assumption else ws)
+        preset, preset_reason = recorded_flight_preset(flight, circ, None if ws.is_calm_assumption else ws,
+                                                       backend=front_backend)
     else:
         preset_reason = "chosen by the caller"
     netto = None

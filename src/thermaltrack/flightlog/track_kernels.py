@@ -29,8 +29,9 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     NUMBA_AVAILABLE = False
 
 from ..estimation.numpy_twins import add_reduce
+from ..estimation.offline_passes import _median_of
 
-__all__ = ["NUMBA_AVAILABLE", "record_spans"]
+__all__ = ["NUMBA_AVAILABLE", "record_spans", "recorded_steps", "turns", "circle_radius"]
 
 
 def _jit(f):
@@ -219,3 +220,28 @@ def turns(heading):
         v = (heading[j] - heading[j - 1] + pi) % two_pi - pi
         out[j] = 0.0 if v != v else v
     return out
+
+
+@_jit
+def circle_radius(ea, na, starts, ends):
+    """:func:`.tracking.circle_radius_m`'s loop: per circling segment ``starts[k]..ends[k]``
+    (those of 4 fixes or more) the median distance of the air-frame positions ``ea, na`` from
+    their mean, and the median of those; NaN without one (np.mean's pairwise sum, np.median's
+    middle values and NaN rule)."""
+    radii = np.empty(starts.size)
+    nr = 0
+    scratch = np.empty(ea.size)
+    for k in range(starts.size):
+        a, b = starts[k], ends[k]
+        if b - a < 3:
+            continue
+        m = b + 1 - a
+        me = add_reduce(ea, a, m) / m
+        mn = add_reduce(na, a, m) / m
+        for j in range(m):
+            scratch[j] = np.hypot(ea[a + j] - me, na[a + j] - mn)
+        radii[nr] = _median_of(scratch, m)
+        nr += 1
+    if nr == 0:
+        return np.nan
+    return _median_of(radii, nr)

@@ -58,7 +58,7 @@ _ONE_CALL_STEPS = 1_000_000
 
 
 def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
-                    segments: list[CirclingSegment], wind: WindSeries | None = None) -> float:
+                    segments: list[CirclingSegment], wind: WindSeries | None = None, backend: str = "numpy") -> float:
     """Median circling radius of a flight [m].
 
     Per circling segment, the positions in the frame drifting with the air (``wind``; the
@@ -66,11 +66,21 @@ def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
     from their centroid. Positions, not heading rates: a paraglider's 19 s circle logged
     every 8 s turns 150-250 deg between fixes, which aliases any rate taken from chord
     headings. Without a wind the drift widens the spread, so the radius reads large
-    (the sailplane preset, the safe side). NaN without circling.
+    (the sailplane preset, the safe side). NaN without circling. ``backend="compiled"``: the
+    loop over the segments in one compiled pass (:func:`.track_kernels.circle_radius`, the
+    same bits: tests/test_track_kernels.py), the archive path's.
     """
+    if backend not in ("numpy", "compiled"):
+        raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
     t = np.asarray(time_s, float)
     de, dn = (wind if wind is not None else WindSeries.zero()).displacement(t)
     ea, na = np.asarray(east_m, float) - de, np.asarray(north_m, float) - dn
+    if backend == "compiled":
+        from .track_kernels import NUMBA_AVAILABLE, circle_radius
+
+        if NUMBA_AVAILABLE:
+            bounds = np.array([(seg.start, seg.end) for seg in segments], dtype=np.int64).reshape(-1, 2)
+            return float(circle_radius(ea, na, np.ascontiguousarray(bounds[:, 0]), np.ascontiguousarray(bounds[:, 1])))
     radii = []
     for seg in segments:
         sl = slice(seg.start, seg.end + 1)
@@ -81,10 +91,11 @@ def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
 
 
 def recorded_flight_preset(flight: Flight, segments: list[CirclingSegment],
-                           wind: WindSeries | None = None) -> tuple[ThermalFilterPreset, str]:
-    """RECORDED_FLIGHT, or RECORDED_FLIGHT_SLOW when the flight circles tighter than 60 m."""
+                           wind: WindSeries | None = None, backend: str = "numpy") -> tuple[ThermalFilterPreset, str]:
+    """RECORDED_FLIGHT, or RECORDED_FLIGHT_SLOW when the flight circles tighter than 60 m
+    (``backend``: :func:`circle_radius_m`'s)."""
     tel = flight.telemetry
-    r = circle_radius_m(tel.time_s, tel.east_m, tel.north_m, segments, wind)
+    r = circle_radius_m(tel.time_s, tel.east_m, tel.north_m, segments, wind, backend=backend)
     if np.isfinite(r) and r < SLOW_CIRCLE_RADIUS_M:
         return RECORDED_FLIGHT_SLOW, f"median circle radius {r:.0f} m < {SLOW_CIRCLE_RADIUS_M:.0f} m"
     why = f"median circle radius {r:.0f} m" if np.isfinite(r) else "no circling to measure"
