@@ -206,12 +206,14 @@ def test_cli_map_and_its_errors(archive, tmp_path, capsys):
     assert main(["map", str(arch), "--out", str(out), "--resolution", "12"]) == 2
 
 
-def test_automatic_batch_size_aims_at_16_tasks_per_worker_within_8_to_64(archive, tmp_path):
-    from thermaltrack.maps.engine import BATCHES_PER_WORKER, auto_batch_size
+def test_automatic_batch_size_aims_at_16_tasks_per_worker_within_8_to_128(archive, tmp_path):
+    from thermaltrack.maps.engine import BATCHES_PER_WORKER, BYTES_BATCH_MAX, auto_batch_size
 
     assert BATCHES_PER_WORKER == 16
-    assert auto_batch_size(300, 2) == 10 and auto_batch_size(2000, 2) == 63 and auto_batch_size(2000, 1) == 64
-    assert auto_batch_size(10, 2) == 8 and auto_batch_size(10**6, 4) == 64 and auto_batch_size(0, 0) == 8
+    assert auto_batch_size(300, 2) == 10 and auto_batch_size(2000, 2) == 63 and auto_batch_size(2000, 1) == 125
+    assert auto_batch_size(10, 2) == 8 and auto_batch_size(10**6, 4) == 128 and auto_batch_size(0, 0) == 8
+    # the bytes through the scheduler (a cluster elsewhere): at most 64 flights a task
+    assert BYTES_BATCH_MAX == 64 and auto_batch_size(2000, 1, BYTES_BATCH_MAX) == 64
     arch, truth = archive
     r = run_map([arch], tmp_path / "out", MapConfig())
     assert r.batch_size == 8 and json.loads((tmp_path / "out" / "summary.json").read_text())["batch_size"] == 8
@@ -221,6 +223,8 @@ def test_automatic_batch_size_aims_at_16_tasks_per_worker_within_8_to_64(archive
     from thermaltrack.maps.engine import tail_batch_size
 
     assert [tail_batch_size(63, left, 2) for left in (2000, 504, 400, 100, 60, 3)] == [63, 63, 50, 13, 8, 8]
+    # ... but not for one worker, which waits for no other
+    assert [tail_batch_size(125, left, 1) for left in (2000, 200, 60, 3)] == [125, 125, 125, 125]
 
 
 def test_demo_maps_section(tmp_path):

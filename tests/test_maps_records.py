@@ -145,3 +145,25 @@ def test_a_worker_reads_a_file_by_reference(flights, tmp_path):
     p.unlink()
     gone, = process_many([(str(p), ByReference(InputItem(str(p)), fid))])
     assert gone.flight["status"] == "failed" and "a.igc" in gone.flight["error"] and "cannot read" in gone.flight["error"]
+
+
+def test_percentile_linear_equals_numpy():
+    """The flight's ground level (the 1st percentile of its altitude) by numpy's own arithmetic
+    in one call equals np.percentile bit for bit: short and long arrays, ties, NaN, the ends."""
+    from thermaltrack.maps.flights import percentile_linear
+
+    rng = np.random.default_rng(21)
+    n_cases = 0
+    for n in list(range(1, 40)) + [127, 128, 129, 1743, 4020]:
+        for rep in range(12):
+            x = rng.normal(600.0, 300.0, n)
+            if rep % 3 == 0:
+                x = np.round(x, -1)          # ties
+            if rep % 4 == 1 and n > 1:
+                x[rng.integers(0, n)] = np.nan
+            for q in (0.0, 1.0, 2.5, 50.0, 90.0, 100.0):
+                ref = float(np.percentile(x, q))
+                got = percentile_linear(x, q)
+                assert (got == ref and np.signbit(got) == np.signbit(ref)) or (ref != ref and got != got), (n, q)
+                n_cases += 1
+    assert n_cases == (39 + 5) * 12 * 6

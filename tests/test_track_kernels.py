@@ -157,3 +157,26 @@ def test_compiled_circle_radius_equals_the_reference(synthetic):
     assert slow >= 1   # some flights circle tighter than 60 m (paragliders, hang gliders): both presets seen
     with pytest.raises(ConfigurationError, match="backend"):
         circle_radius_m(tel.time_s, tel.east_m, tel.north_m, segs, None, backend="fast")
+
+
+def test_compiled_climb_matches_equal_the_reference(synthetic):
+    """The climbs matched to records from the compiled loops, on every flight's own climbs and on
+    random climbs (inside, across and outside the records), equal the reference's."""
+    from thermaltrack.flightlog.tracking import match_climbs
+
+    rng = np.random.default_rng(13)
+    n_matched = 0
+    for fl in synthetic:
+        a = analyse_flight(fl, offline=False, front_backend="compiled")
+        climbs = [c for c in a.circling if c.mean_climb_mps > 0.5]
+        ref = match_climbs(climbs, a.result)
+        _same(ref, match_climbs(climbs, a.result, backend="compiled"), fl.telemetry.source)
+        n_matched += sum(m.matched for m in ref)
+        t = a.result.time_s
+        for _ in range(5 if a.circling else 0):
+            s0 = rng.uniform(t[0] - 100.0, t[-1], 6)
+            rand = [dataclasses.replace(a.circling[0], start_s=float(s), end_s=float(s + rng.uniform(0.0, 900.0)),
+                                        east_m=float(rng.normal(0, 3000)), north_m=float(rng.normal(0, 3000)))
+                    for s in s0]
+            _same(match_climbs(rand, a.result), match_climbs(rand, a.result, backend="compiled"), fl.telemetry.source)
+    assert n_matched >= 8

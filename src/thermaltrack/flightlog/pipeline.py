@@ -148,6 +148,7 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
                           memory=memory, run_backend=front_backend)
     climbs = [c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS]
     off = offline_thermals(flight, result, w_fit_mps=w_raw) if offline else None
-    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result, match_climbs(climbs, result),
+    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result,
+                    match_climbs(climbs, result, backend=front_backend),
                     preset_reason, off)
 

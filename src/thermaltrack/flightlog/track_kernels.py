@@ -245,3 +245,34 @@ def circle_radius(ea, na, starts, ends):
     if nr == 0:
         return np.nan
     return _median_of(radii, nr)
+
+
+@_jit
+def climb_matches(t, east_m, north_m, c_start, c_end, c_east, c_north, r_start, r_end):
+    """:func:`.tracking.match_climbs`' loops for a time-ordered run (``t`` non-decreasing, every
+    time finite): per climb, the time the records cover of it and the distance from where the
+    aircraft circled to the nearest overlapping record's mean centre over the overlap (steps
+    ``searchsorted(t, lo, "left")`` to ``searchsorted(t, hi, "right")``, np.mean's pairwise
+    sum; Python's ``max``/``min`` of the bounds). Returns ``(covered_s, best_m)``."""
+    nc = c_start.size
+    covered = np.zeros(nc)
+    best = np.full(nc, np.inf)
+    for i in range(nc):
+        cov = 0.0
+        b = np.inf
+        for k in range(r_start.size):
+            lo = r_start[k] if r_start[k] > c_start[i] else c_start[i]
+            hi = r_end[k] if r_end[k] < c_end[i] else c_end[i]
+            if hi <= lo:
+                continue
+            cov += hi - lo
+            a = np.searchsorted(t, lo, "left")
+            z = np.searchsorted(t, hi, "right")
+            if z > a:
+                d = np.hypot(add_reduce(east_m, a, z - a) / (z - a) - c_east[i],
+                             add_reduce(north_m, a, z - a) / (z - a) - c_north[i])
+                if d < b:
+                    b = d
+        covered[i] = cov
+        best[i] = b
+    return covered, best

@@ -622,18 +622,36 @@ class ClimbMatch:
 
 
 def match_climbs(climbs: list[CirclingSegment], result: TrackResult, *, min_overlap: float = 0.5,
-                 max_distance_m: float = 600.0) -> list[ClimbMatch]:
+                 max_distance_m: float = 600.0, backend: str = "numpy") -> list[ClimbMatch]:
     """Match circling climbs to thermal records.
 
     A climb is matched when the thermal records cover at least ``min_overlap`` of its
     duration and the nearest overlapping record's centre track (ground frame, at the
     climb's times) passes within ``max_distance_m`` of where the aircraft circled.
+    ``backend="compiled"``: the loops over climbs and records in one compiled pass
+    (:func:`.track_kernels.climb_matches`, the same numbers: tests/test_track_kernels.py; a
+    run whose times are not ordered and finite takes this reference), the archive path's.
     """
+    if backend not in ("numpy", "compiled"):
+        raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
     out = []
     t = result.time_s
     est = result.estimate
     # the steps of [lo, hi] are a slice of a time-ordered run (the same steps, so the same means)
     ordered = bool(np.all(np.diff(t) >= 0)) if climbs and result.thermals else False
+    if ordered and backend == "compiled":
+        from .track_kernels import NUMBA_AVAILABLE, climb_matches
+
+        c_t = np.array([(c.start_s, c.end_s, c.east_m, c.north_m) for c in climbs], float).reshape(-1, 4)
+        r_t = np.array([(r.start_s, r.end_s) for r in result.thermals], float).reshape(-1, 2)
+        if NUMBA_AVAILABLE and np.all(np.isfinite(t)) and np.all(np.isfinite(c_t[:, :2])) and np.all(np.isfinite(r_t)):
+            covered, best = climb_matches(t, np.ascontiguousarray(est.east_m, float), np.ascontiguousarray(est.north_m, float),
+                                          *(np.ascontiguousarray(c_t[:, j]) for j in range(4)),
+                                          np.ascontiguousarray(r_t[:, 0]), np.ascontiguousarray(r_t[:, 1]))
+            for c, cov, b in zip(climbs, covered.tolist(), best.tolist()):
+                frac = cov / c.duration_s if c.duration_s > 0 else 0.0
+                out.append(ClimbMatch(c, bool(frac >= min_overlap and b <= max_distance_m), float(frac), float(b)))
+            return out
     for c in climbs:
         covered = 0.0
         best = np.inf

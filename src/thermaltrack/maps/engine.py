@@ -42,7 +42,7 @@ from .hotspots import CellStats, HotspotConfig, compute_cells
 from .inputs import InputItem, expand_inputs, flight_id
 
 __all__ = ["MapConfig", "MapRun", "run_map", "process_batch", "write_outputs", "auto_batch_size", "tail_batch_size",
-           "DASK_LOG_LENGTH", "DASK_CONFIG", "WORKER_ENV"]
+           "DASK_LOG_LENGTH", "DASK_CONFIG", "WORKER_ENV", "BATCH_SIZE_BOUNDS", "BYTES_BATCH_MAX"]
 
 #: messages each Dask stream keeps for debugging in the cluster the engine starts (module docstring)
 DASK_LOG_LENGTH = 8
@@ -63,21 +63,26 @@ DASK_CONFIG = {
 #: thread per core in each worker process)
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
 #: batches per worker the automatic batch size aims at (the last batches leave a worker idle
-#: for half a batch on average: 1/32 of the run), and its bounds [flights]
+#: for half a batch on average: 1/32 of the run), and its bounds [flights]: up to 128 flights
+#: when the workers read the files themselves or the run is in-process (a task and a commit cost
+#: the client about 17 ms of CPU each, docs/maps.md), 64 when the bytes go through the scheduler
+#: (a batch's bytes, ~3 MB, in one message)
 BATCHES_PER_WORKER = 16
-BATCH_SIZE_BOUNDS = (8, 64)
+BATCH_SIZE_BOUNDS = (8, 128)
+BYTES_BATCH_MAX = 64
 #: towards the end, a batch is at most the inputs left over this many batches per worker
 TAIL_BATCHES_PER_WORKER = 4
 
 
-def auto_batch_size(n_inputs: int, n_workers: int) -> int:
-    """Flights per task: ``n_inputs / (BATCHES_PER_WORKER * workers)`` within BATCH_SIZE_BOUNDS.
+def auto_batch_size(n_inputs: int, n_workers: int, max_size: int = BATCH_SIZE_BOUNDS[1]) -> int:
+    """Flights per task: ``n_inputs / (BATCHES_PER_WORKER * workers)`` within BATCH_SIZE_BOUNDS
+    (at most ``max_size``: :data:`BYTES_BATCH_MAX` when the bytes travel with the task).
 
     Bigger tasks cost the client and the scheduler less per flight (one task, one commit of
-    Parquet parts and one manifest line per batch: about 15 ms of the client's CPU each,
+    Parquet parts and one manifest line per batch: about 17 ms of the client's CPU each,
     docs/maps.md); enough of them per worker keep the last ones from idling a worker long.
     """
-    lo, hi = BATCH_SIZE_BOUNDS
+    lo, hi = BATCH_SIZE_BOUNDS[0], min(BATCH_SIZE_BOUNDS[1], max_size)
     return int(min(max(-(-n_inputs // (BATCHES_PER_WORKER * max(n_workers, 1))), lo), hi))
 
 
@@ -135,7 +140,10 @@ def tail_batch_size(size: int, remaining: int, n_workers: int) -> int:
     """The next automatic batch when ``remaining`` inputs are left: ``size``, but no more than
     ``remaining / (TAIL_BATCHES_PER_WORKER * workers)`` (at least the smallest automatic
     batch): the last batches are small, so no worker idles long while another finishes
-    (guided self-scheduling, Polychronopoulos and Kuck 1987)."""
+    (guided self-scheduling, Polychronopoulos and Kuck 1987). One worker has no other to wait
+    for: its batches keep their size to the end (fewer tasks and commits)."""
+    if n_workers <= 1:
+        return int(size)
     return int(min(size, max(-(-remaining // (TAIL_BATCHES_PER_WORKER * max(n_workers, 1))), BATCH_SIZE_BOUNDS[0])))
 
 
@@ -213,8 +221,9 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
     prog = _Progress(len(items), quiet)
     todo = items
 
-    def batches(n_workers: int, by_reference: bool = False) -> Iterator[list[tuple[str, Any]]]:
-        run.batch_size = cfg.batch_size or auto_batch_size(len(todo), n_workers)
+    def batches(n_workers: int, by_reference: bool = False, bytes_travel: bool = False) -> Iterator[list[tuple[str, Any]]]:
+        run.batch_size = cfg.batch_size or auto_batch_size(len(todo), n_workers,
+                                                           BYTES_BATCH_MAX if bytes_travel else BATCH_SIZE_BOUNDS[1])
         size = run.batch_size if cfg.batch_size else (lambda left: tail_batch_size(run.batch_size, left, n_workers))
         return _batches(todo, cat, run, size, lambda: prog.update(1), by_reference)
 
@@ -302,7 +311,7 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
         run.n_workers = len(client.scheduler_info()["workers"])
         # the cluster we started shares this disk: its workers read the files themselves (the
         # bytes through the scheduler cost the client more CPU than the reading, docs/maps.md)
-        todo = batches(run.n_workers, by_reference=cluster is not None)
+        todo = batches(run.n_workers, by_reference=cluster is not None, bytes_travel=cluster is None)
         limit = max(1, cfg.in_flight * max(run.n_workers, 1))
         ac = as_completed()
         pending = 0

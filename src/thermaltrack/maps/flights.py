@@ -161,7 +161,38 @@ def _analyse(name: str, data: bytes | str | ByReference, cfg: FlightWorkConfig) 
     except Exception as exc:  # noqa: BLE001 - one flight must never end an archive's run
         where = traceback.extract_tb(exc.__traceback__)[-1]
         return _failure(fid, name, f"{type(exc).__name__}: {exc} (at {os.path.basename(where.filename)}:{where.lineno})")
-    return _Analysed(fid, name, flight, a, float(np.percentile(flight.telemetry.alt_m, 1.0)))
+    return _Analysed(fid, name, flight, a, percentile_linear(flight.telemetry.alt_m, 1.0))
+
+
+def percentile_linear(x: np.ndarray, q: float) -> float:
+    """``float(np.percentile(x, q))`` (numpy's default linear method) by its own arithmetic,
+    bit for bit, in one numpy call (``np.partition``) instead of the dozens ``np.percentile``
+    makes (about 40 us a call, for the flight's ground level: docs/maps.md): the virtual index
+    ``(n - 1) q / 100``, its neighbours (both the last value at or above it), numpy's ``_lerp``
+    (from the upper neighbour when the weight is 0.5 or more), NaN when ``x`` has a NaN.
+    tests/test_maps_records.py compares it with np.percentile."""
+    a = np.asarray(x, dtype=float).ravel()
+    n = a.size
+    if n == 0:
+        raise IndexError("percentile of an empty array")
+    v = (n - 1) * (q / 100)
+    if v >= n - 1:
+        lo = hi = n - 1
+        base = -1.0
+    elif v < 0:
+        lo = hi = 0
+        base = 0.0
+    else:
+        lo = int(np.floor(v))
+        hi = lo + 1
+        base = float(lo)
+    part = np.partition(a, sorted({lo, hi, n - 1}))   # the last: NaN sorts there
+    if part[-1] != part[-1]:
+        return float("nan")
+    prev, nxt = float(part[lo]), float(part[hi])
+    gamma = v - base
+    diff = nxt - prev
+    return nxt - diff * (1 - gamma) if gamma >= 0.5 else prev + diff * gamma
 
 
 def _ground_sources(done: list[_Analysed]) -> list[tuple[np.ndarray, np.ndarray]]:
