@@ -133,7 +133,9 @@ class Catalogue:
                     continue
                 rel = f"{sub}/month={month}/part-{batch}.parquet"
                 fs = file_schema(schema)
-                table = pa.Table.from_pylist([{c: r.get(c) for c in fs.names} for r in rows], schema=fs)
+                # from_pylist takes each schema column's value from every row (None where a row lacks
+                # it) and leaves the other keys (the month, the partition): the rows as they are
+                table = pa.Table.from_pylist(rows, schema=fs)
                 _atomic_write_table(table, self.root / rel)
                 parts.append(rel)
         line = json.dumps({"batch": batch, "flights": ids, "parts": parts,

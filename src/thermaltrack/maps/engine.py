@@ -50,13 +50,16 @@ DASK_LOG_LENGTH = 8
 #: stream logs short; the event loops' health tick every second, not every 20 ms (in the client,
 #: which runs the scheduler, and in every worker and nanny); no statistical profiler sampling the
 #: workers' task thread every 10 ms; no work stealing (a handful of equal tasks queued on the
-#: scheduler has nothing to steal); the system monitor every 2 s
+#: scheduler has nothing to steal); the system monitor every 2 s; the workers' and nannies'
+#: memory checks every second, not every 100 ms (idle, a worker process then takes 3 ms of CPU a
+#: second instead of 7, the client with its nanny 5.5 instead of 10.5: docs/maps.md)
 DASK_CONFIG = {
     "distributed.admin.low-level-log-length": DASK_LOG_LENGTH,
     "distributed.admin.tick.interval": "1s",
     "distributed.worker.profile.enabled": False,
     "distributed.scheduler.work-stealing": False,
     "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
 }
 #: the environment of the workers the engine starts: one thread each for BLAS, OpenMP and
 #: numba (Dask's nanny sets the first three already; numba's threading layer would start a
