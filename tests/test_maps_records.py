@@ -167,3 +167,23 @@ def test_percentile_linear_equals_numpy():
                 assert (got == ref and np.signbit(got) == np.signbit(ref)) or (ref != ref and got != got), (n, q)
                 n_cases += 1
     assert n_cases == (39 + 5) * 12 * 6
+
+
+def test_median_exact_equals_numpy():
+    """The cells' medians by numpy's own arithmetic in one call equal np.median bit for bit
+    (odd and even counts, ties, signed zeros, huge values)."""
+    from thermaltrack.maps.hotspots import median_exact
+
+    rng = np.random.default_rng(23)
+    for n in list(range(1, 40)) + [128, 129, 1000]:
+        for rep in range(10):
+            x = rng.normal(0.0, 2.0, n)
+            if rep % 3 == 0:
+                x = np.round(x)
+            if rep == 4:
+                x[:] = -0.0
+            if rep == 5:
+                x[:] = 1.7976931348623157e308
+            ref = float(np.median(x))
+            got = median_exact(x)
+            assert got == ref and np.signbit(got) == np.signbit(ref), (n, rep, got, ref)

@@ -75,12 +75,27 @@ class CellStats:
 def _nanmedian(x: np.ndarray) -> float:
     """Median of the determined values (a fit's W or R may be "not determined": NaN); NaN if none."""
     x = x[np.isfinite(x)]
-    return float(np.median(x)) if x.size else float("nan")
+    return median_exact(x) if x.size else float("nan")
 
 
 def _nanpct(x: np.ndarray, q: float) -> float:
+    from .flights import percentile_linear
+
     x = x[np.isfinite(x)]
-    return float(np.percentile(x, q)) if x.size else float("nan")
+    return percentile_linear(x, q) if x.size else float("nan")
+
+
+def median_exact(x: np.ndarray) -> float:
+    """``float(np.median(x))`` of finite values by numpy's own arithmetic in one ``np.partition``
+    (np.median makes a dozen calls; a map's cells take thousands, docs/maps.md): the middle
+    value, or the two middle ones' mean, summed as numpy's ``add.reduce`` does (from 0.0).
+    tests/test_maps_records.py compares it with np.median."""
+    n = x.size
+    k = n // 2
+    if n % 2:
+        return float((0.0 + float(np.partition(x, k)[k])) / 1.0)
+    part = np.partition(x, [k - 1, k])
+    return float((0.0 + (float(part[k - 1]) + float(part[k]))) / 2.0)
 
 
 def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> list[CellStats]:
