@@ -55,6 +55,10 @@ def recorded(tmp_path_factory):
 
     mp.setattr(offline_mod, "fit_thermal", fit)
     mp.setattr(offline_mod._PieceSmoother, "smooth_all", smooth)
+    # the stage's per-climb form (a _PieceSmoother, one fit_thermal a climb), whose calls are
+    # the ones to record; its one-call-a-flight form gives the same bits
+    # (tests/test_offline_passes.py::test_the_flights_fits_in_one_call_are_one_call_a_climb_bit_for_bit)
+    mp.setattr(offline_mod, "_compiled_kernels", lambda backend: None)
     try:
         for p in sorted(Path(d).glob("*.igc")):
             assert process_bytes(p.name, p.read_bytes(), FlightWorkConfig()).flight["status"] == "ok"

@@ -24,7 +24,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from thermaltrack.estimation import offline_kernels
+from thermaltrack.estimation import offline_kernels, offline_passes
 from thermaltrack.flightlog import climbs as climbs_mod
 from thermaltrack.flightlog import offline as offline_mod
 from thermaltrack.flightlog import pipeline
@@ -140,6 +140,95 @@ def test_the_stage_on_the_compiled_passes_gives_the_same_thermals(which, request
     assert n >= 20
 
 
+@pytest.mark.parametrize("which", ["synthetic", "real"])
+def test_the_flights_fits_in_one_call_are_one_call_a_climb_bit_for_bit(which, request):
+    # _fit_climbs_compiled (rts_pieces_frame from the filter's own history, fit_thermals with
+    # every climb in one fit_climbs call) against _PieceSmoother's compiled pieces and one
+    # fit_thermal a climb: the same fits, states and smoothed history, == on every number
+    calls = request.getfixturevalue(which)
+    ok = offline_mod._compiled_kernels("auto")
+    assert ok is not None
+    n = 0
+    for flight, result, kw in calls:
+        tel = flight.telemetry
+        de, dn = result.wind.displacement(tel.time_s)
+        ea, na = tel.east_m - de, tel.north_m - dn
+        alt = np.asarray(tel.alt_m, float)
+        a, k = _climb_inputs(flight, result)
+        climbs = climbs_mod.find_climbs(*a, **k)
+        w_all = np.full(tel.time_s.size, np.nan)
+        w_all[result.index] = np.asarray(kw["w_fit_mps"], float)[result.index]
+        idx = result.index
+        sm = offline_mod._PieceSmoother(result, de[idx], dn[idx])
+        assert sm.ok is not None
+        ref, ref_notes = offline_mod._fit_climbs(climbs, result, sm, ea, na, alt, w_all, offline_mod.ThermalFitConfig(),
+                                                 "auto")
+        got, got_notes, later = offline_mod._fit_climbs_compiled(ok, climbs, result, de[idx], dn[idx], ea, na, alt,
+                                                                 w_all, offline_mod.ThermalFitConfig())
+        ground = later()["smoothed_state"]   # the whole smoothed pieces, computed when read
+        assert got_notes == ref_notes and len(got) == len(ref)
+        sm_ground = sm.smoothed.copy()
+        sm_ground[:, 2] += de[idx]
+        sm_ground[:, 3] += dn[idx]
+        assert np.array_equal(ground, sm_ground, equal_nan=True)
+        for (c0, f0, *r0), (c1, f1, *r1) in zip(ref, got):
+            assert c0 == c1
+            for name in (f.name for f in dataclasses.fields(f0)):
+                assert np.array_equal(getattr(f0, name), getattr(f1, name)), name
+            for x0, x1 in zip(r0, r1):
+                assert np.array_equal(x0, x1, equal_nan=True)
+            n += 1
+    assert n >= 5
+
+
+def test_the_deferred_smoothed_history_is_there_when_read_pickled_or_copied(synthetic):
+    import copy
+    import pickle
+
+    flight, result, kw = synthetic[0]
+    ref = offline_mod.offline_thermals(flight, result, **kw, backend="numpy").smoothed_state
+    for read in (lambda o: o.smoothed_state, lambda o: pickle.loads(pickle.dumps(o)).smoothed_state,
+                 lambda o: copy.deepcopy(o).smoothed_state):
+        off = offline_mod.offline_thermals(flight, result, **kw)
+        assert "smoothed_state" not in off.__dict__     # not computed until read
+        got = read(off)
+        assert np.isfinite(got).any()
+        assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+        assert np.allclose(got, ref, rtol=0, atol=1e-6, equal_nan=True)   # numpy's pieces: urts_smooth's rounding
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        off.nothing
+
+
+def test_the_centres_of_many_flights_converted_together_are_those_flight_by_flight(synthetic, real):
+    # offline_thermals inside batched_geodesy() leaves its thermals' latitudes and longitudes
+    # for one conversion of the whole batch (a home per point): the same bits as one
+    # conversion a flight, whether read inside the batch or after it
+    names = [f for pair in offline_mod._GEO_FIELDS for f in pair]
+    calls = synthetic + real
+    ref = [[tuple(getattr(th, f) for f in names) for th in offline_mod.offline_thermals(fl, res, **kw).thermals]
+           for fl, res, kw in calls]
+    assert sum(map(len, ref)) >= 20
+    with offline_mod.batched_geodesy():
+        first = [offline_mod.offline_thermals(fl, res, **kw).thermals for fl, res, kw in calls]
+        assert all("_deferred" in th.__dict__ and "lat_deg" not in th.__dict__ for ths in first for th in ths)
+        assert [[tuple(getattr(th, f) for f in names) for th in ths] for ths in first] == ref   # read inside
+    with offline_mod.batched_geodesy():
+        later = [offline_mod.offline_thermals(fl, res, **kw).thermals for fl, res, kw in calls]
+    assert all("_deferred" not in th.__dict__ for ths in later for th in ths)                  # converted at the close
+    assert [[tuple(getattr(th, f) for f in names) for th in ths] for ths in later] == ref
+
+
+def test_a_record_built_in_bulk_is_the_constructors():
+    from thermaltrack.estimation.thermal_fit import ThermalFit, _made
+
+    fields = {f.name: float(i) for i, f in enumerate(dataclasses.fields(ThermalFit))}
+    fields["centre_status"] = "fitted"
+    a, b = ThermalFit(**fields), _made(ThermalFit, **fields)
+    assert type(a) is type(b) and a == b and repr(a) == repr(b)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        b.sigma_mps = 1.0
+
+
 def test_the_direct_piece_pass_is_urts_smooths_bit_for_bit(synthetic):
     # the pieces straight to rts_pieces_means (the flight's q and drift computed once)
     # against urts_smooth per piece, whose own compiled pass is tested against its unscented
@@ -174,6 +263,18 @@ def test_running_median_is_numpys_sliding_median(xs, half):
     ref = _median_ref(x, half)
     got = offline_kernels.centred_median(x, half, np.empty(x.size))
     assert np.array_equal(ref, got, equal_nan=True)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.lists(st.floats(0, 6, allow_nan=False) | st.sampled_from([0.0, 2.5, 3.0, 3.0, np.nan]), min_size=3,
+                max_size=80), st.integers(1, 12), st.sampled_from([3.0, 2.5, 0.0, 6.5]))
+def test_ground_speed_below_the_limit_is_the_running_median_below_it(xs, half, limit):
+    # ground_pass counts the window's values below the limit instead of taking its median
+    x = np.array(xs)
+    if x.size < 2 * half + 1:
+        half = max((x.size - 1) // 2, 1)
+    ref = offline_kernels.centred_median(x, half, np.empty(x.size)) < limit
+    assert np.array_equal(offline_passes._median_below(x, half, limit), ref)
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)

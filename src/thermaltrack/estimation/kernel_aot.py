@@ -64,6 +64,10 @@ _OFFLINE_SIGNATURES = {
     "ground_pass": "b1[:](f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, b1[:])",
     "segment_rows": "i8(f8[:], f8[:], b1[:], f8, f8, f8, f8, f8[:,:])",
     "rts_pieces_means": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], i8[:,:], f8[:,:])",
+    # the trusted stage's fits of a flight's climbs in one call, and its smoother from the filter's history
+    "fit_climbs": "i8(i8, f8[:], f8[:], f8[:], i8[:,:], f8[:,:,:], i8[:], f8[:,:], f8[:,:,:], f8, f8[:], f8[:], i8, "
+                  "f8[:], f8[:,:], f8[:,:,:], f8[:,:])",
+    "rts_pieces_frame": "f8[:,:](f8[:,:], f8[:,:,:], f8[:], f8[:], f8[:], f8[:], i8, i8[:,:], f8[:,:], f8[:,:])",
 }
 
 _loaded: ModuleType | None | bool = False  # False: not looked for yet

@@ -48,7 +48,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     NUMBA_AVAILABLE = False
 
 __all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward", "climb_pieces", "centred_median", "ground_pass",
-           "segment_rows", "rts_pieces_means", "climb_runs"]
+           "segment_rows", "rts_pieces_means", "climb_runs", "fit_climbs", "rts_pieces_frame"]
 
 #: the models the compiled fit knows (FilterModel.name -> code; numba-free, for kernel_aot.py)
 from .kernel_layout import MODEL_CODES  # noqa: E402
@@ -70,6 +70,46 @@ def _solve4(A, B, X, M):
     (where LAPACK raises LinAlgError or returns NaN). ``M [4, 4 + k]`` is scratch space;
     ``A`` and ``B`` are not changed."""
     k = B.shape[1]
+    w = 4 + k
+    for i in range(4):
+        for j in range(4):
+            M[i, j] = A[i, j]
+        for j in range(k):
+            M[i, 4 + j] = B[i, j]
+    for c in range(4):
+        p = c
+        best = abs(M[c, c])
+        for i in range(c + 1, 4):
+            if abs(M[i, c]) > best:
+                best = abs(M[i, c])
+                p = i
+        if best == 0.0 or not math.isfinite(best):
+            return False
+        if p != c:
+            for j in range(w):
+                t = M[c, j]
+                M[c, j] = M[p, j]
+                M[p, j] = t
+        piv = M[c, c]
+        for i in range(c + 1, 4):
+            f = M[i, c] / piv
+            if f != 0.0:
+                for j in range(c, w):
+                    M[i, j] -= f * M[c, j]
+    for r in range(k):
+        for i in range(3, -1, -1):
+            s = M[i, 4 + r]
+            for j in range(i + 1, 4):
+                s -= M[i, j] * X[j, r]
+            X[i, r] = s / M[i, i]
+    return True
+
+
+@_jit
+def _solve4_4(A, B, X, M):
+    """:func:`_solve4` for ``B [4, 4]``: the count of right-hand sides a constant, so the
+    compiler unrolls the loops; the same operations in the same order, the same bits."""
+    k = 4
     w = 4 + k
     for i in range(4):
         for j in range(4):
@@ -344,7 +384,7 @@ def _rts_mean_step(m, P, qdiag, drift, ms, k, Pp, Ct, GkT, M, dm):
             Pp[j, i] = s
         Pp[i, i] += qdiag[k + 1, i]
     # G = C Pp^-1: G^T = solve(Pp^T, C^T) (urts_smooth's solve; Pp, C symmetric)
-    if not _solve4(Pp, Ct, GkT, M):
+    if not _solve4_4(Pp, Ct, GkT, M):
         GkT[:, :] = np.nan
     Gk = GkT.T
     for i in range(4):
@@ -432,3 +472,96 @@ def rts_pieces_means(m, P, qdiag, drift, pieces, ms):
         for k in range(b - 2, a - 1, -1):
             _rts_mean_step(m, P, qdiag, drift, ms, k, Pp, Ct, GkT, M, dm)
     return ms
+
+
+@_jit
+def fit_climbs(model, ea, na, w, spans, starts, n_starts, mu0, info0, sigma0, lo, hi, max_iter, step_tol,
+               out_theta, out_cov, out_stats):
+    """:func:`map_fit` for every climb of a flight in one call (the trusted stage's fits,
+    :func:`.thermal_fit.fit_thermals`). Climb ``c`` takes the samples ``spans[c, 0]`` to
+    ``spans[c, 1]`` (inclusive) of ``ea``/``na``/``w`` whose three values are finite
+    (fit_thermal's mask, in order), starts from ``starts[c, :n_starts[c]]`` with the prior
+    ``mu0[c]``, ``info0[c]``; fills ``out_theta[c]``, ``out_cov[c]`` and ``out_stats[c]`` =
+    (samples, sigma, n_eff, converged). A climb with fewer than 6 such samples is not
+    fitted (``out_stats[c, 0] < 6``: the caller raises fit_thermal's error)."""
+    k = spans.shape[0]
+    m_max = 1
+    for c in range(k):
+        m_max = max(m_max, spans[c, 1] - spans[c, 0] + 1)
+    e = np.empty(m_max)
+    n = np.empty(m_max)
+    z = np.empty(m_max)
+    for c in range(k):
+        m = 0
+        for i in range(spans[c, 0], spans[c, 1] + 1):
+            if math.isfinite(ea[i]) and math.isfinite(na[i]) and math.isfinite(w[i]):
+                e[m] = ea[i]
+                n[m] = na[i]
+                z[m] = w[i]
+                m += 1
+        out_stats[c, 0] = m
+        if m < 6:
+            continue
+        sig, n_eff, conv = map_fit(model, e[:m], n[:m], z[:m], starts[c, :n_starts[c]], mu0[c], info0[c], sigma0,
+                                   lo, hi, max_iter, step_tol, out_theta[c], out_cov[c])
+        out_stats[c, 1] = sig
+        out_stats[c, 2] = n_eff
+        out_stats[c, 3] = 1.0 if conv else 0.0
+    return k
+
+
+@_jit
+def rts_pieces_frame(state, P, t, de, dn, pn, scaling, pieces, ms_air, ms_ground):
+    """The trusted stage's smoother (``offline._PieceSmoother`` on the compiled kernels)
+    from the filter's own history: each piece ``[a, b)`` of ``pieces [k, 3]``, smoothed from
+    its end back to its row ``pieces[p, 2]`` (``a`` for all of it; a backward pass, so the
+    rows it reaches are those of the whole piece's, the same bits), moved into the frame
+    drifting with the air (``state - (0, 0, de, dn)``, ``de``/``dn`` the wind's displacement
+    at each step), its process noise ``pn * noise_scale(t_k - t_{k-1})`` (``scaling``: the
+    index in presets.NOISE_SCALINGS: 1, sqrt(dt), dt), the zero drift of the air-mass frame,
+    and then :func:`rts_pieces_means`' backward pass (the same steps, the same bits). The
+    smoothed means go to ``ms_air`` and, the displacement added back, to ``ms_ground``;
+    every other row of both is NaN (those of a piece below its stop row too)."""
+    T = state.shape[0]
+    for k in range(T):
+        for i in range(4):
+            ms_air[k, i] = np.nan
+            ms_ground[k, i] = np.nan
+    L = 1
+    for p in range(pieces.shape[0]):
+        L = max(L, pieces[p, 1] - pieces[p, 0])
+    m = np.empty((L, 4))
+    q = np.empty((L, 4))
+    drift = np.zeros((L, 2))
+    Pp = np.empty((4, 4))
+    Ct = np.empty((4, 4))
+    GkT = np.empty((4, 4))
+    M = np.empty((4, 8))
+    dm = np.empty(4)
+    for p in range(pieces.shape[0]):
+        b = pieces[p, 1]
+        a = pieces[p, 2]     # the rows below it are not needed: the piece's pass from its end down to here
+        for k in range(a, b):
+            j = k - a
+            m[j, 0] = state[k, 0]
+            m[j, 1] = state[k, 1]
+            m[j, 2] = state[k, 2] - de[k]
+            m[j, 3] = state[k, 3] - dn[k]
+            if k > 0:
+                dt = t[k] - t[k - 1]
+                s = 1.0 if scaling == 0 else (math.sqrt(dt) if scaling == 1 else dt)
+                for i in range(4):
+                    q[j, i] = pn[i] * s
+        ms = ms_air[a:b]
+        for j in range(b - a):
+            for i in range(4):
+                ms[j, i] = m[j, i]
+        Pk = P[a:b]
+        for j in range(b - a - 2, -1, -1):
+            _rts_mean_step(m, Pk, q, drift, ms, j, Pp, Ct, GkT, M, dm)
+        for k in range(a, b):
+            ms_ground[k, 0] = ms_air[k, 0]
+            ms_ground[k, 1] = ms_air[k, 1]
+            ms_ground[k, 2] = ms_air[k, 2] + de[k]
+            ms_ground[k, 3] = ms_air[k, 3] + dn[k]
+    return ms_air

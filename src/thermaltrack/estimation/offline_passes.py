@@ -341,11 +341,45 @@ def centred_median(x, half, out):
 
 
 @_jit
+def _median_below(x, half, limit):
+    """``centred_median(x, half) < limit`` without the medians: the median of the window's
+    ``2 half + 1`` values (the ends padded with the end values) is below ``limit`` exactly
+    when at least ``half + 1`` of them are (the median of an odd count is its middle value),
+    and a window holding a NaN has a NaN median (never below). Two running counts instead of
+    a sorted window: the same booleans (tests/test_offline_passes.py)."""
+    n = x.size
+    below = 0       # values < limit in the window
+    nn = 0          # NaNs in the window
+    for j in range(2 * half + 1):
+        v = x[min(max(j - half, 0), n - 1)]
+        if math.isnan(v):
+            nn += 1
+        elif v < limit:
+            below += 1
+    out = np.empty(n, np.bool_)
+    for i in range(n):
+        if i > 0:
+            v_out = x[min(max(i - 1 - half, 0), n - 1)]
+            v_in = x[min(max(i + half, 0), n - 1)]
+            if math.isnan(v_out):
+                nn -= 1
+            elif v_out < limit:
+                below -= 1
+            if math.isnan(v_in):
+                nn += 1
+            elif v_in < limit:
+                below += 1
+        out[i] = nn == 0 and below >= half + 1
+    return out
+
+
+@_jit
 def ground_pass(t, e, n, h, window_s, max_ground_speed_mps, max_vertical_speed_mps, max_height_above_ground_m,
                 ground):
     """segments.on_ground in one pass (``t.size >= 3``, ``t`` increasing as a Telemetry's):
-    the fixes' ground and vertical speeds, the height change over the window, the running
-    median of the ground speed (:func:`centred_median`), and the slow fixes no higher than
+    the fixes' ground and vertical speeds, the height change over the window, where the running
+    median of the ground speed (:func:`centred_median`) is below the limit (counted,
+    :func:`_median_below`), and the slow fixes no higher than
     ``max_height_above_ground_m`` above where the aircraft last stood; into ``ground``."""
     m = t.size
     gs = np.empty(m)
@@ -372,14 +406,12 @@ def ground_pass(t, e, n, h, window_s, max_ground_speed_mps, max_vertical_speed_m
         d[i] = t[i + 1] - t[i]
     dt_med = _median_of(d, m - 1)
     half = max(int(np.rint(0.5 * window_s / max(dt_med, 1e-9))), 1)
-    med = np.empty(m)
     if m < 2 * half + 1:
         c = gs.copy()
         v_all = _median_of(c, m)
-        for i in range(m):
-            med[i] = v_all
+        slow_gs = np.full(m, v_all < max_ground_speed_mps)
     else:
-        centred_median(gs, half, med)
+        slow_gs = _median_below(gs, half, max_ground_speed_mps)
     # the height change across the window (two pointers: t increases)
     hw = 0.5 * window_s
     lo = 0
@@ -397,7 +429,7 @@ def ground_pass(t, e, n, h, window_s, max_ground_speed_mps, max_vertical_speed_m
             vz = (h[j] - h[lo]) / max(t[j] - t[lo], 1e-9)
         else:
             vz = vs[i]
-        slow = med[i] < max_ground_speed_mps and abs(vz) < max_vertical_speed_mps
+        slow = slow_gs[i] and abs(vz) < max_vertical_speed_mps
         ground[i] = False
         if slow and h[i] <= ref + max_height_above_ground_m:
             ground[i] = True

@@ -71,7 +71,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..models.filter_models import FILTER_MODELS, FilterModel, get_filter_model
 
-__all__ = ["ThermalFit", "ThermalFitConfig", "fit_thermal", "ellipse_axes", "chi2_2dof", "chi2_1dof",
+__all__ = ["ThermalFit", "ThermalFitConfig", "fit_thermal", "fit_thermals", "ellipse_axes", "chi2_2dof", "chi2_1dof",
            "CENTRE_FITTED", "CENTRE_BOUNDED", "CENTRE_OUTSIDE"]
 
 #: the centre's status: the optimum lies inside the circled area
@@ -393,3 +393,111 @@ def fit_thermal(east_m: ArrayLike, north_m: ArrayLike, w_hat_mps: ArrayLike, *, 
         radius_determined=bool(sd[1] < config.determined_ratio * prior_sd[1]),
         prior_mean=mu0, prior_sd=prior_sd, converged=converged, centre_status=status,
         unbounded_centre_m=unbounded, bound_cost=float(bound_cost))
+
+
+def _made(cls, **fields):
+    """A frozen dataclass ``cls`` with these fields (all of them), without its generated
+    ``__init__``'s per-field ``object.__setattr__`` (a record a climb, built in bulk; the
+    same object as ``cls(**fields)``: tests/test_offline_kernels.py)."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
+
+
+def fit_thermals(east_m: NDArray, north_m: NDArray, w_hat_mps: NDArray, spans: NDArray, *, seeds: NDArray,
+                 circle_centres_m: NDArray, circle_radii_m: NDArray, model: FilterModel | str = "wharington",
+                 noise_sd_mps: float = 0.5, config: ThermalFitConfig = ThermalFitConfig(),
+                 backend: str = "auto") -> list[ThermalFit]:
+    """:func:`fit_thermal` for each climb of a flight: climb ``c`` is samples
+    ``spans[c, 0]..spans[c, 1]`` (inclusive) of the flight's ``east_m``/``north_m``/``w_hat_mps``,
+    with ``seeds[c]``, ``circle_centres_m[c]`` and ``circle_radii_m[c]``. The same fits as one
+    call each (bit for bit, tests/test_offline_kernels.py): with the compiled kernels
+    (``backend`` ``"auto"`` when numba or its build is there, the Wharington and Gedeon
+    models) the priors of all the climbs in one set of array operations (each element's
+    arithmetic that of fit_thermal's scalars), every climb's iteration in one call of
+    :func:`.offline_kernels.fit_climbs`, the rare bound to the circles as fit_thermal's;
+    else (``"numpy"``, or no compiled fit) one :func:`fit_thermal` a climb."""
+    if backend not in ("auto", "numpy"):
+        raise ValueError(f"backend must be auto or numpy, got {backend!r}")
+    mdl = get_filter_model(model)
+    spans = np.asarray(spans, np.int64).reshape(-1, 2)
+    seeds = np.asarray(seeds, float).reshape(-1, 4)
+    cc = np.asarray(circle_centres_m, float).reshape(-1, 2)
+    cr = np.asarray(circle_radii_m, float).reshape(-1)
+    ok = None
+    if backend == "auto" and FILTER_MODELS.get(mdl.name) is mdl:
+        from .kernel_aot import offline_kernels
+
+        ok = offline_kernels()
+        if not ok.NUMBA_AVAILABLE or mdl.name not in ok.MODEL_CODES:
+            ok = None
+    if ok is None or spans.shape[0] == 0:
+        return [fit_thermal(east_m[a:b + 1], north_m[a:b + 1], w_hat_mps[a:b + 1], seed=s, circle_centre_m=(ce, cn),
+                            circle_radius_m=r, model=mdl, noise_sd_mps=noise_sd_mps, config=config, backend=backend)
+                for (a, b), s, (ce, cn), r in zip(spans.tolist(), seeds, cc.tolist(), cr.tolist())]
+    e_all = np.ascontiguousarray(east_m, float)
+    n_all = np.ascontiguousarray(north_m, float)
+    z_all = np.ascontiguousarray(w_hat_mps, float)
+    k = spans.shape[0]
+
+    def samples(c: int) -> tuple[NDArray, NDArray, NDArray]:   # fit_thermal's masked samples of climb c
+        a, b = int(spans[c, 0]), int(spans[c, 1]) + 1
+        e, n, z = e_all[a:b], n_all[a:b], z_all[a:b]
+        good = np.isfinite(e) & np.isfinite(n) & np.isfinite(z)
+        return e[good], n[good], z[good]
+
+    (wl, wh), (rl, rh) = config.strength_bounds_mps, config.radius_bounds_m
+    lo = np.array([wl, rl, -np.inf, -np.inf])
+    hi = np.array([wh, rh, np.inf, np.inf])
+    # fit_thermal's prior, for every climb at once (min/max and products element by element)
+    w_seed = seeds[:, 0].copy()
+    for c in np.flatnonzero(~np.isfinite(w_seed)).tolist():
+        z = samples(c)[2]
+        w_seed[c] = float(np.max(z)) if z.size else np.nan
+    r_seed = np.where(np.isfinite(seeds[:, 1]), seeds[:, 1], 2.0 * cr)
+    mu0 = np.column_stack([np.minimum(np.maximum(w_seed, wl), wh), np.minimum(np.maximum(r_seed, rl), rh), cc])
+    csd = np.maximum(config.centre_sd_factor * cr, config.min_centre_sd_m)
+    prior_sd = np.column_stack([np.full(k, config.strength_prior_sd_mps), np.full(k, config.radius_prior_sd_m), csd, csd])
+    info0 = np.zeros((k, 4, 4))
+    info0[:, range(4), range(4)] = 1.0 / prior_sd**2
+    starts = np.stack([mu0, seeds], axis=1)
+    n_starts = np.where(np.isfinite(seeds).all(axis=1), 2, 1).astype(np.int64)
+    theta = np.empty((k, 4))
+    cov = np.empty((k, 4, 4))
+    stats = np.zeros((k, 4))
+    ok.fit_climbs(ok.MODEL_CODES[mdl.name], e_all, n_all, z_all, spans, starts, n_starts, mu0, info0,
+                  float(noise_sd_mps), lo, hi, int(config.max_iter), _STEP_TOL, theta, cov, stats)
+    n_samples = stats[:, 0].astype(np.int64).tolist()
+    for m in n_samples:
+        if m < 6:
+            raise ValueError(f"a thermal fit needs at least 6 samples, got {m}")
+    unbounded = theta[:, 2:].copy()
+    status = [CENTRE_FITTED] * k
+    bound_cost = [0.0] * k
+    conv = (stats[:, 3] != 0.0).tolist()
+    sigma = stats[:, 1]
+    if config.centre_bound_factor is not None:
+        bound = (config.centre_bound_factor * cr).tolist()
+        for c, (bound_m, t, m0) in enumerate(zip(bound, theta.tolist(), mu0.tolist())):
+            if bound_m > 0.0 and math.hypot(t[2] - m0[2], t[3] - m0[3]) > bound_m:
+                e, n, z = samples(c)
+                tb, cov_b, conv_b, status[c], bound_cost[c] = _bound_to_circles(
+                    mdl, e, n, z, theta[c].copy(), mu0[c], info0[c], float(sigma[c]), lo, hi, config, bound_m)
+                if status[c] == CENTRE_BOUNDED:
+                    theta[c], cov[c], conv[c] = tb, cov_b, conv_b
+    sd = np.sqrt(cov[:, range(2), range(2)])
+    cov[:, 2, 2] += config.position_sd_m**2
+    cov[:, 3, 3] += config.position_sd_m**2
+    tol_w, tol_r = 1e-3 * (wh - wl), 1e-3 * (rh - rl)
+    w_bound = ((theta[:, 0] <= wl + tol_w) | (theta[:, 0] >= wh - tol_w)).tolist()
+    r_bound = ((theta[:, 1] <= rl + tol_r) | (theta[:, 1] >= rh - tol_r)).tolist()
+    w_det = (sd[:, 0] < config.determined_ratio * prior_sd[:, 0]).tolist()
+    r_det = (sd[:, 1] < config.determined_ratio * prior_sd[:, 1]).tolist()
+    n_eff = stats[:, 2].tolist()
+    sigma = sigma.tolist()
+    return [_made(ThermalFit, state=theta[c], covariance=cov[c], sigma_mps=sigma[c], n_samples=n_samples[c],
+                  n_effective=n_eff[c], strength_at_bound=w_bound[c], radius_at_bound=r_bound[c],
+                  strength_determined=w_det[c], radius_determined=r_det[c], prior_mean=mu0[c], prior_sd=prior_sd[c],
+                  converged=conv[c], centre_status=status[c], unbounded_centre_m=unbounded[c],
+                  bound_cost=float(bound_cost[c]))
+            for c in range(k)]

@@ -25,21 +25,25 @@ at mid time, to first order.
 """
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import math
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..estimation.smoother import urts_smooth
-from ..estimation.thermal_fit import ThermalFit, ThermalFitConfig, ellipse_axes, fit_thermal
+from ..estimation.thermal_fit import ThermalFit, ThermalFitConfig, _made, ellipse_axes, fit_thermal, fit_thermals
 from ..geo import enu_to_geodetic
+from ..presets import NOISE_SCALINGS
 from .climbs import Climb, ClimbConfig, find_climbs
 from .flight import Flight
 from .segments import FlightSegment, SegmentConfig, flight_segments
 from .tracking import ThermalSpan, TrackResult
 
-__all__ = ["OfflineThermal", "OfflineResult", "offline_thermals", "ELLIPSE_PROBABILITY", "MEASURED", "AT_BOUND",
+__all__ = ["OfflineThermal", "OfflineResult", "offline_thermals", "batched_geodesy", "ELLIPSE_PROBABILITY", "MEASURED", "AT_BOUND",
            "NOT_DETERMINED", "segment_statistics"]
 
 #: the probability of the reported centre ellipse (Gaussian, 2 dof: 2.45 sigma)
@@ -49,12 +53,124 @@ AT_BOUND = "at bound"
 NOT_DETERMINED = "not determined"
 
 
+class _Deferred:
+    """Fields computed on first read. A record built by :func:`_made` without some of its
+    fields (not in its ``__dict__``) and with ``_deferred``: {field: a function that returns
+    a dict of values for that field and any others}: reading any of them calls the
+    function once and keeps what it gave (then they are plain fields). Nothing reads a
+    value before it is there, so nothing can see a wrong one; pickling and copying compute
+    them first. Why: the stage computes, for every flight, results that ``map`` never reads
+    (the full smoothed history) or that cost a fixed price per call whatever their size and
+    can be done for many flights at once (see :func:`offline_thermals`)."""
+
+    def __getattr__(self, name: str):
+        d = self.__dict__
+        fill = d.get("_deferred", {}).get(name)
+        if fill is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        d.update(fill())
+        pending = {k: f for k, f in d.get("_deferred", {}).items() if k not in d}
+        if pending:
+            d["_deferred"] = pending
+        else:
+            d.pop("_deferred", None)
+        return d[name]
+
+    def __getstate__(self) -> dict:
+        for name in list(self.__dict__.get("_deferred", {})):
+            getattr(self, name)
+        return dict(self.__dict__)
+
+
+#: a thermal's fields from its centre's conversion to latitude and longitude, at (start, mid, end)
+_GEO_FIELDS = (("base_lat_deg", "base_lon_deg"), ("lat_deg", "lon_deg"), ("top_lat_deg", "top_lon_deg"))
+
+
+class _GeodesyBatch:
+    """The thermals' centres waiting for their latitudes and longitudes, converted together.
+
+    pymap3d's ``enu2geodetic`` costs about 0.2 ms a call whatever the number of points (its
+    array checks; docs/maps.md), the most of the trusted stage's per-flight glue. While a
+    batch is open in this thread (:func:`batched_geodesy`, as ``map``'s worker task opens it
+    around the flights of a batch), the stage leaves the fields of ``_GEO_FIELDS`` out of its
+    records (:class:`_Deferred`) and adds their centres here; the first read of any of them,
+    or the batch's close, converts every centre of the batch in one call of
+    :func:`~thermaltrack.geo.enu_to_geodetic` with one home per point (the same bits as one
+    call a flight: tests/test_offline_passes.py). Without an open batch, a flight's centres
+    are converted at once, as one batch."""
+
+    _local = threading.local()
+
+    def __init__(self) -> None:
+        self._items: list[tuple[np.ndarray, np.ndarray, tuple, list]] = []
+        self._lock = threading.Lock()
+
+    @classmethod
+    def current(cls) -> _GeodesyBatch:
+        """The batch open in this thread, else a batch of one (converted as its flight is added)."""
+        return getattr(cls._local, "batch", None) or _GeodesyBatch._Now()
+
+    def add(self, east_m: np.ndarray, north_m: np.ndarray, home: tuple, records: list) -> None:
+        """The centres ``[k, 3]`` (start, mid, end of each of ``records``, the local ENU frame about ``home``)."""
+        for r in records:
+            r.__dict__["_deferred"] = dict.fromkeys((f for pair in _GEO_FIELDS for f in pair), self.resolve)
+        with self._lock:
+            self._items.append((east_m, north_m, tuple(home)[:3], records))
+
+    def resolve(self) -> dict:
+        """Convert every centre added so far in one call and put them into their records."""
+        with self._lock:
+            items, self._items = self._items, []
+        if not items:
+            return {}
+        counts = [e.size for e, *_ in items]
+        homes = np.repeat(np.array([h for *_, h, _ in items], float).reshape(-1, 3), counts, axis=0)
+        east = np.concatenate([e.reshape(-1) for e, *_ in items])
+        north = np.concatenate([n.reshape(-1) for _, n, *_ in items])
+        lat, lon, _ = enu_to_geodetic(east, north, np.zeros(east.size), homes)
+        lat, lon = np.asarray(lat, float).tolist(), np.asarray(lon, float).tolist()
+        i = 0
+        for *_, records in items:
+            for r in records:
+                d = r.__dict__
+                for (f_lat, f_lon), la, lo in zip(_GEO_FIELDS, lat[i:i + 3], lon[i:i + 3]):
+                    d[f_lat], d[f_lon] = la, lo
+                i += 3
+                deferred = {k: f for k, f in d.get("_deferred", {}).items() if k not in d}
+                if deferred:
+                    d["_deferred"] = deferred
+                else:
+                    d.pop("_deferred", None)
+        return {}
+
+    class _Now:
+        def add(self, east_m, north_m, home, records) -> None:
+            batch = _GeodesyBatch()
+            batch.add(east_m, north_m, home, records)
+            batch.resolve()
+
+
+@contextlib.contextmanager
+def batched_geodesy():
+    """Convert the trusted thermals' centres of every flight analysed inside to latitude and
+    longitude together (:class:`_GeodesyBatch`; the same numbers as flight by flight), when
+    one is first read or at the end."""
+    local = _GeodesyBatch._local
+    outer = getattr(local, "batch", None)
+    batch = local.batch = _GeodesyBatch()
+    try:
+        yield batch
+    finally:
+        local.batch = outer
+        batch.resolve()
+
+
 def _status(at_bound: bool, determined: bool) -> str:
     return AT_BOUND if at_bound else (MEASURED if determined else NOT_DETERMINED)
 
 
 @dataclass(frozen=True, eq=False)
-class OfflineThermal(ThermalSpan):
+class OfflineThermal(_Deferred, ThermalSpan):
     """One thermal (a climb in one core) with its fitted centre, W, R and what is known of them."""
 
     index: int
@@ -118,7 +234,7 @@ class OfflineThermal(ThermalSpan):
 
 
 @dataclass(frozen=True, eq=False)
-class OfflineResult:
+class OfflineResult(_Deferred):
     thermals: list[OfflineThermal]
     no_lift: list[Climb]                #: circling without lift (never thermals)
     climbs: list[Climb]                 #: every circling piece, thermal or not
@@ -165,7 +281,6 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     climbs = find_climbs(t_all, ea, na, np.asarray(flight.climb_alt_m, float), east_m=tel.east_m,
                          north_m=tel.north_m, config=climb_config, backend=backend)
     idx = result.index
-    sm = _PieceSmoother(result, de_all[idx], dn_all[idx], backend)
     if w_fit_mps is None:
         w_all = np.full(t_all.size, np.nan)
         w_all[idx] = result.w_hat_mps
@@ -176,23 +291,134 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
         used = np.zeros(t_all.size, bool)
         used[idx] = True
         w_all = np.where(used, w_all, np.nan)  # the samples the filter used
-    fitted, notes = _fit_climbs(climbs, result, sm, ea, na, alt, w_all, fit_config, backend)
+    ok = _compiled_kernels(backend)
+    if ok is None:   # the reference: the smoother piece by piece through urts_smooth, one fit_thermal a climb
+        sm = _PieceSmoother(result, de_all[idx], dn_all[idx], backend)
+        fitted, notes = _fit_climbs(climbs, result, sm, ea, na, alt, w_all, fit_config, backend)
+        sm_ground = sm.smoothed.copy()
+        sm_ground[:, 2] += de_all[idx]
+        sm_ground[:, 3] += dn_all[idx]
+    else:
+        fitted, notes, sm_ground = _fit_climbs_compiled(ok, climbs, result, de_all[idx], dn_all[idx], ea, na, alt,
+                                                        w_all, fit_config)
     # the air's displacement at every thermal's start, mid and end time, and the centres
     # there on the ground, in one interpolation and one conversion for the flight
     tq = np.array([(c.start_s, 0.5 * (c.start_s + c.end_s), c.end_s) for c, *_ in fitted]).reshape(-1)
     drift = np.column_stack([np.interp(tq, t_all, de_all), np.interp(tq, t_all, dn_all)]).reshape(-1, 3, 2)
     centre = np.array([f.state[2:] for _, f, *_ in fitted]).reshape(-1, 1, 2) + drift
-    lat, lon, _ = enu_to_geodetic(centre[..., 0], centre[..., 1], np.zeros(centre.shape[:2]), tel.home)
     we, wn = result.wind.at(tq[1::3])   # the wind at mid time
-    lat, lon, drift, we, wn = lat.tolist(), lon.tolist(), drift.tolist(), we.tolist(), wn.tolist()
+    drift, we, wn = drift.tolist(), we.tolist(), wn.tolist()
     thermals = [_thermal(flight, c, fit, i + 1, _segment_of(segments, 0.5 * (c.start_s + c.end_s)), a_sl, w_sl,
-                         x_end, x_mid, drift[i], lat[i], lon[i], we[i], wn[i])
+                         x_end, x_mid, drift[i], we[i], wn[i])
                 for i, (c, fit, a_sl, w_sl, x_end, x_mid) in enumerate(fitted)]
-    sm_ground = sm.smoothed.copy()
-    sm_ground[:, 2] += de_all[idx]
-    sm_ground[:, 3] += dn_all[idx]
-    return OfflineResult(thermals, [c for c in climbs if not c.is_thermal], climbs, segments, climb_config,
-                         sm_ground, tuple(notes))
+    if thermals:   # their latitudes and longitudes: with the open batch's, else now
+        _GeodesyBatch.current().add(centre[..., 0], centre[..., 1], tel.home, thermals)
+    no_lift = [c for c in climbs if not c.is_thermal]
+    if callable(sm_ground):   # the compiled path: the whole smoothed history when it is read
+        return _made(OfflineResult, thermals=thermals, no_lift=no_lift, climbs=climbs, segments=segments,
+                     climb_config=climb_config, notes=tuple(notes), _deferred={"smoothed_state": sm_ground})
+    return OfflineResult(thermals, no_lift, climbs, segments, climb_config, sm_ground, tuple(notes))
+
+
+def _compiled_kernels(backend: str):
+    """The compiled offline kernels for ``backend`` (None: the numpy references)."""
+    if backend == "numpy":
+        return None
+    from ..estimation.kernel_aot import offline_kernels
+
+    ok = offline_kernels()  # built ahead of time when it is (no numba start), else the JIT's
+    return ok if ok.NUMBA_AVAILABLE else None
+
+
+def _climb_steps(cands: list[Climb], result: TrackResult, w_all: np.ndarray) -> tuple[list, list, list, list, list[str]]:
+    """Every thermal's filter steps (start, end, mid), for the flight at once, and which of
+    them have enough samples to fit (their indices in ``cands``; the others a note each)."""
+    rt = result.time_s
+    last = rt.size - 1
+    st = np.array([c.start_s for c in cands])
+    en = np.array([c.end_s for c in cands])
+    j0s = np.searchsorted(rt, st).tolist()
+    j1s = np.minimum(np.searchsorted(rt, en), last).tolist()
+    jms = np.minimum(np.searchsorted(rt, 0.5 * (st + en)), last).tolist()
+    n_fin = np.concatenate([[0], np.cumsum(np.isfinite(w_all))])
+    n_w = (n_fin[[c.end + 1 for c in cands]] - n_fin[[c.start for c in cands]]).tolist()
+    keep, notes = [], []
+    for i, c in enumerate(cands):
+        if j1s[i] - j0s[i] < 5 or n_w[i] < 6:
+            notes.append(f"climb at {c.start_s:.0f} s: fewer than 6 samples with an energy rate, not fitted")
+        else:
+            keep.append(i)
+    return j0s, j1s, jms, keep, notes
+
+
+def _fit_climbs_compiled(ok, climbs: list[Climb], result: TrackResult, de: np.ndarray, dn: np.ndarray, ea: np.ndarray,
+                         na: np.ndarray, alt: np.ndarray, w_all: np.ndarray,
+                         fit_config: ThermalFitConfig) -> tuple[list[tuple], list[str], Callable[[], dict]]:
+    """:func:`_fit_climbs` and the smoothed history on the compiled kernels, in two calls a
+    flight: :func:`~thermaltrack.estimation.offline_kernels.rts_pieces_frame` (the pieces the
+    fitted climbs touch moved into the air-mass frame and smoothed, what ``_PieceSmoother``
+    does with ``rts_pieces_means``) and :func:`~thermaltrack.estimation.thermal_fit.fit_thermals`
+    (every climb's fit). The same numbers bit for bit (tests/test_offline_kernels.py). ``de``,
+    ``dn``: the wind's displacement at each filter step. Returns _fit_climbs' pair and a
+    function returning ``{"smoothed_state": ...}``, the smoothed state in the ground frame
+    (NaN outside the smoothed pieces) for :class:`OfflineResult`'s deferred field: the fits
+    need the smoothed state only at their mid times, so only the pieces holding one are
+    smoothed first, and only from their end down to the earliest of them (half the steps on
+    the synthetic archive); ``map`` never reads the rest."""
+    T = result.time_s.size
+    ms_air = np.empty((T, 4))
+    ms_ground = np.empty((T, 4))
+    cands = [c for c in climbs if c.is_thermal]
+    fitted: list[tuple] = []
+    keep: list[int] = []
+    notes: list[str] = []
+    if cands:
+        j0s, j1s, jms, keep, notes = _climb_steps(cands, result, w_all)
+    # the pieces between soft resets that the fitted climbs' steps touch (_PieceSmoother.pieces):
+    # [a, b, a] rows for the smoothed history, and for the fits' seeds now only the pieces
+    # holding a mid time, from their end down to the earliest (the rest when it is read)
+    pieces = np.zeros((0, 3), np.int64)
+    now = pieces
+    preset = result.preset
+    pn = np.ascontiguousarray(preset.process_noise, float)
+    scaling = NOISE_SCALINGS.index(preset.process_noise_scaling)
+    if keep:
+        starts = np.concatenate([[0], np.flatnonzero(result.soft_reset[1:]) + 1, [T]])
+        j0 = np.array([j0s[i] for i in keep])
+        j1 = np.array([j1s[i] for i in keep])
+        jm = np.array([jms[i] for i in keep])
+        p0, p1, pm = np.searchsorted(starts, np.stack([j0, j1, jm]), side="right") - 1
+        todo = sorted({p for a, b, lo in zip(p0.tolist(), p1.tolist(), (j1 >= j0).tolist()) if lo
+                       for p in range(a, b + 1)})
+        if todo:
+            a = starts[todo]
+            pieces = np.column_stack([a, starts[np.array(todo) + 1], a]).astype(np.int64)
+        stop: dict[int, int] = {}
+        for p, j in zip(pm.tolist(), jm.tolist()):
+            stop[p] = min(stop.get(p, j), j)
+        now = np.array([(starts[p], starts[p + 1], j) for p, j in sorted(stop.items())], np.int64).reshape(-1, 3)
+    ok.rts_pieces_frame(result.state, result.covariance, result.time_s, de, dn, pn, scaling, now, ms_air, ms_ground)
+
+    def smoothed_state() -> dict:   # the whole pieces, when read (rts_pieces_frame's rows: the same bits)
+        air, ground = np.empty((T, 4)), np.empty((T, 4))
+        ok.rts_pieces_frame(result.state, result.covariance, result.time_s, de, dn, pn, scaling, pieces, air, ground)
+        return {"smoothed_state": ground}
+
+    if not keep:
+        return fitted, notes, smoothed_state
+    sel = [cands[i] for i in keep]
+    x_end = result.state[j1].copy()            # the filter's state at each climb's end, air-mass frame
+    x_end[:, 2] -= de[j1]
+    x_end[:, 3] -= dn[j1]
+    x_mid = ms_air[jm]
+    fits = fit_thermals(ea, na, w_all, np.array([(c.start, c.end) for c in sel], np.int64), seeds=x_mid,
+                        circle_centres_m=np.array([(c.circle_east_m, c.circle_north_m) for c in sel]),
+                        circle_radii_m=np.array([c.circle_radius_m for c in sel]), model=result.model,
+                        noise_sd_mps=math.sqrt(result.preset.measurement_noise), config=fit_config)
+    for c, fit, xe, xm in zip(sel, fits, x_end, x_mid):
+        sl = slice(c.start, c.end + 1)
+        fitted.append((c, fit, alt[sl], w_all[sl], xe, xm))
+    return fitted, notes, smoothed_state
 
 
 def _fit_climbs(climbs: list[Climb], result: TrackResult, sm: _PieceSmoother, ea: np.ndarray, na: np.ndarray,
@@ -204,28 +430,11 @@ def _fit_climbs(climbs: list[Climb], result: TrackResult, sm: _PieceSmoother, ea
     heights, energy rates, filtered state at the end, smoothed state at mid time) and the
     notes."""
     fitted: list[tuple] = []
-    notes: list[str] = []
     cands = [c for c in climbs if c.is_thermal]
     if not cands:
-        return fitted, notes
-    # every thermal's filter steps (start, end, mid) and its samples with an energy rate,
-    # for the flight at once
-    rt = result.time_s
-    last = rt.size - 1
-    st = np.array([c.start_s for c in cands])
-    en = np.array([c.end_s for c in cands])
-    j0s = np.searchsorted(rt, st).tolist()
-    j1s = np.minimum(np.searchsorted(rt, en), last).tolist()
-    jms = np.minimum(np.searchsorted(rt, 0.5 * (st + en)), last).tolist()
-    n_fin = np.concatenate([[0], np.cumsum(np.isfinite(w_all))])
-    n_w = (n_fin[[c.end + 1 for c in cands]] - n_fin[[c.start for c in cands]]).tolist()
+        return fitted, []
+    j0s, j1s, jms, keep, notes = _climb_steps(cands, result, w_all)
     noise_sd = math.sqrt(result.preset.measurement_noise)
-    keep = []
-    for i, c in enumerate(cands):
-        if j1s[i] - j0s[i] < 5 or n_w[i] < 6:
-            notes.append(f"climb at {c.start_s:.0f} s: fewer than 6 samples with an energy rate, not fitted")
-        else:
-            keep.append(i)
     sm.smooth_all([(j0s[i], j1s[i]) for i in keep])   # every piece a fitted climb touches
     for i in keep:
         c, j1, jm = cands[i], j1s[i], jms[i]
@@ -311,13 +520,13 @@ def _sqrt(x: float) -> float:
 
 def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, segment: int,
              alt_m: np.ndarray, w_hat_mps: np.ndarray, filtered_air: np.ndarray, smoothed_air: np.ndarray,
-             drift_m: list, lat: list, lon: list, wind_east_mps: float, wind_north_mps: float) -> OfflineThermal:
+             drift_m: list, wind_east_mps: float, wind_north_mps: float) -> OfflineThermal:
     """The record of one fitted climb: the air-mass centre moved to its start, mid and end times
-    (``drift_m`` [3][2]: the air's displacement since the first fix at them; ``lat``/``lon``
-    [3]: the centre there, on the ground; the wind at mid time)."""
+    (``drift_m`` [3][2]: the air's displacement since the first fix at them; the wind at mid
+    time); its latitudes and longitudes come from :class:`_GeodesyBatch`."""
     W, R, ce, cn = fit.state.tolist()
     (_, _), (dme, dmn), (_, _) = drift_m
-    P = fit.covariance
+    P = fit.covariance.tolist()
     finite = np.isfinite(w_hat_mps)
     if finite.any():   # np.nanmean's arithmetic: NaN as 0 in the sum, over the count of the rest
         wn_ = ~np.isnan(w_hat_mps)
@@ -326,15 +535,14 @@ def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, segment: int
         mean_w = float("nan")
     fe, fn = filtered_air[2:].tolist()
     se, sn = smoothed_air[2:].tolist()
-    return OfflineThermal(
-        index=index, flight=segment, start_s=c.start_s, end_s=c.end_s,
+    return _made(
+        OfflineThermal, index=index, flight=segment, start_s=c.start_s, end_s=c.end_s,
         start_utc=flight.utc(c.start_s), end_utc=flight.utc(c.end_s),
-        lat_deg=lat[1], lon_deg=lon[1], base_lat_deg=lat[0], base_lon_deg=lon[0],
-        top_lat_deg=lat[2], top_lon_deg=lon[2], east_m=ce + dme, north_m=cn + dmn,
-        strength_mps=W, radius_m=R, strength_sd_mps=_sqrt(float(P[0, 0])), radius_sd_m=_sqrt(float(P[1, 1])),
+        east_m=ce + dme, north_m=cn + dmn,
+        strength_mps=W, radius_m=R, strength_sd_mps=_sqrt(P[0][0]), radius_sd_m=_sqrt(P[1][1]),
         strength_status=_status(fit.strength_at_bound, fit.strength_determined),
         radius_status=_status(fit.radius_at_bound, fit.radius_determined),
-        centre_cov_m2=(float(P[2, 2]), float(P[3, 3]), float(P[2, 3])),
+        centre_cov_m2=(P[2][2], P[3][3], P[2][3]),
         mean_climb_mps=c.mean_climb_mps, height_gain_m=c.height_gain_m,
         base_m=float(alt_m.min()), top_m=float(alt_m.max()),
         mean_w_hat_mps=mean_w,

@@ -244,10 +244,13 @@ def process_many(batch: list[tuple[str, bytes | str | ByReference]], cfg: Flight
     """:func:`process_bytes` on every ``(name, bytes)`` of a batch (a worker's task), in order:
     each flight through the pipeline, then the thermals' ground sources of all of them at once,
     then the rows. The same rows as one flight at a time."""
-    staged = [_analyse(name, data, cfg) for name, data in batch]
-    done = [s for s in staged if isinstance(s, _Analysed)]
-    ground = iter(_ground_sources(done))
-    return [s if isinstance(s, FlightOutcome) else _rows(s, *next(ground), cfg) for s in staged]
+    from ..flightlog.offline import batched_geodesy
+
+    with batched_geodesy():   # the trusted thermals' latitudes and longitudes of the batch in one conversion
+        staged = [_analyse(name, data, cfg) for name, data in batch]
+        done = [s for s in staged if isinstance(s, _Analysed)]
+        ground = iter(_ground_sources(done))
+        return [s if isinstance(s, FlightOutcome) else _rows(s, *next(ground), cfg) for s in staged]
 
 
 def process_item(item: InputItem, cfg: FlightWorkConfig = FlightWorkConfig()) -> FlightOutcome:
