@@ -449,17 +449,7 @@ def fit_thermals(east_m: NDArray, north_m: NDArray, w_hat_mps: NDArray, spans: N
     (wl, wh), (rl, rh) = config.strength_bounds_mps, config.radius_bounds_m
     lo = np.array([wl, rl, -np.inf, -np.inf])
     hi = np.array([wh, rh, np.inf, np.inf])
-    # fit_thermal's prior, for every climb at once (min/max and products element by element)
-    w_seed = seeds[:, 0].copy()
-    for c in np.flatnonzero(~np.isfinite(w_seed)).tolist():
-        z = samples(c)[2]
-        w_seed[c] = float(np.max(z)) if z.size else np.nan
-    r_seed = np.where(np.isfinite(seeds[:, 1]), seeds[:, 1], 2.0 * cr)
-    mu0 = np.column_stack([np.minimum(np.maximum(w_seed, wl), wh), np.minimum(np.maximum(r_seed, rl), rh), cc])
-    csd = np.maximum(config.centre_sd_factor * cr, config.min_centre_sd_m)
-    prior_sd = np.column_stack([np.full(k, config.strength_prior_sd_mps), np.full(k, config.radius_prior_sd_m), csd, csd])
-    info0 = np.zeros((k, 4, 4))
-    info0[:, range(4), range(4)] = 1.0 / prior_sd**2
+    mu0, prior_sd, info0 = _priors(seeds, cc, cr, samples, config)
     starts = np.stack([mu0, seeds], axis=1)
     n_starts = np.where(np.isfinite(seeds).all(axis=1), 2, 1).astype(np.int64)
     theta = np.empty((k, 4))
@@ -485,6 +475,36 @@ def fit_thermals(east_m: NDArray, north_m: NDArray, w_hat_mps: NDArray, spans: N
                     mdl, e, n, z, theta[c].copy(), mu0[c], info0[c], float(sigma[c]), lo, hi, config, bound_m)
                 if status[c] == CENTRE_BOUNDED:
                     theta[c], cov[c], conv[c] = tb, cov_b, conv_b
+    return _fits(theta, cov, sigma.tolist(), n_samples, stats[:, 2].tolist(), conv, status, bound_cost, unbounded,
+                 mu0, prior_sd, config)
+
+
+def _priors(seeds: NDArray, cc: NDArray, cr: NDArray, samples, config: ThermalFitConfig) -> tuple[NDArray, NDArray,
+                                                                                                     NDArray]:
+    """fit_thermal's prior for every climb at once, ``(mu0 [k, 4], prior_sd [k, 4], info0
+    [k, 4, 4])``: min/max and products element by element, fit_thermal's scalar arithmetic
+    (``samples(c)``: climb c's masked samples, for a seed without W)."""
+    (wl, wh), (rl, rh) = config.strength_bounds_mps, config.radius_bounds_m
+    k = seeds.shape[0]
+    w_seed = seeds[:, 0].copy()
+    for c in np.flatnonzero(~np.isfinite(w_seed)).tolist():
+        z = samples(c)[2]
+        w_seed[c] = float(np.max(z)) if z.size else np.nan
+    r_seed = np.where(np.isfinite(seeds[:, 1]), seeds[:, 1], 2.0 * cr)
+    mu0 = np.column_stack([np.minimum(np.maximum(w_seed, wl), wh), np.minimum(np.maximum(r_seed, rl), rh), cc])
+    csd = np.maximum(config.centre_sd_factor * cr, config.min_centre_sd_m)
+    prior_sd = np.column_stack([np.full(k, config.strength_prior_sd_mps), np.full(k, config.radius_prior_sd_m), csd, csd])
+    info0 = np.zeros((k, 4, 4))
+    info0[:, range(4), range(4)] = 1.0 / prior_sd**2
+    return mu0, prior_sd, info0
+
+
+def _fits(theta: NDArray, cov: NDArray, sigma: list, n_samples: list, n_eff: list, conv: list, status: list,
+          bound_cost: list, unbounded: NDArray, mu0: NDArray, prior_sd: NDArray,
+          config: ThermalFitConfig) -> list[ThermalFit]:
+    """fit_thermal's flags and records for every climb at once, from the optima and their
+    Laplace covariances ``cov [k, 4, 4]`` (the logger's position error added here, in place)."""
+    (wl, wh), (rl, rh) = config.strength_bounds_mps, config.radius_bounds_m
     sd = np.sqrt(cov[:, range(2), range(2)])
     cov[:, 2, 2] += config.position_sd_m**2
     cov[:, 3, 3] += config.position_sd_m**2
@@ -493,11 +513,9 @@ def fit_thermals(east_m: NDArray, north_m: NDArray, w_hat_mps: NDArray, spans: N
     r_bound = ((theta[:, 1] <= rl + tol_r) | (theta[:, 1] >= rh - tol_r)).tolist()
     w_det = (sd[:, 0] < config.determined_ratio * prior_sd[:, 0]).tolist()
     r_det = (sd[:, 1] < config.determined_ratio * prior_sd[:, 1]).tolist()
-    n_eff = stats[:, 2].tolist()
-    sigma = sigma.tolist()
     return [_made(ThermalFit, state=theta[c], covariance=cov[c], sigma_mps=sigma[c], n_samples=n_samples[c],
                   n_effective=n_eff[c], strength_at_bound=w_bound[c], radius_at_bound=r_bound[c],
                   strength_determined=w_det[c], radius_determined=r_det[c], prior_mean=mu0[c], prior_sd=prior_sd[c],
                   converged=conv[c], centre_status=status[c], unbounded_centre_m=unbounded[c],
                   bound_cost=float(bound_cost[c]))
-            for c in range(k)]
+            for c in range(theta.shape[0])]
