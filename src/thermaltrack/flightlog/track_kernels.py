@@ -29,8 +29,9 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     NUMBA_AVAILABLE = False
 
 from ..estimation.numpy_twins import add_reduce
+from ..estimation.offline_passes import _median_of
 
-__all__ = ["NUMBA_AVAILABLE", "record_spans"]
+__all__ = ["NUMBA_AVAILABLE", "record_spans", "recorded_steps", "turns", "circle_radius"]
 
 
 def _jit(f):
@@ -219,3 +220,59 @@ def turns(heading):
         v = (heading[j] - heading[j - 1] + pi) % two_pi - pi
         out[j] = 0.0 if v != v else v
     return out
+
+
+@_jit
+def circle_radius(ea, na, starts, ends):
+    """:func:`.tracking.circle_radius_m`'s loop: per circling segment ``starts[k]..ends[k]``
+    (those of 4 fixes or more) the median distance of the air-frame positions ``ea, na`` from
+    their mean, and the median of those; NaN without one (np.mean's pairwise sum, np.median's
+    middle values and NaN rule)."""
+    radii = np.empty(starts.size)
+    nr = 0
+    scratch = np.empty(ea.size)
+    for k in range(starts.size):
+        a, b = starts[k], ends[k]
+        if b - a < 3:
+            continue
+        m = b + 1 - a
+        me = add_reduce(ea, a, m) / m
+        mn = add_reduce(na, a, m) / m
+        for j in range(m):
+            scratch[j] = np.hypot(ea[a + j] - me, na[a + j] - mn)
+        radii[nr] = _median_of(scratch, m)
+        nr += 1
+    if nr == 0:
+        return np.nan
+    return _median_of(radii, nr)
+
+
+@_jit
+def climb_matches(t, east_m, north_m, c_start, c_end, c_east, c_north, r_start, r_end):
+    """:func:`.tracking.match_climbs`' loops for a time-ordered run (``t`` non-decreasing, every
+    time finite): per climb, the time the records cover of it and the distance from where the
+    aircraft circled to the nearest overlapping record's mean centre over the overlap (steps
+    ``searchsorted(t, lo, "left")`` to ``searchsorted(t, hi, "right")``, np.mean's pairwise
+    sum; Python's ``max``/``min`` of the bounds). Returns ``(covered_s, best_m)``."""
+    nc = c_start.size
+    covered = np.zeros(nc)
+    best = np.full(nc, np.inf)
+    for i in range(nc):
+        cov = 0.0
+        b = np.inf
+        for k in range(r_start.size):
+            lo = r_start[k] if r_start[k] > c_start[i] else c_start[i]
+            hi = r_end[k] if r_end[k] < c_end[i] else c_end[i]
+            if hi <= lo:
+                continue
+            cov += hi - lo
+            a = np.searchsorted(t, lo, "left")
+            z = np.searchsorted(t, hi, "right")
+            if z > a:
+                d = np.hypot(add_reduce(east_m, a, z - a) / (z - a) - c_east[i],
+                             add_reduce(north_m, a, z - a) / (z - a) - c_north[i])
+                if d < b:
+                    b = d
+        covered[i] = cov
+        best[i] = b
+    return covered, best
