@@ -103,8 +103,8 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
         wind_source = "estimated"  # our estimate from the circling drift
 
     if preset is None:
-        preset, preset_reason = recorded_flight_preset(flight, circ, None if ws.is_calm_assumption else ws,
-                                                       backend=front_backend)
+        calm_wind = ws.is_calm_assumption
+        preset, preset_reason = recorded_flight_preset(flight, circ, None if calm_wind else ws, backend=front_backend)
     else:
         preset_reason = "chosen by the caller"
     netto = None
@@ -146,9 +146,7 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
     result = track_flight(flight, w, wind=None if calm else ws, preset=preset, model=model,
                           progress=progress, wind_source="none" if calm else wind_source, backend=backend,
                           memory=memory, run_backend=front_backend)
-    climbs = [c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS]
+    matches = match_climbs([c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS], result, backend=front_backend)
     off = offline_thermals(flight, result, w_fit_mps=w_raw) if offline else None
-    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result,
-                    match_climbs(climbs, result, backend=front_backend),
-                    preset_reason, off)
+    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result, matches, preset_reason, off)
 

@@ -41,6 +41,37 @@ def _jit(f):
 
 
 @_jit
+def _is_thermal(t, z, alt, dpsi, a, b, min_duration_s, min_strength_mps, min_turn_rad):
+    """Whether steps ``a..b`` are a thermal by :func:`.tracking._cut_records`' rules (three steps
+    or more lasting ``min_duration_s``, a height gain, the mean energy rate, a full turn net),
+    and its gain and mean energy rate (np.mean's pairwise sum)."""
+    if b - a < 2 or t[b] - t[a] < min_duration_s:
+        return False, 0.0, 0.0
+    g = alt[b] - alt[a]
+    if not g > 0:
+        return False, 0.0, 0.0
+    mw = add_reduce(z, a, b - a + 1) / (b - a + 1)
+    if mw < min_strength_mps or abs(add_reduce(dpsi, a + 1, b - a)) < min_turn_rad:
+        return False, 0.0, 0.0
+    return True, g, mw
+
+
+@_jit
+def _min_max(x, a, b):
+    """``np.min`` and ``np.max`` of ``x[a:b + 1]`` (NaN if one is NaN)."""
+    lo = hi = x[a]
+    for j in range(a, b + 1):
+        v = x[j]
+        if v != v:
+            return np.nan, np.nan
+        if v < lo:
+            lo = v
+        elif v > hi:
+            hi = v
+    return lo, hi
+
+
+@_jit
 def record_spans(t, z, e, n, state, reset, alt, dpsi, near_distance_m, max_gap_s, min_duration_s, min_strength_mps,
                  min_turn_rad):
     """The thermal spans of a filter run of ``m`` steps.
@@ -89,32 +120,12 @@ def record_spans(t, z, e, n, state, reset, alt, dpsi, near_distance_m, max_gap_s
                 close = True
         if close and run_a >= 0:
             a, b = run_a, run_b
-            if b - a >= 2 and not (t[b] - t[a] < min_duration_s):
-                g = alt[b] - alt[a]
-                if g > 0:
-                    mw = add_reduce(z, a, b - a + 1) / (b - a + 1)
-                    if not (mw < min_strength_mps) and not (abs(add_reduce(dpsi, a + 1, b - a)) < min_turn_rad):
-                        lo = alt[a]        # np.min and np.max: NaN if any is NaN
-                        hi = alt[a]
-                        nan = False
-                        for j in range(a, b + 1):
-                            v = alt[j]
-                            if v != v:
-                                nan = True
-                            elif v < lo:
-                                lo = v
-                            elif v > hi:
-                                hi = v
-                            in_thermal[j] = True
-                        if nan:
-                            lo = hi = np.nan
-                        first[count] = a
-                        last[count] = b
-                        gain[count] = g
-                        mean_w[count] = mw
-                        base[count] = lo
-                        top[count] = hi
-                        count += 1
+            ok, g, mw = _is_thermal(t, z, alt, dpsi, a, b, min_duration_s, min_strength_mps, min_turn_rad)
+            if ok:
+                in_thermal[a:b + 1] = True
+                first[count], last[count], gain[count], mean_w[count] = a, b, g, mw
+                base[count], top[count] = _min_max(alt, a, b)
+                count += 1
             run_a = -1
         if k < m and near:
             if run_a < 0:
