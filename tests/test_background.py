@@ -168,6 +168,52 @@ def test_track_writes_the_same_bytes_in_parallel_and_serially(tmp_path, monkeypa
 
 
 @pytest.mark.flightdata
+def test_track_without_figures_writes_the_same_bytes_in_parallel_and_serially(tmp_path, monkeypatch, capsys):
+    # without figures the superlog and the map page are written by two forked children
+    # beside this process's other exports (cli/track.py, _write_outputs)
+    from thermaltrack.cli import main
+
+    igc = flight_file("xcsoar_0asljd01.igc")
+    _two_idle_cpus(monkeypatch)
+    forks = []
+    real_fork = background._fork
+    monkeypatch.setattr(background, "_fork", lambda: forks.append(1) or real_fork())
+    assert main(["track", str(igc), "--out", str(tmp_path / "par"), "--quiet", "--no-figures"]) == 0
+    par_text = capsys.readouterr().out.replace(str(tmp_path / "par"), "OUT")
+    assert len(forks) == 2 and _no_children_left()
+    monkeypatch.setenv(background.SERIAL_ENV, "1")
+    assert main(["track", str(igc), "--out", str(tmp_path / "ser"), "--quiet", "--no-figures"]) == 0
+    assert len(forks) == 2  # serially: no fork
+    assert capsys.readouterr().out.replace(str(tmp_path / "ser"), "OUT") == par_text
+    par, ser = _files(tmp_path / "par"), _files(tmp_path / "ser")
+    assert {"superlog.csv", "flight_map.html", "map_assets/leaflet.js", "thermals.kml"} <= set(par)
+    assert sorted(par) == sorted(ser)
+    for name in par:
+        assert par[name] == ser[name], name
+
+
+@pytest.mark.flightdata
+def test_a_map_page_error_in_its_child_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    from thermaltrack.report import flight_map, webmap
+
+    def broken(*args, **kwargs):
+        raise InputError("the map page cannot be written")
+
+    monkeypatch.setattr(webmap, "write_map", broken)
+    monkeypatch.setattr(flight_map, "write_map", broken)  # the child is forked after this
+    _two_idle_cpus(monkeypatch)
+    from thermaltrack.cli import main
+
+    igc = flight_file("aerofiles_skytraxx21-2023-04-15.igc")
+    assert main(["track", str(igc), "--out", str(tmp_path), "--quiet", "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["thermaltrack track: error: the map page cannot be written"]
+    assert _no_children_left()
+    assert (tmp_path / "superlog.csv").stat().st_size > 0  # the other child finished its file
+    assert not list(tmp_path.glob(".*.tmp"))  # no half-written file
+
+
+@pytest.mark.flightdata
 @pytest.mark.parametrize("where", ["_plot_altitude_time", "_plot_altitude_distance", "_plot_track_energy"])
 def test_a_figure_error_in_a_child_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, where):
     # the worker draws the track's figure, a child of it each altitude figure: an error in

@@ -113,6 +113,12 @@ def test_track_runs_without_what_it_does_not_use(tmp_path):
     # worker imports matplotlib, not this process
     mods = _modules_after_track(tmp_path / "a", "--no-figures", serial=True)
     assert not mods & {"matplotlib", "pymavlink", "dask", "pyarrow", "h3", "jsbsim"}
+    # nor what the libraries it uses import for features it does not use: dateutil's parser
+    # (pymap3d's str2dt, aerofiles' OpenAir reader: geo.py, flightlog/__init__.py), aerofiles'
+    # other formats, OpenSSL's hashlib (the kernels' key: estimation/kernel_aot.py)
+    assert not mods & {"dateutil.parser", "dateutil.tz", "aerofiles.openair", "aerofiles.welt2000",
+                       "aerofiles.xcsoar", "aerofiles.flarmcfg", "hashlib", "_hashlib"}
+    assert {"pymap3d", "aerofiles.igc.reader", "aerofiles.seeyou"} <= mods  # they did their work
     if "numba" not in mods:  # the kernels built ahead of time (tests/test_kernel_aot.py); numba imports zipfile
         assert not mods & {"zipfile", "importlib.readers"}
     assert "thermaltrack.flightlog.pipeline" in mods  # it did run
@@ -123,3 +129,50 @@ def test_track_runs_without_what_it_does_not_use(tmp_path):
         assert "matplotlib" not in mods and (tmp_path / "b" / "track_energy.png").stat().st_size > 0
     mods = _modules_after_track(tmp_path / "c", serial=True)  # serially, this process draws
     assert "matplotlib" in mods and (tmp_path / "c" / "track_energy.png").stat().st_size > 0
+
+
+def test_the_deferred_packages_still_give_every_name(tmp_path):
+    # a new process: the track path's import state, then every use the libraries document
+    code = ("import sys\nimport thermaltrack.flightlog, thermaltrack.geo\n"
+            "from aerofiles.igc.reader import Reader\n"
+            "assert 'aerofiles.openair' not in sys.modules and 'dateutil.parser' not in sys.modules\n"
+            "import aerofiles, pymap3d\n"
+            "from aerofiles import OpenAirReader, SeeYouWriter\n"
+            "print(aerofiles.IGCWriter.__name__, OpenAirReader.__module__, SeeYouWriter.__module__)\n"
+            "print(pymap3d.str2dt('2020-05-06T07:08:09').isoformat())\n"
+            "import dateutil.parser\nprint(dateutil.parser.parse('2021-01-02').date())\n"
+            "try:\n    aerofiles.no_such_name\nexcept AttributeError as e:\n    print('AttributeError')\n")
+    out = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=SRC), capture_output=True,
+                         text=True, check=True).stdout.split("\n")
+    assert out[:4] == ["Writer aerofiles.openair.reader aerofiles.seeyou.writer", "2020-05-06T07:08:09",
+                       "2021-01-02", "AttributeError"]
+
+
+def test_import_without_leaves_the_module_importable():
+    from thermaltrack._lazy import import_without
+
+    sys.modules.pop("tests_no_such_optional", None)
+    json_mod = import_without("json", ("tests_no_such_optional", "json"))  # json already imported: left alone
+    assert json_mod.dumps([1]) == "[1]" and "tests_no_such_optional" not in sys.modules
+
+
+def test_the_program_ends_without_teardown_but_with_its_exit_work(tmp_path):
+    # thermaltrack's entry ends the process with os._exit after the atexit handlers and a
+    # flush of its output (cli/__init__.py, end_process): the output is all there, the
+    # handlers ran, the exit code is the command's
+    code = ("import atexit, sys\nfrom thermaltrack.cli import end_process\n"
+            f"atexit.register(lambda: open({str(tmp_path / 'ran')!r}, 'w').write('yes'))\n"
+            "sys.stdout.write('x' * 100000)\nend_process(3)\n")
+    r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=SRC), capture_output=True)
+    assert r.returncode == 3 and r.stdout == b"x" * 100000
+    assert (tmp_path / "ran").read_text() == "yes"
+    # a non-daemon thread still running: the plain exit, which waits for it (the thread
+    # waits for a line this test sends once the process is at its end)
+    code = ("import threading, sys\nfrom thermaltrack.cli import end_process\n"
+            "t = threading.Thread(target=lambda: print('thread got', sys.stdin.readline().strip(), flush=True))\n"
+            "t.start()\nprint('ending', flush=True)\nend_process(0)\n")
+    p = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=SRC), stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline() == "ending\n"
+    out, _ = p.communicate("go\n", timeout=60)
+    assert p.returncode == 0 and out == "thread got go\n"

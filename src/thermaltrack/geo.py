@@ -14,13 +14,28 @@ local ``up_m`` is then the height above home, and the geoid's slope over a fligh
 """
 from __future__ import annotations
 
+import importlib
+import sys
 from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-import pymap3d
 
+from ._lazy import import_without
 from .errors import InputError
+
+# pymap3d's package imports dateutil's parser (for str2dt: times given as text; the
+# conversions here take numbers): 9-18 ms of `thermaltrack track`'s start (docs/flights.md,
+# "Speed"). Imported as if it were not there, then given back to pymap3d's module as the
+# dateutil package, whose own __getattr__ imports the parser at str2dt's first use.
+pymap3d = import_without("pymap3d", ("dateutil.parser",))
+_timeconv = sys.modules.get("pymap3d.timeconv")
+if _timeconv is not None and not hasattr(_timeconv, "dateutil"):
+    try:
+        _timeconv.dateutil = importlib.import_module("dateutil")
+    except ImportError:  # not installed: pymap3d's own fallback (str2dt asks for it)
+        pass
+del _timeconv
 
 __all__ = ["HomePoint", "geodetic_to_enu", "enu_to_geodetic", "as_home", "rectangle_area_m2"]
 

@@ -19,7 +19,7 @@ from typing import NoReturn
 
 from ..errors import OPTIONAL_PACKAGES, MissingExtraError, ThermaltrackError
 
-__all__ = ["main", "build_parser", "SUBCOMMANDS", "COMMAND_HELP"]
+__all__ = ["main", "entry", "build_parser", "SUBCOMMANDS", "COMMAND_HELP"]
 
 #: subcommand modules under ``thermaltrack.cli``, in the order ``--help`` lists them
 SUBCOMMANDS: list[str] = ["openloop", "closedloop", "wind", "compare", "demo", "live", "sim_vehicle", "track", "aircraft", "map",
@@ -237,6 +237,44 @@ def main(argv: list[str] | None = None) -> int:
             release()
 
 
+def entry() -> "NoReturn":
+    """The program: ``python -m thermaltrack`` and the ``thermaltrack`` script. Runs
+    :func:`main` on ``sys.argv`` and ends the process with its exit code, without the
+    interpreter's teardown when nothing is left to do (:func:`end_process`)."""
+    end_process(main())
+
+
+def end_process(code: int) -> "NoReturn":
+    """End the process with exit code ``code`` as the interpreter's exit would, less its
+    teardown: freeing every module's objects one by one (numpy's, the parser's, ours) is
+    40-60 ms of ``thermaltrack track``'s 0.3 s (docs/flights.md, "Speed") and writes
+    nothing (every output file is complete when written: atomic writes; every forked child
+    has been waited for). What the exit does that matters still happens, in its order:
+    non-daemon threads are waited for (else: the plain exit), the ``atexit`` handlers run
+    (logging's, matplotlib's, tqdm's), standard output and error are flushed. The plain
+    exit when a profiler or tracer is attached (``python -m cProfile``, coverage: they
+    write their results at exit) or a flush fails (a closed pipe: the exit reports it as
+    Python does)."""
+    import threading
+
+    if (sys.getprofile() is not None or sys.gettrace() is not None
+            or any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread())):
+        sys.exit(code)
+    import atexit
+
+    run_exit_functions = getattr(atexit, "_run_exitfuncs", None)
+    if run_exit_functions is None:  # pragma: no cover - not CPython
+        sys.exit(code)
+    run_exit_functions()  # and forgets them: the plain exit below would not run them twice
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except BaseException:
+        sys.exit(code)
+    os._exit(code)
+
+
 def _main(argv: list[str]) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -268,4 +306,4 @@ def _main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

@@ -295,28 +295,32 @@ def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, paral
 
 
 def _write_outputs(analysis, out: Path, *, parallel: bool) -> dict[str, Path]:
-    """The exports and the map page into ``out``; ``parallel``: the superlog, the longest
-    export (its float-to-text), written by a forked child beside the others (not while a
-    figure worker imports matplotlib: the exports end before it does, and a third process
-    would only slow it)."""
+    """The exports and the map page into ``out``; ``parallel``: the superlog (its
+    float-to-text) and the map page (its track's JSON), the two longest, each written by a
+    forked child while this process writes the other exports (not while a figure worker
+    imports matplotlib: the exports end before it does, and more processes would only
+    slow it)."""
     from ..report.exports import write_exports
     from ..report.flight_map import write_flight_map
 
-    superlog = None
+    superlog = page = None
     if parallel:
         from ..flightlog.superlog import write_superlog
         from ..report.background import start_background
 
         out.mkdir(parents=True, exist_ok=True)
         superlog = start_background("superlog.csv", write_superlog, out / "superlog.csv", analysis.result.superlog_table())
+        page = start_background("flight_map.html", write_flight_map, analysis.result, out)
     try:
         paths = write_exports(analysis.result, out, offline=analysis.offline, superlog=superlog is None)
-        paths["map"] = write_flight_map(analysis.result, out)   # flight_map.html: offline, the thermal map's component
+        # flight_map.html: offline, the thermal map's component
+        paths["map"] = write_flight_map(analysis.result, out) if page is None else page.result()
         if superlog is not None:
             paths["superlog"] = superlog.result()
     finally:
-        if superlog is not None:
-            superlog.close()
+        for child in (superlog, page):
+            if child is not None:
+                child.close()
     return paths
 
 

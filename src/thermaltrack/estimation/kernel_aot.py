@@ -28,7 +28,6 @@ says so and the JIT stays the path.
 """
 from __future__ import annotations
 
-import hashlib
 import importlib.machinery
 import importlib.util
 import os
@@ -40,6 +39,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .kernel_layout import _MODEL, MODEL_CODES, _wind_inputs
+
+try:  # the interpreter's own SHA-256, the same digest: hashlib's import loads OpenSSL, 3 ms of
+    from _sha256 import sha256  # `thermaltrack track`'s start (docs/flights.md, "Speed")
+except ImportError:  # pragma: no cover - not CPython 3.11
+    from hashlib import sha256
 
 __all__ = ["build", "load", "run_one", "offline_kernels", "module_path"]
 
@@ -86,7 +90,7 @@ def module_path() -> Path | None:
     if not nb:
         return None
     here = Path(__file__).resolve().parent
-    h = hashlib.sha256(f"{nb} {sys.version} {sys.platform}".encode())
+    h = sha256(f"{nb} {sys.version} {sys.platform}".encode())
     for name in _SOURCES:
         h.update((here / name).read_bytes())
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]

@@ -6,7 +6,11 @@ pymavlink are imported only when a file is read, so the superlog writer works wi
 them. Wind, the no-airspeed energy path and tracking live in ``wind``, ``igc_energy``,
 ``tracking`` and ``pipeline``. See ``docs/flights.md``.
 """
-from .._lazy import lazy_exports
+from .._lazy import defer_package_init, lazy_exports
+
+# the IGC readers import aerofiles.igc and the CUP export aerofiles.seeyou, not the other
+# formats aerofiles' __init__ imports (../_lazy.py)
+defer_package_init("aerofiles")
 
 #: public name -> its module (imported on first use: ../_lazy.py)
 _LAZY: dict[str, str] = {

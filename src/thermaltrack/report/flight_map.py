@@ -43,7 +43,8 @@ def write_flight_map(result: TrackResult, out_dir: str | os.PathLike[str], *, na
                      max_points: int = 4000) -> Path:
     """Write ``out_dir/NAME.html`` (and its ``map_assets/``) for one tracked flight."""
     tel = result.flight.telemetry
-    k = np.unique(np.linspace(0, len(tel) - 1, min(max_points, len(tel))).astype(int))
+    k = np.linspace(0, len(tel) - 1, min(max_points, len(tel))).astype(int)
+    k = k[np.concatenate([[True], k[1:] != k[:-1]])] if k.size else k  # np.unique of sorted indices (without numpy.ma)
     lat, lon, t = tel.lat_deg[k], tel.lon_deg[k], tel.time_s[k]
     climb = np.gradient(np.asarray(result.flight.climb_alt_m, float)[k], t) if k.size > 1 else np.zeros(k.size)
     # a 5-sample running mean: a logger's 1 m altitude steps make single-fix climbs jumpy

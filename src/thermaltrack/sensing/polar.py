@@ -295,8 +295,10 @@ def _clean_points(airspeed_mps: npt.ArrayLike, sink_mps: npt.ArrayLike, need: in
     if np.any(v <= 0):
         k = int(np.flatnonzero(v <= 0)[0])
         raise InputError(f"polar fit: point {k} has airspeed {v[k]} <= 0")
-    if np.unique(v).size < need:
-        raise InputError(f"polar fit needs at least {need} distinct airspeeds, got {np.unique(v).size}")
+    # distinct values by sorting (np.unique imports numpy.ma, 8 ms of `thermaltrack track`'s start)
+    n_distinct = int(np.count_nonzero(np.diff(np.sort(v)))) + 1 if v.size else 0
+    if n_distinct < need:
+        raise InputError(f"polar fit needs at least {need} distinct airspeeds, got {n_distinct}")
     return v, s
 
 
