@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._numeric import median, nanmedian
 from ..errors import ConfigurationError
 from ..sensing.lowpass import lowpass_gain, lowpass_series
 from ..sensing.polar import ARDUPILOT_DEFAULT_POLAR, STANDARD_GRAVITY_MPS2, SinkPolar
@@ -78,11 +79,11 @@ def guess_polar(flight: Flight) -> tuple[SinkPolar, str]:
         return ASG29_18M, f"header says {text.strip()!r}"
     tel = flight.telemetry
     if tel.airspeed_mps is not None and np.any(np.isfinite(tel.airspeed_mps)):
-        v = float(np.nanmedian(tel.airspeed_mps))
+        v = nanmedian(tel.airspeed_mps)
     else:
         _, ve, vn, _ = chord_velocities(tel.time_s, tel.east_m, tel.north_m)
         s = np.hypot(ve, vn)
-        v = float(np.median(s[s > 3.0])) if np.any(s > 3.0) else 0.0
+        v = median(s[s > 3.0]) if np.any(s > 3.0) else 0.0
     if v < 16.0:
         return PARAGLIDER_EN_C, f"median speed {v:.1f} m/s (paraglider range)"
     return STANDARD_CLASS_15M, f"median speed {v:.1f} m/s (sailplane range)"
@@ -147,7 +148,7 @@ def _median_above(x: np.ndarray, t: np.ndarray, window_s: float, threshold: floa
     out = 2 * above > m
     tie = np.flatnonzero((2 * above == m) & (m % 2 == 0))
     for k in tie:  # the ambiguous even windows only
-        out[k] = bool(np.median(x[lo[k]:hi[k]]) > threshold)
+        out[k] = bool(median(x[lo[k]:hi[k]]) > threshold)
     return out & (c_nan[hi] - c_nan[lo] == 0)
 
 

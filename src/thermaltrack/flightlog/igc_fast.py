@@ -107,7 +107,7 @@ def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_e
             v *= 10
             v += dd[:, c]
         f[name] = v.astype(float)
-    digit_cols = np.unique(np.concatenate([np.arange(a, b) for _, a, b in fields]))
+    digit_cols = np.array(sorted({c for _, a, b in fields for c in range(a, b)}))  # np.unique's, without numpy.ma
     digits_ok = is_digit[:, digit_cols].all(axis=1)
     simple = (printable & (lens >= need) & digits_ok
               & ((ns == ord("N")) | (ns == ord("S"))) & ((ew == ord("E")) | (ew == ord("W"))))

@@ -135,7 +135,10 @@ def resample(series: Series | None, t: np.ndarray, max_gap_s: float = MAX_GAP_S)
     j = np.clip(np.searchsorted(ts, t), 1, max(ts.size - 1, 1))
     gap = (ts[j] - ts[j - 1]) if ts.size > 1 else np.zeros_like(t)
     # a time the stream has a value at is never in a gap (the position stream's own velocity)
-    bad = ((t < ts[0] - max_gap_s) | (t > ts[-1] + max_gap_s) | (gap > max_gap_s)) & ~np.isin(t, ts)
+    # np.isin(t, ts) by a search in the sorted, distinct ts (np.isin sorts with np.unique,
+    # which imports numpy.ma: 8 ms of `thermaltrack track`'s start)
+    at = np.minimum(np.searchsorted(ts, t), ts.size - 1)
+    bad = ((t < ts[0] - max_gap_s) | (t > ts[-1] + max_gap_s) | (gap > max_gap_s)) & (ts[at] != t)
     out[bad] = np.nan
     return out[:, 0] if out.shape[1] == 1 else out
 

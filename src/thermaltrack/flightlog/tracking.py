@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._numeric import median
 from ..estimation.contract import STATE_FIELDS, ThermalEstimate
 from ..geo import enu_to_geodetic
 from ..presets import RECORDED_FLIGHT, RECORDED_FLIGHT_SLOW, ThermalFilterPreset, get_preset
@@ -75,8 +76,8 @@ def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
         sl = slice(seg.start, seg.end + 1)
         if seg.end - seg.start < 3:
             continue
-        radii.append(float(np.median(np.hypot(ea[sl] - np.mean(ea[sl]), na[sl] - np.mean(na[sl])))))
-    return float(np.median(radii)) if radii else float("nan")
+        radii.append(median(np.hypot(ea[sl] - np.mean(ea[sl]), na[sl] - np.mean(na[sl]))))
+    return median(radii) if radii else float("nan")
 
 
 def recorded_flight_preset(flight: Flight, segments: list[CirclingSegment],
