@@ -192,12 +192,21 @@ def _non_fix_lines(lines: _Lines, source: str) -> tuple[list[str], int | None]:
     return head_lines, n_before_b
 
 
+#: record types _parse_header does not give aerofiles: their results (aerofiles' k_records,
+#: event, satellite, security, comment and DGPS lists) are not read
+_UNUSED_RECORDS = frozenset("KEFGLD")
+
+
 def _parse_header(head_lines: list[str], source: str, Reader) -> tuple[dict, list, list, list[str]]:
     """Header and extension definitions through aerofiles' full reader, on the non-B lines
     (fast, and its B-record error handling would hide line numbers): (header, the I record's
     B extensions, the J record's K extensions, notes)."""
+    # without the records whose aerofiles result is not used here and whose decoding cannot
+    # fail the read (each goes into its own list; K, E, F decode a time each: 86 strptime
+    # calls on xcsoar_0asljd01.igc); the K records are decoded by the fix pass
+    used = [ln for ln in head_lines if ln[:1] not in _UNUSED_RECORDS]
     try:
-        parsed = Reader().read(io.StringIO("\n".join(head_lines) + "\n"))
+        parsed = Reader().read(io.StringIO("\n".join(used) + "\n"))
     except Exception as exc:  # aerofiles raises bare exceptions on some malformed headers
         raise InputError(f"cannot parse the IGC header ({type(exc).__name__}: {exc})", source=source) from exc
     header = parsed["header"][1] or {}

@@ -29,14 +29,29 @@ def _climb_colour(k: int) -> str:
     return f"#{r:02x}40{b:02x}"
 
 
-def _ellipse(result: TrackResult, th, n: int = 48) -> list[list[float]]:
-    """The 2-sigma ellipse of the thermal's centre as a closed (lon, lat) ring."""
-    ve, vn, c = th.centre_cov_m2
-    vals, vecs = np.linalg.eigh(np.array([[ve, c], [c, vn]]))
+#: each class's colour, worked out once (a flight's track has thousands of runs)
+_CLASS_COLOURS = [_climb_colour(k) for k in range(len(CLIMB_CLASSES_MPS) - 1)]
+
+
+def _ellipses(result: TrackResult, thermals, n: int = 48) -> list[list[list[float]]]:
+    """The 2-sigma ellipse of each thermal's centre as a closed (lon, lat) ring: the rings'
+    points through one conversion to latitude and longitude (one pymap3d call, not one a
+    thermal: the same values, elementwise)."""
     a = np.linspace(0.0, 2 * np.pi, n + 1)
-    pts = vecs @ (2.0 * np.sqrt(np.maximum(vals, 0.0))[:, None] * np.vstack([np.cos(a), np.sin(a)]))
-    lat, lon, _ = enu_to_geodetic(th.east_m + pts[0], th.north_m + pts[1], np.zeros(a.size), result.flight.telemetry.home)
-    return [[float(x), float(y)] for x, y in zip(lon, lat)]
+    circle = np.vstack([np.cos(a), np.sin(a)])
+    east, north = [], []
+    for th in thermals:
+        ve, vn, c = th.centre_cov_m2
+        vals, vecs = np.linalg.eigh(np.array([[ve, c], [c, vn]]))
+        pts = vecs @ (2.0 * np.sqrt(np.maximum(vals, 0.0))[:, None] * circle)
+        east.append(th.east_m + pts[0])
+        north.append(th.north_m + pts[1])
+    if not east:
+        return []
+    lat, lon, _ = enu_to_geodetic(np.concatenate(east), np.concatenate(north), np.zeros(a.size * len(east)),
+                                  result.flight.telemetry.home)
+    ring = list(zip(lon.tolist(), lat.tolist()))
+    return [[list(p) for p in ring[k * a.size:(k + 1) * a.size]] for k in range(len(east))]
 
 
 def write_flight_map(result: TrackResult, out_dir: str | os.PathLike[str], *, name: str = "flight_map",
@@ -52,20 +67,23 @@ def write_flight_map(result: TrackResult, out_dir: str | os.PathLike[str], *, na
     cls = np.clip(np.digitize(climb, CLIMB_CLASSES_MPS[1:-1]), 0, len(CLIMB_CLASSES_MPS) - 2)
     lines = []
     edges = np.flatnonzero(np.diff(cls)) + 1
-    for a, b in zip(np.concatenate([[0], edges]), np.concatenate([edges, [cls.size]])):
-        seg = slice(a, min(b + 1, cls.size))     # overlap one point so the line is continuous
-        lines.append({"coords": [[round(x, 6), round(y, 6)] for x, y in zip(lat[seg].tolist(), lon[seg].tolist())],
-                      "color": _climb_colour(int(cls[a]))})
+    # Python floats rounded once each (a run's last point is the next run's first)
+    pts = [[round(x, 6), round(y, 6)] for x, y in zip(lat.tolist(), lon.tolist())]
+    for a, b, c in zip(np.concatenate([[0], edges]).tolist(), np.concatenate([edges, [cls.size]]).tolist(),
+                       cls[np.concatenate([[0], edges])].tolist()):
+        # overlap one point so the line is continuous
+        lines.append({"coords": pts[a:min(b + 1, cls.size)], "color": _CLASS_COLOURS[c]})
     features = []
     points = []
-    for th in result.thermals:
+    rings = _ellipses(result, result.thermals)
+    for th, ring in zip(result.thermals, rings):
         popup = {"thermal": th.index, "start UTC": th.start_utc.strftime("%H:%M:%S") if th.start_utc else f"{th.start_s:.0f} s",
                  "climb m/s": round(th.mean_climb_mps, 2), "gain m": round(th.height_gain_m), "base m": round(th.base_m),
                  "top m": round(th.top_m), "W m/s": round(th.strength_mps, 2), "R m": round(th.radius_m),
                  "2 sigma m": round(2 * th.sigma_m), "drift m/s": round(float(np.hypot(th.drift_east_mps, th.drift_north_mps)), 1)}
         points.append({"lat": th.lat_deg, "lon": th.lon_deg, "label": f"thermal {th.index}", "color": "#e22",
                        "popup": popup})
-        features.append({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [_ellipse(result, th)]},
+        features.append({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [ring]},
                          "properties": {"style": {"color": "#a00", "weight": 1, "fillColor": "#f66", "fillOpacity": 0.15},
                                         "popup": popup}})
         features.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": [
