@@ -116,9 +116,9 @@ def test_track_runs_without_what_it_does_not_use(tmp_path):
     # nor what the libraries it uses import for features it does not use: dateutil's parser
     # (pymap3d's str2dt, aerofiles' OpenAir reader: geo.py, flightlog/__init__.py), aerofiles'
     # other formats, OpenSSL's hashlib (the kernels' key: estimation/kernel_aot.py), numpy.ma
-    # (np.median, np.unique, np.isin import it: _numeric.py)
+    # (np.median, np.unique, np.isin import it: _numeric.py), html's entity table (report/io.py)
     assert not mods & {"dateutil.parser", "dateutil.tz", "aerofiles.openair", "aerofiles.welt2000",
-                       "aerofiles.xcsoar", "aerofiles.flarmcfg", "hashlib", "_hashlib", "numpy.ma"}
+                       "aerofiles.xcsoar", "aerofiles.flarmcfg", "hashlib", "_hashlib", "numpy.ma", "html.entities"}
     assert {"pymap3d", "aerofiles.igc.reader", "aerofiles.seeyou"} <= mods  # they did their work
     if "numba" not in mods:  # the kernels built ahead of time (tests/test_kernel_aot.py); numba imports zipfile
         assert not mods & {"zipfile", "importlib.readers"}

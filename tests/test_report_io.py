@@ -42,3 +42,18 @@ def test_save_figure_writes_a_png(tmp_path):
     dest = save_figure(fig, tmp_path / "f.png", dpi=20)
     assert dest.read_bytes()[:4] == b"\x89PNG"
     assert not plt.fignum_exists(fig.number)
+
+
+def test_escape_markup_is_html_escape():
+    # report/io.escape_markup stands in for html.escape (without importing html's entity table)
+    import html
+    import random
+
+    from thermaltrack.report.io import escape_markup
+
+    rng = random.Random(7)
+    alphabet = "ab&<>\"' \u00e9&amp;;#x27"
+    for _ in range(2000):
+        text = "".join(rng.choice(alphabet) for _ in range(rng.randrange(0, 12)))
+        assert escape_markup(text) == html.escape(text)
+        assert escape_markup(text, quote=False) == html.escape(text, quote=False)

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import csv
 import functools
-import html
 import io
 import json
 import math
@@ -46,10 +45,10 @@ import numpy as np
 
 from ..flightlog.superlog import write_superlog
 from ..flightlog.tracking import ThermalRecord, TrackResult
-from .io import write_atomic, write_json
+from .io import escape_markup, write_atomic, write_json
 
 #: XML text escaping (&, <, >): xml.sax.saxutils.escape's, without its import of urllib.request (http, ssl: 20 ms)
-escape = functools.partial(html.escape, quote=False)
+escape = functools.partial(escape_markup, quote=False)
 
 __all__ = ["CSV_COLUMNS", "thermals_csv", "thermals_geojson", "thermals_kml", "thermals_cup", "write_exports",
            "CUP_STYLE_THERMAL"]

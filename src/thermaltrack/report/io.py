@@ -16,7 +16,17 @@ import numpy as np
 
 from ..fileio import write_atomic
 
-__all__ = ["write_atomic", "write_json", "to_jsonable", "save_figure"]
+__all__ = ["write_atomic", "write_json", "to_jsonable", "save_figure", "escape_markup"]
+
+
+def escape_markup(text: str, quote: bool = True) -> str:
+    """``html.escape(text, quote)``: its replacements in its order (``&`` first), without
+    importing :mod:`html` (its HTML5 entity table, html.entities: 1-2 ms of ``thermaltrack
+    track``'s start, docs/flights.md "Speed")."""
+    text = text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    if quote:
+        text = text.replace('"', "&quot;").replace("'", "&#x27;")
+    return text
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -23,12 +23,13 @@ with the network off.
 """
 from __future__ import annotations
 
-import html
 import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from .io import escape_markup
 
 __all__ = ["MapLayers", "write_map", "vendor_dir", "ASSETS"]
 
@@ -209,10 +210,10 @@ def write_map(out_dir: str | os.PathLike[str], layers: MapLayers, *, name: str =
     out.mkdir(parents=True, exist_ok=True)
     _copy_assets(out / "map_assets")
     data = {"cells": layers.cells, "color_by": list(layers.color_by), "popup_fields": [list(f) for f in layers.popup_fields],
-            "points": layers.points, "lines": layers.lines, "shapes": layers.shapes, "title": html.escape(layers.title),
-            "subtitle": html.escape(layers.subtitle)}
+            "points": layers.points, "lines": layers.lines, "shapes": layers.shapes, "title": escape_markup(layers.title),
+            "subtitle": escape_markup(layers.subtitle)}
     text = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
-    page = _PAGE.format(title=html.escape(layers.title), data=text)
+    page = _PAGE.format(title=escape_markup(layers.title), data=text)
     p = out / f"{name}.html"
     tmp = out / f".{name}.html.tmp"
     tmp.write_text(page, encoding="utf-8")
