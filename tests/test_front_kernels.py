@@ -189,3 +189,91 @@ def test_the_kernels_run_from_numbas_cache_for_every_array_kind(tmp_path):
         r = subprocess.run([sys.executable, "-c", _KERNELS_RUN, kinds], capture_output=True, text=True, env=env,
                            timeout=600)
         assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-500:]
+
+
+def test_velocity_from_track_is_numpys_gradient():
+    """Even and uneven spacing (numpy's two forms), 2 and 3 samples (its edge rules), NaN positions."""
+    from thermaltrack.telemetry import _velocity_from_track
+
+    rng = np.random.default_rng(4)
+    for size, uneven in ((2, False), (3, False), (3, True), (500, False), (500, True)):
+        t = np.arange(size, dtype=float) * 4.0 + 100.0
+        if uneven:
+            t = np.cumsum(rng.choice([1.0, 2.0, 7.5], size=size))
+        e, n, u = (np.cumsum(rng.normal(scale=30.0, size=size)) for _ in range(3))
+        e[size // 2] = np.nan
+        _same_arrays(fk.velocity_from_track(t, e, n, u), _velocity_from_track(t, e, n, u, "x"), f"{size} {uneven}")
+
+
+def test_interp_is_numpys_at_the_nodes_and_ends():
+    x = np.array([-5.0, 0.0, 0.5, 1.0, 2.0, 2.0, 3.5, 9.0, 10.0, 11.0])
+    for xp, fp in ((np.array([0.0, 1.0, 3.0, 10.0]), np.array([1.0, -2.0, np.inf, 4.0])),
+                   (np.array([2.0]), np.array([7.0])),
+                   (np.array([0.0, 10.0]), np.array([1e308, -1e308]))):
+        out = np.empty(x.size)
+        with np.errstate(invalid="ignore", over="ignore"):
+            fk._interp_sorted(x, xp, fp, out)
+            _same_arrays(out, np.interp(x, xp, fp), str(xp))
+
+
+def test_netto_with_logged_airspeed_gaps_and_engine(archive):
+    """The compiled netto against numpy's with a TAS column good at most fixes (the logged-airspeed
+    branch), uneven fix spacing (a dropped stretch: np.gradient's uneven form) and an engine run."""
+    fl = read_igc_fast(archive[1], decoder="compiled")
+    tel = fl.telemetry
+    rng = np.random.default_rng(6)
+    keep = np.ones(len(tel), bool)
+    keep[200:230] = False
+    keep[rng.integers(0, len(tel), 40)] = False
+    sub = tel[keep]
+    tas = np.hypot(sub.vel_ned_mps[:, 0], sub.vel_ned_mps[:, 1]) + rng.normal(scale=1.0, size=len(sub))
+    tas[rng.integers(0, len(sub), 100)] = np.nan
+    engine = np.zeros(len(sub), bool)
+    engine[50:60] = True
+    flights = [dataclasses.replace(fl, telemetry=sub.replace(airspeed_mps=np.clip(tas, 0, None)), engine_on=engine,
+                                   pressure_alt_m=None),
+               dataclasses.replace(fl, telemetry=sub, engine_on=None, pressure_alt_m=None)]
+    for flight in flights:
+        t, e, n = flight.telemetry.time_s, flight.telemetry.east_m, flight.telemetry.north_m
+        circ = detect_circling(t, e, n, flight.climb_alt_m)
+        ws, _ = circling_wind(t, e, n, circ)
+        polar, _ = guess_polar(flight)
+        a = netto_from_flight(flight, ws, polar)
+        b = netto_from_flight(flight, ws, polar, backend="compiled")
+        assert a.airspeed_source == b.airspeed_source
+        for f in dataclasses.fields(a):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            if isinstance(x, np.ndarray):
+                _same_arrays(y, x, f.name)
+            else:
+                assert y == x, f.name
+    assert netto_from_flight(flights[0], ws, polar, backend="compiled").airspeed_source.startswith("logged")
+
+
+def test_track_cells_compiled_are_the_references(archive):
+    """The compiled thinning takes the same fixes, so the same cells: the synthetic flights, a track
+    with NaN fixes, one that stands still, one fix, none, and the shared real flights' tracks."""
+    from thermaltrack.maps.h3cells import track_cells
+
+    tracks = []
+    for p in archive[:6]:
+        tel = read_igc_fast(p, decoder="compiled").telemetry
+        tracks.append((tel.lat_deg, tel.lon_deg))
+    lat, lon = (np.array(c) for c in tracks[0])
+    lat[::7] = np.nan
+    lon[3::11] = np.nan
+    tracks += [(lat, lon), (np.full(50, 46.5), np.full(50, 7.25)), (np.array([46.5]), np.array([7.0])),
+               (np.zeros(0), np.zeros(0)), (np.full(5, np.nan), np.full(5, 8.0))]
+    for res in (7, 8, 9):
+        for i, (la, lo) in enumerate(tracks):
+            assert track_cells(la, lo, res, backend="compiled") == track_cells(la, lo, res), (res, i)
+    assert len(track_cells(*tracks[0], 8, backend="compiled")) >= 10   # a real track's cells, not an empty list
+
+
+@pytest.mark.flightdata
+@pytest.mark.parametrize("name", sorted(IGC_FLIGHTS))
+def test_real_track_cells_compiled_are_the_references(name):
+    from thermaltrack.maps.h3cells import track_cells
+
+    tel = load_flight(flight_file(name)).telemetry
+    assert track_cells(tel.lat_deg, tel.lon_deg, 8, backend="compiled") == track_cells(tel.lat_deg, tel.lon_deg, 8)

@@ -13,7 +13,8 @@ from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
 
 def _same(a, b) -> None:
     ta, tb = a.telemetry, b.telemetry
-    for name in ("time_s", "lat_deg", "lon_deg", "alt_m", "east_m", "north_m"):
+    # every position and the velocity from the track (the compiled reader's velocity pass, bit for bit)
+    for name in ("time_s", "lat_deg", "lon_deg", "alt_m", "east_m", "north_m", "up_m", "vel_ned_mps"):
         np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name), err_msg=name)
     for name in ("airspeed_mps", "wind_east_mps", "wind_north_mps"):
         x, y = getattr(ta, name), getattr(tb, name)

@@ -348,6 +348,7 @@ class Telemetry:
         vel_ned_mps: npt.ArrayLike | None = None,
         home: HomePoint | tuple[float, ...] | None = None,
         source: str = "<telemetry>",
+        velocity_backend: str = "numpy",
         **optional: Any,
     ) -> Telemetry:
         """Telemetry from geodetic positions; local ENU computed about ``home``.
@@ -364,11 +365,20 @@ class Telemetry:
             ENU origin; defaults to the first sample with finite lat, lon and alt.
         source : str
             Name of the file or stream, used in error messages.
+        velocity_backend : {"numpy", "compiled"}
+            How the omitted velocity is estimated: ``numpy.gradient`` (the reference) or the
+            same arithmetic in one numba pass
+            (:func:`thermaltrack.flightlog.front_kernels.velocity_from_track`, the same bits;
+            the archive path's; numpy when numba is missing).
         **optional
             The optional columns by name: ``airspeed_mps``, ``euler_rad``,
             ``accel_body_mps2``, ``throttle``, ``thrust_n``, ``accel_bias_mps2``,
             ``wind_east_mps`` and ``wind_north_mps`` (together).
         """
+        if velocity_backend not in ("numpy", "compiled"):
+            from .errors import ConfigurationError
+
+            raise ConfigurationError(f"velocity_backend must be numpy or compiled, got {velocity_backend!r}")
         t = _as_column("time_s", time_s, None, source)
         lat = _as_column("lat_deg", lat_deg, t.shape[0], source)
         lon = _as_column("lon_deg", lon_deg, t.shape[0], source)
@@ -382,7 +392,7 @@ class Telemetry:
             home = HomePoint(float(lat[ok[0]]), float(lon[ok[0]]), float(alt[ok[0]]))
         hp = as_home(home, source=source)
         return cls._in_both_frames(t, (lat, lon, alt), geodetic_to_enu(lat, lon, alt, hp), hp, vel_ned_mps, source,
-                                   optional)
+                                   optional, velocity_backend == "compiled")
 
     @classmethod
     def from_enu(
@@ -413,7 +423,7 @@ class Telemetry:
     @classmethod
     def _in_both_frames(cls, t: np.ndarray, geodetic: tuple[np.ndarray, ...], enu: tuple[np.ndarray, ...],
                         hp: HomePoint, vel_ned_mps: npt.ArrayLike | None, source: str,
-                        optional: dict[str, Any]) -> Telemetry:
+                        optional: dict[str, Any], compiled_velocity: bool = False) -> Telemetry:
         """The record from its positions in both frames (``from_geodetic``, ``from_enu``); the
         velocity estimated from the ENU track when it is not given."""
         (lat, lon, alt), (e, n, u) = geodetic, enu
@@ -423,7 +433,8 @@ class Telemetry:
             if arr.flags.writeable and arr.base is None and arr.dtype == np.float64:
                 arr.setflags(write=False)
         if vel_ned_mps is None:
-            vel_ned_mps = _velocity_from_track(t, e, n, u, source)
+            vel_ned_mps = (_velocity_compiled(t, e, n, u, source) if compiled_velocity
+                           else _velocity_from_track(t, e, n, u, source))
         return cls(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, east_m=e, north_m=n, up_m=u,
                    vel_ned_mps=vel_ned_mps, source=source, home=hp, **optional)
 
@@ -543,4 +554,16 @@ def _velocity_from_track(t: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndar
     ve, vn, vu = np.gradient(np.stack([e, n, u]), t, axis=1, edge_order=edge)
     vel = np.column_stack([vn, ve, -vu])
     vel.setflags(write=False)   # a fresh array: the constructor keeps it without a copy
+    return vel
+
+
+def _velocity_compiled(t: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarray, source: str) -> np.ndarray:
+    """:func:`_velocity_from_track` in one numba pass (the same bits; 3 ``np.gradient`` calls and
+    their temporaries were ~0.07 us per fix of an archive's flight); numpy without numba."""
+    from .flightlog import front_kernels as fk
+
+    if not fk.NUMBA_AVAILABLE or t.shape[0] < 2:
+        return _velocity_from_track(t, e, n, u, source)
+    vel = fk.velocity_from_track(t, e, n, u)
+    vel.setflags(write=False)
     return vel

@@ -324,12 +324,14 @@ IGC_FIRST_YEAR = 1995
 
 
 def finish_flight(t_abs, lat, lon, palt, galt, column, utc_date, k_lines, k_ext, header, skipped, notes,
-                  source) -> Flight:
+                  source, *, compiled: bool = False) -> Flight:
     """The end both IGC readers share (this one and :mod:`.igc_fast`), from the accepted fixes'
     absolute times [s of the UTC day], positions and altitudes: the altitude chosen, the
     airspeed (IAS converted to TAS), the engine flag from ENL/MOP, the K-record wind on the
     fixes' times, the Telemetry and the Flight. ``column(key)`` gives an extension's values
-    at the accepted fixes (``tas``, ``ias``, ``enl``, ``mop``; NaN where undefined)."""
+    at the accepted fixes (``tas``, ``ias``, ``enl``, ``mop``; NaN where undefined).
+    ``compiled``: the velocity from the track by the compiled pass (the archive reader's;
+    ``Telemetry.from_geodetic(velocity_backend="compiled")``, the same bits)."""
     n = t_abs.size
     gps_ok = np.ptp(galt) > 0 and np.count_nonzero(galt) > 0.9 * n
     p_ok = np.ptp(palt) > 0 and np.count_nonzero(palt) > 0.9 * n
@@ -378,7 +380,8 @@ def finish_flight(t_abs, lat, lon, palt, galt, column, utc_date, k_lines, k_ext,
                      np.asarray(t, float), max_gap_s=K_WIND_MAX_GAP_S)
         wind_cols = {"wind_east_mps": w[:, 0], "wind_north_mps": w[:, 1]}
     tel = Telemetry.from_geodetic(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, source=source,
-                                  airspeed_mps=airspeed, **wind_cols)
+                                  airspeed_mps=airspeed, velocity_backend="compiled" if compiled else "numpy",
+                                  **wind_cols)
     meta = {k: header.get(k) for k in ("pilot", "glider_model", "glider_registration", "competition_class",
                                         "logger_manufacturer", "logger_model") if header.get(k)}
     return Flight(telemetry=tel, kind="igc", start_utc=start, pressure_alt_m=palt if p_ok else None,

@@ -366,7 +366,7 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     lat, lon = rec["lat"][keep], rec["lon"][keep]
     palt, galt = rec["palt"][keep], rec["galt"][keep]
     return finish_flight(t_abs, lat, lon, palt, galt, lambda key: rec[key][keep], utc_date, k_lines, k_ext, header,
-                         skipped, notes, source)
+                         skipped, notes, source, compiled=kern is not None)
 
 
 def _k_lines(other: list[tuple[int, str]], good_line: np.ndarray, day_after: np.ndarray, kept_line: np.ndarray,

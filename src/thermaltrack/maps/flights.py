@@ -222,7 +222,7 @@ def _rows(d: _Analysed, g_lat: np.ndarray, g_lon: np.ndarray, cfg: FlightWorkCon
             # a trusted thermal's centre: fitted, bounded by the circles, outside the circles (offline.py); None for the filter's
             "centre_status": getattr(th, "centre_status", None), "source_kind": kind,
         })
-    cells = track_cells(tel.lat_deg, tel.lon_deg, cfg.pass_resolution)
+    cells = track_cells(tel.lat_deg, tel.lon_deg, cfg.pass_resolution, backend="compiled")   # the workers load numba anyway
     row = {
         "flight_id": fid, "source": name, "status": "ok", "error": None, "kind": flight.kind, "month": month,
         "date": day, "start_utc": start, "glider_class": glider_class,

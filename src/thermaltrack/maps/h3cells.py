@@ -11,6 +11,7 @@ call per point: per cell crossed, not per fix.
 """
 from __future__ import annotations
 
+import functools
 import itertools
 
 import numpy as np
@@ -25,25 +26,53 @@ __all__ = ["DEFAULT_PASS_RESOLUTION", "track_cells", "points_to_cells", "parent_
 DEFAULT_PASS_RESOLUTION = 8
 
 
+@functools.lru_cache(maxsize=None)
 def edge_length_m(res: int) -> float:
     import h3
 
     return float(h3.average_hexagon_edge_length(res, unit="m"))
 
 
+@functools.lru_cache(maxsize=None)
+def _latlng_to_cell():
+    """h3's point -> cell: the Cython function ``h3.api.basic_int.latlng_to_cell`` wraps (its
+    integer as it is: basic_int's output conversion is the identity), a Python frame less per
+    point (0.32 against 0.40 us a call); basic_int's own where the package is laid out otherwise."""
+    import h3.api.basic_int as h3b
+
+    try:
+        from h3._cy import latlng_to_cell
+    except ImportError:   # pragma: no cover - another h3 layout
+        return h3b.latlng_to_cell
+    return latlng_to_cell
+
+
 def points_to_cells(lat_deg: np.ndarray, lon_deg: np.ndarray, res: int) -> np.ndarray:
     """H3 cells (uint64) of points; one h3 call per point (h3 has no array form of it), mapped
     over plain floats: no Python frame per point (a generator's cost 40 % of the calls')."""
-    import h3.api.basic_int as h3b
-
     lat = np.asarray(lat_deg, float).ravel()
     lon = np.asarray(lon_deg, float).ravel()
-    return np.fromiter(map(h3b.latlng_to_cell, lat.tolist(), lon.tolist(), itertools.repeat(res, lat.size)),
+    return np.fromiter(map(_latlng_to_cell(), lat.tolist(), lon.tolist(), itertools.repeat(res, lat.size)),
                        np.uint64, lat.size)
 
 
-def track_cells(lat_deg: np.ndarray, lon_deg: np.ndarray, res: int) -> list[int]:
-    """Sorted distinct cells a track passes through (module docstring)."""
+def track_cells(lat_deg: np.ndarray, lon_deg: np.ndarray, res: int, *, backend: str = "numpy") -> list[int]:
+    """Sorted distinct cells a track passes through (module docstring).
+
+    ``backend``: ``"numpy"`` (the steps below, the reference) or ``"compiled"`` (the thinning in
+    two numba passes around numpy's cosine, :func:`thermaltrack.flightlog.front_kernels.track_samples`:
+    the same points, so the same cells; ``map``'s; numpy when numba is missing)."""
+    if backend not in ("numpy", "compiled"):
+        raise ValueError(f"backend must be numpy or compiled, got {backend!r}")
+    if backend == "compiled":
+        from ..flightlog import front_kernels as fk
+
+        if fk.NUMBA_AVAILABLE:
+            lat, lon, mid = fk.track_mid_latitudes(np.asarray(lat_deg, float), np.asarray(lon_deg, float))
+            if lat.size == 0:
+                return []
+            k = fk.track_samples(lat, lon, np.cos(mid), MEAN_EARTH_RADIUS_M, edge_length_m(res) / 2.0)
+            return np.unique(points_to_cells(lat[k], lon[k], res)).tolist()
     lat = np.asarray(lat_deg, float)
     lon = np.asarray(lon_deg, float)
     ok = np.isfinite(lat) & np.isfinite(lon)
