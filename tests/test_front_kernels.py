@@ -1,4 +1,4 @@
-"""The compiled front of the per-flight chain (flightlog/front_kernels.py, the reader's scan and
+"""The compiled front of the per-flight chain (flightlog/front_kernels.py and front_passes.py, the reader's scan and
 acceptance in igc_fast_kernel.py) gives the numpy reference's results bit for bit: circling
 segments, full turns and circling wind, netto (unwrap, the flying test's running median, the
 low-pass), on the synthetic archive and on every shared real flight, and the whole analysis."""
@@ -12,6 +12,7 @@ import pytest
 from _flightdata import BIN, IGC_FLIGHTS, TLOG, flight_file
 from thermaltrack.errors import ConfigurationError
 from thermaltrack.flightlog import front_kernels as fk
+from thermaltrack.flightlog import front_passes as fp
 from thermaltrack.flightlog.circling import bearing_rate_deg_s, detect_circling
 from thermaltrack.flightlog.igc_energy import _median_above, guess_polar, netto_from_flight
 from thermaltrack.flightlog.igc_fast import read_igc_fast
@@ -202,18 +203,18 @@ def test_velocity_from_track_is_numpys_gradient():
             t = np.cumsum(rng.choice([1.0, 2.0, 7.5], size=size))
         e, n, u = (np.cumsum(rng.normal(scale=30.0, size=size)) for _ in range(3))
         e[size // 2] = np.nan
-        _same_arrays(fk.velocity_from_track(t, e, n, u), _velocity_from_track(t, e, n, u, "x"), f"{size} {uneven}")
+        _same_arrays(fp.velocity_from_track(t, e, n, u), _velocity_from_track(t, e, n, u, "x"), f"{size} {uneven}")
 
 
 def test_interp_is_numpys_at_the_nodes_and_ends():
     x = np.array([-5.0, 0.0, 0.5, 1.0, 2.0, 2.0, 3.5, 9.0, 10.0, 11.0])
-    for xp, fp in ((np.array([0.0, 1.0, 3.0, 10.0]), np.array([1.0, -2.0, np.inf, 4.0])),
+    for xp, yp in ((np.array([0.0, 1.0, 3.0, 10.0]), np.array([1.0, -2.0, np.inf, 4.0])),
                    (np.array([2.0]), np.array([7.0])),
                    (np.array([0.0, 10.0]), np.array([1e308, -1e308]))):
         out = np.empty(x.size)
         with np.errstate(invalid="ignore", over="ignore"):
-            fk._interp_sorted(x, xp, fp, out)
-            _same_arrays(out, np.interp(x, xp, fp), str(xp))
+            fp._interp_sorted(x, xp, yp, out)
+            _same_arrays(out, np.interp(x, xp, yp), str(xp))
 
 
 def test_netto_with_logged_airspeed_gaps_and_engine(archive):

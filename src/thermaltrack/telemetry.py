@@ -368,7 +368,7 @@ class Telemetry:
         velocity_backend : {"numpy", "compiled"}
             How the omitted velocity is estimated: ``numpy.gradient`` (the reference) or the
             same arithmetic in one numba pass
-            (:func:`thermaltrack.flightlog.front_kernels.velocity_from_track`, the same bits;
+            (:func:`thermaltrack.flightlog.front_passes.velocity_from_track`, the same bits;
             the archive path's; numpy when numba is missing).
         **optional
             The optional columns by name: ``airspeed_mps``, ``euler_rad``,
@@ -560,10 +560,10 @@ def _velocity_from_track(t: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndar
 def _velocity_compiled(t: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarray, source: str) -> np.ndarray:
     """:func:`_velocity_from_track` in one numba pass (the same bits; 3 ``np.gradient`` calls and
     their temporaries were ~0.07 us per fix of an archive's flight); numpy without numba."""
-    from .flightlog import front_kernels as fk
+    from .flightlog import front_passes as fp
 
-    if not fk.NUMBA_AVAILABLE or t.shape[0] < 2:
+    if not fp.NUMBA_AVAILABLE or t.shape[0] < 2:
         return _velocity_from_track(t, e, n, u, source)
-    vel = fk.velocity_from_track(t, e, n, u)
+    vel = fp.velocity_from_track(t, e, n, u)
     vel.setflags(write=False)
     return vel

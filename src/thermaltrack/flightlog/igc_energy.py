@@ -259,24 +259,26 @@ def netto_from_flight(flight: Flight, wind: WindSeries, polar: SinkPolar, *, tim
 def _netto_compiled(fk, flight: Flight, wind: WindSeries, polar: SinkPolar, time_constant_s: float,
                     use_logged_airspeed: bool, min_flying_speed_mps: float | None, g: float) -> NettoResult:
     """:func:`netto_from_flight`'s steps (3 fixes or more) as four compiled passes
-    (:mod:`.front_kernels`: ``netto_chords``, ``netto_turn``, ``netto_speed``, ``netto_energy``)
+    (:mod:`.front_passes`: ``netto_chords``, ``netto_turn``, ``netto_speed``, ``netto_energy``)
     with numpy's ``arctan2``, ``sin`` and ``arctan`` over the whole flight between them, and the
     polar's own sink: the same operations in the same order, so the same bits (the numpy steps
     above are the reference: tests/test_front_kernels.py). About 40 numpy calls on short arrays
     a flight became 4 kernel calls (docs/maps.md)."""
+    from . import front_passes as fp
+
     tel = flight.telemetry
     t = tel.time_s
-    tm, ve, vn, dt, ae, an = fk.netto_chords(t, tel.east_m, tel.north_m, wind.time_s, wind.east_mps, wind.north_mps)
-    omega, half, hc = fk.netto_turn(np.arctan2(ae, an), tm, dt, t.size)
+    tm, ve, vn, dt, ae, an = fp.netto_chords(t, tel.east_m, tel.north_m, wind.time_s, wind.east_mps, wind.north_mps)
+    omega, half, hc = fp.netto_turn(np.arctan2(ae, an), tm, dt, t.size)
     tas = np.zeros(0)
     if use_logged_airspeed and tel.airspeed_mps is not None:
         tas = np.asarray(tel.airspeed_mps, float)
     vmin = getattr(polar, "min_sink_speed_mps", 10.0)
-    v_pol, arg, used = fk.netto_speed(np.sin(hc), half, ae, an, t, tm, tas, 0.8 * vmin, 3.0 * vmin, omega, g)
+    v_pol, arg, used = fp.netto_speed(np.sin(hc), half, ae, an, t, tm, tas, 0.8 * vmin, 3.0 * vmin, omega, g)
     source = "logged airspeed (wind triangle where missing)" if used else "wind triangle"
     bank = np.arctan(arg)
     vfly = (0.5 * vmin) if min_flying_speed_mps is None else min_flying_speed_mps
-    te, flying = fk.netto_energy(bank, float(np.radians(70.0)), np.asarray(flight.climb_alt_m, float), v_pol, t,
+    te, flying = fp.netto_energy(bank, float(np.radians(70.0)), np.asarray(flight.climb_alt_m, float), v_pol, t,
                                  2.0 * g, ve, vn, tm, 30.0, float(vfly))
     sink = np.asarray(polar.sink_mps(v_pol, bank), float)
     raw = te + sink

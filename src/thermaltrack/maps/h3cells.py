@@ -60,18 +60,18 @@ def track_cells(lat_deg: np.ndarray, lon_deg: np.ndarray, res: int, *, backend: 
     """Sorted distinct cells a track passes through (module docstring).
 
     ``backend``: ``"numpy"`` (the steps below, the reference) or ``"compiled"`` (the thinning in
-    two numba passes around numpy's cosine, :func:`thermaltrack.flightlog.front_kernels.track_samples`:
+    two numba passes around numpy's cosine, :func:`thermaltrack.flightlog.front_passes.track_samples`:
     the same points, so the same cells; ``map``'s; numpy when numba is missing)."""
     if backend not in ("numpy", "compiled"):
         raise ValueError(f"backend must be numpy or compiled, got {backend!r}")
     if backend == "compiled":
-        from ..flightlog import front_kernels as fk
+        from ..flightlog import front_passes as fp
 
-        if fk.NUMBA_AVAILABLE:
-            lat, lon, mid = fk.track_mid_latitudes(np.asarray(lat_deg, float), np.asarray(lon_deg, float))
+        if fp.NUMBA_AVAILABLE:
+            lat, lon, mid = fp.track_mid_latitudes(np.asarray(lat_deg, float), np.asarray(lon_deg, float))
             if lat.size == 0:
                 return []
-            k = fk.track_samples(lat, lon, np.cos(mid), MEAN_EARTH_RADIUS_M, edge_length_m(res) / 2.0)
+            k = fp.track_samples(lat, lon, np.cos(mid), MEAN_EARTH_RADIUS_M, edge_length_m(res) / 2.0)
             return np.unique(points_to_cells(lat[k], lon[k], res)).tolist()
     lat = np.asarray(lat_deg, float)
     lon = np.asarray(lon_deg, float)
