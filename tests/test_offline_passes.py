@@ -218,6 +218,20 @@ def test_the_centres_of_many_flights_converted_together_are_those_flight_by_flig
     assert [[tuple(getattr(th, f) for f in names) for th in ths] for ths in later] == ref
 
 
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.floats(-500, 3000, allow_nan=False) | st.just(np.nan),
+                          st.floats(-5, 8, allow_nan=False) | st.sampled_from([np.nan, np.inf, -0.0])),
+                min_size=1, max_size=400), st.integers(0, 2**32 - 1))
+def test_the_thermals_base_top_and_mean_rate_in_one_call_are_numpys(pairs, seed):
+    alt, w = (np.array(c, float) for c in zip(*pairs))
+    rng = np.random.default_rng(seed)
+    cuts = np.sort(rng.integers(0, alt.size, size=(4, 2)), axis=1)
+    got = offline_kernels.thermal_stats(alt, w, cuts.astype(np.int64), np.empty((4, 3)))
+    for (a, b), row in zip(cuts.tolist(), got.tolist()):
+        ref = offline_mod._thermal_stats(alt[a:b + 1], w[a:b + 1])
+        assert np.array_equal(np.array(row), np.array(ref), equal_nan=True), (row, ref)
+
+
 def test_a_record_built_in_bulk_is_the_constructors():
     from thermaltrack.estimation.thermal_fit import ThermalFit, _made
 

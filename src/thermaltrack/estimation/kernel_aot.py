@@ -68,6 +68,7 @@ _OFFLINE_SIGNATURES = {
     "fit_climbs": "i8(i8, f8[:], f8[:], f8[:], i8[:,:], f8[:,:,:], i8[:], f8[:,:], f8[:,:,:], f8, f8[:], f8[:], i8, "
                   "f8[:], f8[:,:], f8[:,:,:], f8[:,:])",
     "rts_pieces_frame": "f8[:,:](f8[:,:], f8[:,:,:], f8[:], f8[:], f8[:], f8[:], i8, i8[:,:], f8[:,:], f8[:,:])",
+    "thermal_stats": "f8[:,:](f8[:], f8[:], i8[:,:], f8[:,:])",
 }
 
 _loaded: ModuleType | None | bool = False  # False: not looked for yet

@@ -48,7 +48,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     NUMBA_AVAILABLE = False
 
 __all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward", "climb_pieces", "centred_median", "ground_pass",
-           "segment_rows", "rts_pieces_means", "climb_runs", "fit_climbs", "rts_pieces_frame"]
+           "segment_rows", "rts_pieces_means", "climb_runs", "fit_climbs", "rts_pieces_frame", "thermal_stats"]
 
 #: the models the compiled fit knows (FilterModel.name -> code; numba-free, for kernel_aot.py)
 from .kernel_layout import MODEL_CODES  # noqa: E402
@@ -565,3 +565,45 @@ def rts_pieces_frame(state, P, t, de, dn, pn, scaling, pieces, ms_air, ms_ground
             ms_ground[k, 2] = ms_air[k, 2] + de[k]
             ms_ground[k, 3] = ms_air[k, 3] + dn[k]
     return ms_air
+
+
+@_jit
+def thermal_stats(alt, w, spans, out):
+    """The trusted thermals' numbers from their samples ``spans[c, 0]..spans[c, 1]``
+    (inclusive), as ``offline._thermal`` took them with numpy, bit for bit: ``out[c]`` =
+    (base: ``alt.min()``, top: ``alt.max()``, NaN if one is NaN; the mean energy rate as
+    np.nanmean's arithmetic: the NaNs as 0 in numpy's pairwise sum over the count of the
+    others, NaN when no value is finite)."""
+    L = 1
+    for c in range(spans.shape[0]):
+        L = max(L, spans[c, 1] - spans[c, 0] + 1)
+    buf = np.empty(L)
+    for c in range(spans.shape[0]):
+        a = spans[c, 0]
+        b = spans[c, 1] + 1
+        lo = alt[a]
+        hi = alt[a]
+        finite = False
+        count = 0
+        for i in range(a, b):
+            v = alt[i]
+            if math.isnan(v) or math.isnan(lo):
+                lo = math.nan
+                hi = math.nan
+            else:
+                if v < lo:
+                    lo = v
+                if v > hi:
+                    hi = v
+            x = w[i]
+            if math.isfinite(x):
+                finite = True
+            if math.isnan(x):
+                buf[i - a] = 0.0
+            else:
+                buf[i - a] = x
+                count += 1
+        out[c, 0] = lo
+        out[c, 1] = hi
+        out[c, 2] = _sum(buf, 0, b - a) / count if finite else math.nan
+    return out

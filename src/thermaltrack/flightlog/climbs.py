@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..estimation.thermal_fit import _made
 from .circling import bearing_rate_deg_s
 
 __all__ = ["ClimbConfig", "Climb", "find_climbs", "THERMAL", "NO_LIFT"]
@@ -184,11 +185,13 @@ def _climbs_compiled(ok, t: np.ndarray, ea: np.ndarray, na: np.ndarray, h: np.nd
     m = ok.climb_pieces(t, ea, na, h, hd, runs[:k], float(config.min_turns), float(config.core_jump_factor),
                         float(config.min_core_jump_m), float(config.min_mean_climb_mps), float(config.min_gain_m), rows)
     out = []
-    tl = t.tolist()
-    for s0, s1, mc, gain, turned, ce, cn, r, thermal, sign in rows[:m].tolist():
-        s0, s1 = int(s0), int(s1)
-        out.append(Climb(s0, s1, tl[s0], tl[s1], THERMAL if thermal else NO_LIFT, mc, gain, turned, ce, cn, r,
-                         int(sign)))
+    ends = rows[:m, :2].astype(np.int64)
+    times = t[ends].tolist()            # the climbs' start and end times (not the whole flight's as a list)
+    for (s0, s1), (t0, t1), (mc, gain, turned, ce, cn, r, thermal, sign) in zip(ends.tolist(), times,
+                                                                            rows[:m, 2:].tolist()):
+        out.append(_made(Climb, start=s0, end=s1, start_s=t0, end_s=t1, kind=THERMAL if thermal else NO_LIFT,
+                         mean_climb_mps=mc, height_gain_m=gain, turns=turned, circle_east_m=ce, circle_north_m=cn,
+                         circle_radius_m=r, turn_direction=int(sign)))
     return out
 
 

@@ -308,9 +308,14 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     centre = np.array([f.state[2:] for _, f, *_ in fitted]).reshape(-1, 1, 2) + drift
     we, wn = result.wind.at(tq[1::3])   # the wind at mid time
     drift, we, wn = drift.tolist(), we.tolist(), wn.tolist()
-    thermals = [_thermal(flight, c, fit, i + 1, _segment_of(segments, 0.5 * (c.start_s + c.end_s)), a_sl, w_sl,
+    if ok is None:
+        stats = [_thermal_stats(a_sl, w_sl) for _, _, a_sl, w_sl, *_ in fitted]
+    else:   # every thermal's base, top and mean energy rate in one call (the same bits)
+        spans = np.array([(c.start, c.end) for c, *_ in fitted], np.int64).reshape(-1, 2)
+        stats = ok.thermal_stats(alt, np.ascontiguousarray(w_all), spans, np.empty((spans.shape[0], 3))).tolist()
+    thermals = [_thermal(flight, c, fit, i + 1, _segment_of(segments, 0.5 * (c.start_s + c.end_s)), stats[i],
                          x_end, x_mid, drift[i], we[i], wn[i])
-                for i, (c, fit, a_sl, w_sl, x_end, x_mid) in enumerate(fitted)]
+                for i, (c, fit, _, _, x_end, x_mid) in enumerate(fitted)]
     if thermals:   # their latitudes and longitudes: with the open batch's, else now
         _GeodesyBatch.current().add(centre[..., 0], centre[..., 1], tel.home, thermals)
     no_lift = [c for c in climbs if not c.is_thermal]
@@ -518,21 +523,29 @@ def _sqrt(x: float) -> float:
     return math.sqrt(x) if x >= 0.0 else math.nan
 
 
-def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, segment: int,
-             alt_m: np.ndarray, w_hat_mps: np.ndarray, filtered_air: np.ndarray, smoothed_air: np.ndarray,
-             drift_m: list, wind_east_mps: float, wind_north_mps: float) -> OfflineThermal:
-    """The record of one fitted climb: the air-mass centre moved to its start, mid and end times
-    (``drift_m`` [3][2]: the air's displacement since the first fix at them; the wind at mid
-    time); its latitudes and longitudes come from :class:`_GeodesyBatch`."""
-    W, R, ce, cn = fit.state.tolist()
-    (_, _), (dme, dmn), (_, _) = drift_m
-    P = fit.covariance.tolist()
+def _thermal_stats(alt_m: np.ndarray, w_hat_mps: np.ndarray) -> tuple[float, float, float]:
+    """A thermal's base, top and mean energy rate from its samples (the reference of
+    :func:`~thermaltrack.estimation.offline_kernels.thermal_stats`)."""
     finite = np.isfinite(w_hat_mps)
     if finite.any():   # np.nanmean's arithmetic: NaN as 0 in the sum, over the count of the rest
         wn_ = ~np.isnan(w_hat_mps)
         mean_w = float(np.where(wn_, w_hat_mps, 0.0).sum() / np.count_nonzero(wn_))
     else:
         mean_w = float("nan")
+    return float(alt_m.min()), float(alt_m.max()), mean_w
+
+
+def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, segment: int, stats: tuple | list,
+             filtered_air: np.ndarray, smoothed_air: np.ndarray,
+             drift_m: list, wind_east_mps: float, wind_north_mps: float) -> OfflineThermal:
+    """The record of one fitted climb: the air-mass centre moved to its start, mid and end times
+    (``drift_m`` [3][2]: the air's displacement since the first fix at them; the wind at mid
+    time); ``stats``: its base, top and mean energy rate (:func:`_thermal_stats`); its
+    latitudes and longitudes come from :class:`_GeodesyBatch`."""
+    W, R, ce, cn = fit.state.tolist()
+    (_, _), (dme, dmn), (_, _) = drift_m
+    P = fit.covariance.tolist()
+    base_m, top_m, mean_w = stats
     fe, fn = filtered_air[2:].tolist()
     se, sn = smoothed_air[2:].tolist()
     return _made(
@@ -544,7 +557,7 @@ def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, segment: int
         radius_status=_status(fit.radius_at_bound, fit.radius_determined),
         centre_cov_m2=(P[2][2], P[3][3], P[2][3]),
         mean_climb_mps=c.mean_climb_mps, height_gain_m=c.height_gain_m,
-        base_m=float(alt_m.min()), top_m=float(alt_m.max()),
+        base_m=base_m, top_m=top_m,
         mean_w_hat_mps=mean_w,
         drift_east_mps=wind_east_mps, drift_north_mps=wind_north_mps, n_samples=fit.n_samples, turns=c.turns,
         circle_radius_m=c.circle_radius_m, circle_east_m=c.circle_east_m + dme,

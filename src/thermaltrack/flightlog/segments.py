@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..estimation.thermal_fit import _made
+
 __all__ = ["SegmentConfig", "FlightSegment", "flight_segments", "on_ground"]
 
 
@@ -150,7 +152,8 @@ def flight_segments(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.A
         k = ok.segment_rows(np.ascontiguousarray(t), np.ascontiguousarray(h), ground, float(config.window_s),
                             float(config.min_ground_s), float(config.min_flight_s), float(config.min_height_change_m),
                             rows)
-        return [FlightSegment(i + 1, int(a), int(b), t0, t1, h0, h1, top, bool(landed))
+        return [_made(FlightSegment, index=i + 1, start=int(a), end=int(b), takeoff_s=t0, landing_s=t1,
+                      takeoff_alt_m=h0, landing_alt_m=h1, max_alt_m=top, landed=bool(landed))
                 for i, (a, b, t0, t1, h0, h1, top, landed) in enumerate(rows[:k].tolist())]
     ground = on_ground(t, east_m, north_m, h, config=config, backend="numpy")
     # ground stretches shorter than min_ground_s do not count
