@@ -39,6 +39,7 @@ STAGES = [
     # inside offline_thermals (the trusted-thermal stage) and track_flight
     ("thermaltrack.flightlog.offline", "flight_segments"), ("thermaltrack.flightlog.offline", "find_climbs"),
     ("thermaltrack.flightlog.offline", "urts_smooth"), ("thermaltrack.flightlog.offline", "fit_thermal"),
+    ("thermaltrack.flightlog.offline", "fit_thermals"),   # the compiled path's fits, a flight's in one call
     ("thermaltrack.flightlog.tracking", "_near_span_bounds"), ("thermaltrack.flightlog.tracking", "_cut_records_fast"),
     ("thermaltrack.flightlog.tracking", "_records"), ("thermaltrack.maps.flights", "_ground_sources"),
     ("thermaltrack.maps.flights", "_rows"),
@@ -48,7 +49,7 @@ BATCH = 64
 
 
 #: stages timed inside others (their parents' rows hold them)
-INNER = {"flight_segments", "find_climbs", "urts_smooth", "fit_thermal", "_near_span_bounds", "_cut_records_fast",
+INNER = {"flight_segments", "find_climbs", "urts_smooth", "fit_thermal", "fit_thermals", "_near_span_bounds", "_cut_records_fast",
          "_records", "track_cells"}
 
 
