@@ -18,7 +18,8 @@ Each kernel is the numba twin of a numpy reference that stays in place as the or
   a flight's pieces in one call (the trusted stage keeps no smoothed covariance): the same
   operations for the means, the same bits.
 * The climbs' and the segments' passes (``climb_runs``, ``climb_pieces``, ``ground_pass``,
-  ``segment_rows``, ``centred_median``) live in :mod:`.offline_passes` and are re-exported
+  ``segment_rows``, ``centred_median``) and the thermals' records' (``thermal_stats``) live
+  in :mod:`.offline_passes` and are re-exported
   here, so :mod:`.kernel_aot` builds and stands in for one module.
 
 Why: on the synthetic archive the fit and the smoother were 58 % of ``thermaltrack map``'s
@@ -54,7 +55,7 @@ __all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward", "climb_p
 from .kernel_layout import MODEL_CODES  # noqa: E402
 # the climbs' and the segments' passes, one interface with the fit's and the smoother's
 from .offline_passes import (_median_of, _sum, centred_median, climb_pieces, climb_runs,  # noqa: E402,F401
-                             ground_pass, segment_rows)
+                             ground_pass, segment_rows, thermal_stats)
 
 
 def _jit(f):
@@ -566,44 +567,3 @@ def rts_pieces_frame(state, P, t, de, dn, pn, scaling, pieces, ms_air, ms_ground
             ms_ground[k, 3] = ms_air[k, 3] + dn[k]
     return ms_air
 
-
-@_jit
-def thermal_stats(alt, w, spans, out):
-    """The trusted thermals' numbers from their samples ``spans[c, 0]..spans[c, 1]``
-    (inclusive), as ``offline._thermal`` took them with numpy, bit for bit: ``out[c]`` =
-    (base: ``alt.min()``, top: ``alt.max()``, NaN if one is NaN; the mean energy rate as
-    np.nanmean's arithmetic: the NaNs as 0 in numpy's pairwise sum over the count of the
-    others, NaN when no value is finite)."""
-    L = 1
-    for c in range(spans.shape[0]):
-        L = max(L, spans[c, 1] - spans[c, 0] + 1)
-    buf = np.empty(L)
-    for c in range(spans.shape[0]):
-        a = spans[c, 0]
-        b = spans[c, 1] + 1
-        lo = alt[a]
-        hi = alt[a]
-        finite = False
-        count = 0
-        for i in range(a, b):
-            v = alt[i]
-            if math.isnan(v) or math.isnan(lo):
-                lo = math.nan
-                hi = math.nan
-            else:
-                if v < lo:
-                    lo = v
-                if v > hi:
-                    hi = v
-            x = w[i]
-            if math.isfinite(x):
-                finite = True
-            if math.isnan(x):
-                buf[i - a] = 0.0
-            else:
-                buf[i - a] = x
-                count += 1
-        out[c, 0] = lo
-        out[c, 1] = hi
-        out[c, 2] = _sum(buf, 0, b - a) / count if finite else math.nan
-    return out

@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
 
 from .numpy_twins import add_reduce as _sum, unwrap as _unwrap   # a[lo:lo + n].sum(); np.unwrap
 
-__all__ = ["NUMBA_AVAILABLE", "climb_runs", "climb_pieces", "centred_median", "ground_pass", "segment_rows"]
+__all__ = ["NUMBA_AVAILABLE", "climb_runs", "climb_pieces", "centred_median", "ground_pass", "segment_rows", "thermal_stats"]
 
 
 def _jit(f):
@@ -535,3 +535,45 @@ def climb_runs(t, east_m, north_m, course_rad, course_air_rad, min_bearing_dt_s,
             k += 1
     hd[:legs] = _unwrap(course_air_rad[:legs])
     return k
+
+
+@_jit
+def thermal_stats(alt, w, spans, out):
+    """The trusted thermals' numbers from their samples ``spans[c, 0]..spans[c, 1]``
+    (inclusive), as ``offline._thermal`` took them with numpy, bit for bit: ``out[c]`` =
+    (base: ``alt.min()``, top: ``alt.max()``, NaN if one is NaN; the mean energy rate as
+    np.nanmean's arithmetic: the NaNs as 0 in numpy's pairwise sum over the count of the
+    others, NaN when no value is finite)."""
+    L = 1
+    for c in range(spans.shape[0]):
+        L = max(L, spans[c, 1] - spans[c, 0] + 1)
+    buf = np.empty(L)
+    for c in range(spans.shape[0]):
+        a = spans[c, 0]
+        b = spans[c, 1] + 1
+        lo = alt[a]
+        hi = alt[a]
+        finite = False
+        count = 0
+        for i in range(a, b):
+            v = alt[i]
+            if math.isnan(v) or math.isnan(lo):
+                lo = math.nan
+                hi = math.nan
+            else:
+                if v < lo:
+                    lo = v
+                if v > hi:
+                    hi = v
+            x = w[i]
+            if math.isfinite(x):
+                finite = True
+            if math.isnan(x):
+                buf[i - a] = 0.0
+            else:
+                buf[i - a] = x
+                count += 1
+        out[c, 0] = lo
+        out[c, 1] = hi
+        out[c, 2] = _sum(buf, 0, b - a) / count if finite else math.nan
+    return out
