@@ -18,7 +18,8 @@ Each kernel is the numba twin of a numpy reference that stays in place as the or
   a flight's pieces in one call (the trusted stage keeps no smoothed covariance): the same
   operations for the means, the same bits.
 * The climbs' and the segments' passes (``climb_runs``, ``climb_pieces``, ``ground_pass``,
-  ``segment_rows``, ``centred_median``) live in :mod:`.offline_passes` and are re-exported
+  ``segment_rows``, ``centred_median``) and the thermals' records' (``thermal_stats``) live
+  in :mod:`.offline_passes` and are re-exported
   here, so :mod:`.kernel_aot` builds and stands in for one module.
 
 Why: on the synthetic archive the fit and the smoother were 58 % of ``thermaltrack map``'s
@@ -48,13 +49,13 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     NUMBA_AVAILABLE = False
 
 __all__ = ["NUMBA_AVAILABLE", "MODEL_CODES", "map_fit", "rts_backward", "climb_pieces", "centred_median", "ground_pass",
-           "segment_rows", "rts_pieces_means", "climb_runs", "fit_climbs", "rts_pieces_frame"]
+           "segment_rows", "rts_pieces_means", "climb_runs", "fit_climbs", "rts_pieces_frame", "thermal_stats"]
 
 #: the models the compiled fit knows (FilterModel.name -> code; numba-free, for kernel_aot.py)
 from .kernel_layout import MODEL_CODES  # noqa: E402
 # the climbs' and the segments' passes, one interface with the fit's and the smoother's
 from .offline_passes import (_median_of, _sum, centred_median, climb_pieces, climb_runs,  # noqa: E402,F401
-                             ground_pass, segment_rows)
+                             ground_pass, segment_rows, thermal_stats)
 
 
 def _jit(f):
@@ -565,3 +566,4 @@ def rts_pieces_frame(state, P, t, de, dn, pn, scaling, pieces, ms_air, ms_ground
             ms_ground[k, 2] = ms_air[k, 2] + de[k]
             ms_ground[k, 3] = ms_air[k, 3] + dn[k]
     return ms_air
+
