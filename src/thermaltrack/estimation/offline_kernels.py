@@ -512,6 +512,59 @@ def fit_climbs(model, ea, na, w, spans, starts, n_starts, mu0, info0, sigma0, lo
 
 
 @_jit
+def _rts_air_step(m, P, q, ms, j, M, GkT, dm):
+    """:func:`_rts_mean_step` for the air-mass frame's zero drift (``+ 0.0``, as the drift's
+    zeros are added there), with ``sym(P_j)``, its sum with the process noise and the
+    right-hand sides written straight into the elimination's array ``M [4, 8]``: then
+    :func:`_solve4_4`'s elimination, back substitution and the mean's update, the same
+    operations in the same order (the same bits, tests/test_offline_passes.py)."""
+    for i in range(4):
+        for c in range(4):
+            v = 0.5 * (P[j, c, i] + P[j, i, c])    # Ct[c, i] = Pp[c, i] = sym(P_j)[i, c]
+            M[i, 4 + c] = v
+            M[i, c] = v
+        M[i, i] += q[j + 1, i]
+    ok = True
+    for c in range(4):
+        p = c
+        best = abs(M[c, c])
+        for i in range(c + 1, 4):
+            if abs(M[i, c]) > best:
+                best = abs(M[i, c])
+                p = i
+        if best == 0.0 or not math.isfinite(best):
+            ok = False
+            break
+        if p != c:
+            for jj in range(8):
+                t = M[c, jj]
+                M[c, jj] = M[p, jj]
+                M[p, jj] = t
+        piv = M[c, c]
+        for i in range(c + 1, 4):
+            f = M[i, c] / piv
+            if f != 0.0:
+                for jj in range(c, 8):
+                    M[i, jj] -= f * M[c, jj]
+    if ok:
+        for r in range(4):
+            for i in range(3, -1, -1):
+                s = M[i, 4 + r]
+                for jj in range(i + 1, 4):
+                    s -= M[i, jj] * GkT[jj, r]
+                GkT[i, r] = s / M[i, i]
+    else:
+        GkT[:, :] = np.nan
+    for i in range(4):
+        dm[i] = ms[j + 1, i] - (m[j, i] + 0.0) if i >= 2 else ms[j + 1, i] - m[j, i]
+    for i in range(4):
+        s = 0.0
+        for jj in range(4):
+            s += GkT[jj, i] * dm[jj]
+        ms[j, i] = m[j, i] + s
+
+
+@_jit
 def rts_pieces_frame(state, P, t, de, dn, pn, scaling, pieces, ms_air, ms_ground):
     """The trusted stage's smoother (``offline._PieceSmoother`` on the compiled kernels)
     from the filter's own history: each piece ``[a, b)`` of ``pieces [k, 3]``, smoothed from
@@ -559,7 +612,7 @@ def rts_pieces_frame(state, P, t, de, dn, pn, scaling, pieces, ms_air, ms_ground
                 ms[j, i] = m[j, i]
         Pk = P[a:b]
         for j in range(b - a - 2, -1, -1):
-            _rts_mean_step(m, Pk, q, drift, ms, j, Pp, Ct, GkT, M, dm)
+            _rts_air_step(m, Pk, q, ms, j, M, GkT, dm)
         for k in range(a, b):
             ms_ground[k, 0] = ms_air[k, 0]
             ms_ground[k, 1] = ms_air[k, 1]
