@@ -1,5 +1,6 @@
 """The loops of the front of the per-flight chain compiled (numba): circling segments, the
-full turns of the circling wind, and the netto's running-window and sequential parts.
+full turns of the circling wind, the netto's steps between its transcendental functions
+(their whole-array passes in :mod:`.front_passes`).
 
 Why: on a 1,700-fix flight these stages were mostly fixed costs, numpy calls on short
 slices and Python loops per segment or per turn (``sensing.wind._full_turns`` searched
@@ -304,3 +305,4 @@ def fit_turns(ve, vn, dt, tm, first, last):
         w = np.sort(dt[lo:hi])
         med[g] = 0.5 * (w[(npts - 1) // 2] + w[npts // 2])
     return cx, cy, r, res, med, t_fit
+
