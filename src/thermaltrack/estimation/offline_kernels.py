@@ -107,46 +107,6 @@ def _solve4(A, B, X, M):
 
 
 @_jit
-def _solve4_4(A, B, X, M):
-    """:func:`_solve4` for ``B [4, 4]``: the count of right-hand sides a constant, so the
-    compiler unrolls the loops; the same operations in the same order, the same bits."""
-    k = 4
-    w = 4 + k
-    for i in range(4):
-        for j in range(4):
-            M[i, j] = A[i, j]
-        for j in range(k):
-            M[i, 4 + j] = B[i, j]
-    for c in range(4):
-        p = c
-        best = abs(M[c, c])
-        for i in range(c + 1, 4):
-            if abs(M[i, c]) > best:
-                best = abs(M[i, c])
-                p = i
-        if best == 0.0 or not math.isfinite(best):
-            return False
-        if p != c:
-            for j in range(w):
-                t = M[c, j]
-                M[c, j] = M[p, j]
-                M[p, j] = t
-        piv = M[c, c]
-        for i in range(c + 1, 4):
-            f = M[i, c] / piv
-            if f != 0.0:
-                for j in range(c, w):
-                    M[i, j] -= f * M[c, j]
-    for r in range(k):
-        for i in range(3, -1, -1):
-            s = M[i, 4 + r]
-            for j in range(i + 1, 4):
-                s -= M[i, j] * X[j, r]
-            X[i, r] = s / M[i, i]
-    return True
-
-
-@_jit
 def _cost(model, th, e, n, z, inv_sigma, mu0, info0, ex):
     """The MAP cost at ``th`` (thermal_fit's ``cost``); leaves exp(-d^2/R^2) per sample in ``ex``."""
     W, R, x, y = th[0], th[1], th[2], th[3]
@@ -385,7 +345,7 @@ def _rts_mean_step(m, P, qdiag, drift, ms, k, Pp, Ct, GkT, M, dm):
             Pp[j, i] = s
         Pp[i, i] += qdiag[k + 1, i]
     # G = C Pp^-1: G^T = solve(Pp^T, C^T) (urts_smooth's solve; Pp, C symmetric)
-    if not _solve4_4(Pp, Ct, GkT, M):
+    if not _solve4(Pp, Ct, GkT, M):
         GkT[:, :] = np.nan
     Gk = GkT.T
     for i in range(4):
@@ -516,7 +476,7 @@ def _rts_air_step(m, P, q, ms, j, M, GkT, dm):
     """:func:`_rts_mean_step` for the air-mass frame's zero drift (``+ 0.0``, as the drift's
     zeros are added there), with ``sym(P_j)``, its sum with the process noise and the
     right-hand sides written straight into the elimination's array ``M [4, 8]``: then
-    :func:`_solve4_4`'s elimination, back substitution and the mean's update, the same
+    :func:`_solve4`'s elimination, back substitution and the mean's update, the same
     operations in the same order (the same bits, tests/test_offline_passes.py)."""
     for i in range(4):
         for c in range(4):
