@@ -66,9 +66,15 @@ def _front_same(flight) -> int:
     ws, fits = circling_wind(t, e, n, ref)
     ws_c, fits_c = circling_wind(t, e, n, ref, backend="compiled")
     assert fits_c == fits and ws_c.origin == ws.origin
+    ws_n, no_fits = circling_wind(t, e, n, ref, backend="compiled", fits=False)   # analyse_flight's call
+    assert no_fits == [] and ws_n.origin == ws.origin
     for name in ("time_s", "east_mps", "north_mps"):
         _same_arrays(getattr(ws_c, name), getattr(ws, name), name)
-    polar, _ = guess_polar(flight)
+        _same_arrays(getattr(ws_n, name), getattr(ws, name), name)
+    polar, why = guess_polar(flight)
+    assert guess_polar(flight, backend="compiled") == (polar, why)
+    s = np.hypot(ve, vn)
+    _same_arrays(fp.speeds_above(t, e, n, 3.0), s[s > 3.0], "chord speeds above 3 m/s")
     a = netto_from_flight(flight, ws, polar)
     b = netto_from_flight(flight, ws, polar, backend="compiled")
     for f in dataclasses.fields(a):

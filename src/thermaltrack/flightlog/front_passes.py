@@ -1,8 +1,9 @@
 """Whole-array passes of the front of the per-flight chain compiled (numba), beside
 :mod:`.front_kernels`' loops: the netto's steps between its transcendental functions
 (:func:`netto_chords`, :func:`netto_turn`, :func:`netto_speed`, :func:`netto_energy`), the
-velocity from a track (:func:`velocity_from_track`: ``np.gradient``) and the thinning of a
-track before its H3 cells (:func:`track_mid_latitudes`, :func:`track_samples`).
+velocity from a track (:func:`velocity_from_track`: ``np.gradient``), the thinning of a
+track before its H3 cells (:func:`track_mid_latitudes`, :func:`track_samples`), and the
+circling wind's kept turns and series (:func:`turn_half`, :func:`kept_turns`).
 
 Why: on an archive's 1,800-fix flight each of these was tens of numpy calls on short arrays,
 a fixed cost per flight well above the arithmetic (docs/maps.md). The references stay the
@@ -25,7 +26,7 @@ import numpy as np
 from .front_kernels import NUMBA_AVAILABLE, _jit, median_above, unwrap
 
 __all__ = ["NUMBA_AVAILABLE", "velocity_from_track", "netto_chords", "netto_turn", "netto_speed", "netto_energy",
-           "track_mid_latitudes", "track_samples"]
+           "track_mid_latitudes", "track_samples", "turn_half", "kept_turns", "speeds_above"]
 
 
 @_jit
@@ -319,3 +320,101 @@ def track_samples(lat, lon, cos_mid, radius_m, spacing_m):
         out[m] = size - 1
         m += 1
     return out[:m]
+
+
+@_jit
+def turn_half(t, tm, first, last, swept, dt_med):
+    """:func:`thermaltrack.sensing.wind.circling_wind` after the circle fits: each turn's time span
+    ``t[last + 1] - t[first]`` and half the heading turned over its median chord,
+    ``0.5 * omega * dt`` with ``omega = swept / max(tm[last] - tm[first], 1e-9)``. Returns ``span, half``."""
+    m = first.size
+    span = np.empty(m)
+    half = np.empty(m)
+    for g in range(m):
+        span[g] = t[last[g] + 1] - t[first[g]]
+        d = tm[last[g]] - tm[first[g]]
+        if not d >= 1e-9:   # np.maximum: NaN wins
+            d = d if np.isnan(d) else 1e-9
+        half[g] = 0.5 * (swept[g] / d) * dt_med[g]
+    return span, half
+
+
+@_jit
+def _nan_min(a, b):
+    return a if (a < b or np.isnan(a)) else b
+
+
+@_jit
+def _nan_max(a, b):
+    return a if (a > b or np.isnan(a)) else b
+
+
+@_jit
+def _median_of_neighbours(x):
+    """:func:`thermaltrack.sensing.wind._median_of_neighbours` (``np.maximum``/``np.minimum``: NaN wins)."""
+    k = x.size
+    out = np.empty(k)
+    out[0] = 0.5 * (x[0] + x[1])
+    out[k - 1] = 0.5 * (x[k - 2] + x[k - 1])
+    for j in range(1, k - 1):
+        a, b, c = x[j - 1], x[j], x[j + 1]
+        out[j] = _nan_max(_nan_min(a, b), _nan_min(_nan_max(a, b), c))
+    return out
+
+
+@_jit
+def kept_turns(sin_half, half, r, res, span, t_fit, cx, cy):
+    """The turns :func:`thermaltrack.sensing.wind.circling_wind` keeps and its series from them:
+    the airspeed ``r / shrink`` (shrink ``sin(half) / half``, ``sin_half`` numpy's sine; a shrink
+    of 0.2 or less is no airspeed), kept at 3..90 m/s with a residual of a quarter of it at most
+    and a positive span. Returns the kept turns' indices and airspeeds, whether their times
+    increase strictly (as a rule; else the caller sorts them as numpy does), and then the series:
+    the times and each wind component replaced by the median of itself and its neighbours (3
+    turns or more; two at the ends: their mean)."""
+    m = half.size
+    v_air = np.empty(m)
+    kept = np.empty(m, np.int64)
+    k = 0
+    for g in range(m):
+        h = half[g]
+        shrink = sin_half[g] / h if h > 1e-6 else 1.0
+        v = r[g] / shrink if shrink > 0.2 else np.nan
+        v_air[g] = v
+        if np.isfinite(v) and v >= 3.0 and v <= 90.0 and res[g] <= 0.25 * v and span[g] > 0:
+            kept[k] = g
+            k += 1
+    kept = kept[:k]
+    increasing = True
+    for j in range(1, k):
+        if not t_fit[kept[j]] - t_fit[kept[j - 1]] > 0:
+            increasing = False
+    ts = np.empty(k)
+    e = np.empty(k)
+    n = np.empty(k)
+    for j in range(k):
+        ts[j] = t_fit[kept[j]]
+        e[j] = cx[kept[j]]
+        n[j] = cy[kept[j]]
+    if increasing and k >= 3:
+        e = _median_of_neighbours(e)
+        n = _median_of_neighbours(n)
+    va = np.empty(k)
+    for j in range(k):
+        va[j] = v_air[kept[j]]
+    return kept, va, increasing, ts, e, n
+
+
+@_jit
+def speeds_above(t, e, n, v_min):
+    """:func:`.igc_energy.guess_polar`'s chord speeds (``hypot`` of the chord velocities,
+    :func:`thermaltrack.sensing.wind.chord_velocities`) above ``v_min``, in order."""
+    m = t.size - 1
+    out = np.empty(max(m, 0))
+    k = 0
+    for j in range(m):
+        d = t[j + 1] - t[j]
+        s = np.hypot((e[j + 1] - e[j]) / d, (n[j + 1] - n[j]) / d)
+        if s > v_min:
+            out[k] = s
+            k += 1
+    return out[:k]

@@ -338,7 +338,8 @@ def finish_flight(t_abs, lat, lon, palt, galt, column, utc_date, k_lines, k_ext,
     absolute times [s of the UTC day], positions and altitudes: the altitude chosen, the
     airspeed (IAS converted to TAS), the engine flag from ENL/MOP, the K-record wind on the
     fixes' times, the Telemetry and the Flight. ``column(key)`` gives an extension's values
-    at the accepted fixes (``tas``, ``ias``, ``enl``, ``mop``; NaN where undefined).
+    at the accepted fixes (``tas``, ``ias``, ``enl``, ``mop``; NaN where undefined), or None
+    for an extension the file does not define (the same as all NaN, without the array).
     ``compiled``: the velocity from the track by the compiled pass (the archive reader's;
     ``Telemetry.from_geodetic(velocity_backend="compiled")``, the same bits)."""
     n = t_abs.size
@@ -358,7 +359,7 @@ def finish_flight(t_abs, lat, lon, palt, galt, column, utc_date, k_lines, k_ext,
     airspeed = None
     for key, tlc in (("tas", "TAS"), ("ias", "IAS")):
         a = column(key)
-        if np.any(np.isfinite(a) & (a > 5.0)):
+        if a is not None and np.any(np.isfinite(a) & (a > 5.0)):
             a = np.where(a > 0, a, np.nan)  # 0 = no reading (on the ground, pitot not connected)
             airspeed = np.clip(a, 0.0, MAX_AIRSPEED_MPS)
             if tlc == "IAS":
@@ -372,13 +373,15 @@ def finish_flight(t_abs, lat, lon, palt, galt, column, utc_date, k_lines, k_ext,
             else:
                 notes.append("airspeed from the TAS extension")
             break
-    enl = column("enl")
-    mop = column("mop")
+    noise = [a for a in (column("enl"), column("mop")) if a is not None]
     engine = None
-    if np.any(np.isfinite(enl)) or np.any(np.isfinite(mop)):
+    if any(np.any(np.isfinite(a)) for a in noise):
         # ENL/MOP are 0..999; above 500 is an engine running (IGC specification's guidance
-        # puts quiet gliding below about 200 and an engine near the top of the range)
-        engine = (np.nan_to_num(enl) > 500) | (np.nan_to_num(mop) > 500)
+        # puts quiet gliding below about 200 and an engine near the top of the range); an
+        # undefined one is NaN throughout (nan_to_num: 0, not running)
+        engine = np.zeros(n, bool)
+        for a in noise:
+            engine |= np.nan_to_num(a) > 500
     wind = _k_record_wind(k_lines, k_ext, t_abs[0], source)
     wind_cols: dict[str, np.ndarray] = {}
     if wind is not None:

@@ -59,13 +59,16 @@ __all__ = [
 GLIDER_POLARS: dict[str, SinkPolar] = {a: POLAR_PRESETS[k].polar for a, k in POLAR_ALIASES.items()}
 
 
-def guess_polar(flight: Flight) -> tuple[SinkPolar, str]:
+def guess_polar(flight: Flight, *, backend: str = "numpy") -> tuple[SinkPolar, str]:
     """A polar from the flight itself. Returns (polar, why).
 
     ArduPilot logs get ArduPilot's default soaring polar; IGC files the class their
     header names (paraglider, hang glider, 18 m / ASG 29 / open), else by median airspeed
     or ground speed in flight: below 16 m/s a paraglider, above a standard-class sailplane.
+    ``backend="compiled"``: the chord speeds above 3 m/s in one numba pass
+    (:func:`.front_passes.speeds_above`, the same values), their median as the reference takes it.
     """
+    fk = _front_kernels(backend)
     if flight.kind in ("dataflash", "tlog"):
         return ARDUPILOT_DEFAULT_POLAR, "ArduPilot log: ArduPilot's default soaring polar (SOAR_POLAR_CD0/B/K)"
     text = " ".join(str(flight.meta.get(k, "")) for k in ("glider_model", "competition_class")).lower()
@@ -80,6 +83,11 @@ def guess_polar(flight: Flight) -> tuple[SinkPolar, str]:
     tel = flight.telemetry
     if tel.airspeed_mps is not None and np.any(np.isfinite(tel.airspeed_mps)):
         v = nanmedian(tel.airspeed_mps)
+    elif fk is not None:
+        from . import front_passes as fp
+
+        s = fp.speeds_above(tel.time_s, tel.east_m, tel.north_m, 3.0)
+        v = median(s) if s.size else 0.0
     else:
         _, ve, vn, _ = chord_velocities(tel.time_s, tel.east_m, tel.north_m)
         s = np.hypot(ve, vn)

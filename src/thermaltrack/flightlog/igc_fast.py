@@ -349,12 +349,16 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
         skipped["malformed B record"] = int(bad.sum())
         first_bad["malformed B record"] = int(lineno[np.argmax(bad)])
     good = np.flatnonzero(~bad)
+    # every line decodable (the rule): the columns themselves, not copies of them by index
+    at_good = (lambda a: a) if good.size == n_b else (lambda a: a[good])
     alt_check = np.where(rec["galt"] != 0, rec["galt"], rec["palt"])
     accept = _accept if kern is None else _accept_compiled
-    sel, t_abs, day_after = accept(rec["tod"][good], rec["lat"][good], rec["lon"][good], alt_check[good],
-                                   rec["valid"][good], lineno[good], skipped, first_bad)
+    sel, t_abs, day_after = accept(at_good(rec["tod"]), at_good(rec["lat"]), at_good(rec["lon"]), at_good(alt_check),
+                                   at_good(rec["valid"]), at_good(lineno), skipped, first_bad)
     keep = good[sel]
-    k_lines = _k_lines(other, b_idx[good], day_after, b_idx[keep], rec["tod"][keep])
+    at_keep = (lambda a: a) if keep.size == n_b else (lambda a: a[keep])   # the columns are this call's own
+    k_lines = (_k_lines(other, b_idx[good], day_after, b_idx[keep], rec["tod"][keep])
+               if any(ln.startswith("K") for _, ln in other) else [])
     n = keep.size
     if n < 10:
         why = "; ".join(f"{c} {k} (first at line {first_bad[k]})" for k, c in skipped.items() if c)
@@ -363,10 +367,11 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     for k, c in skipped.items():
         if c:
             notes.append(f"skipped {c} fixes: {k} (first at line {first_bad[k]})")
-    lat, lon = rec["lat"][keep], rec["lon"][keep]
-    palt, galt = rec["palt"][keep], rec["galt"][keep]
-    return finish_flight(t_abs, lat, lon, palt, galt, lambda key: rec[key][keep], utc_date, k_lines, k_ext, header,
-                         skipped, notes, source, compiled=kern is not None)
+    lat, lon = at_keep(rec["lat"]), at_keep(rec["lon"])
+    palt, galt = at_keep(rec["palt"]), at_keep(rec["galt"])
+    defined = {e["extension_type"].lower() for e in b_ext}   # the others are NaN at every fix
+    return finish_flight(t_abs, lat, lon, palt, galt, lambda key: at_keep(rec[key]) if key in defined else None,
+                         utc_date, k_lines, k_ext, header, skipped, notes, source, compiled=kern is not None)
 
 
 def _k_lines(other: list[tuple[int, str]], good_line: np.ndarray, day_after: np.ndarray, kept_line: np.ndarray,

@@ -99,7 +99,7 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
             raise InputError("--wind log: this file has no logged wind", source=flight.source)
         ws, wind_source = wind_from_log(flight.logged_wind), "telemetry"  # the source's own wind, as the aircraft's
     else:
-        ws, _ = circling_wind(tel.time_s, tel.east_m, tel.north_m, circ, backend=front_backend)
+        ws, _ = circling_wind(tel.time_s, tel.east_m, tel.north_m, circ, backend=front_backend, fits=False)
         wind_source = "estimated"  # our estimate from the circling drift
 
     if preset is None:
@@ -119,7 +119,7 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
         path = "logged w_hat (superlog replay)"
     else:
         if polar is None:
-            chosen, reason = guess_polar(flight)
+            chosen, reason = guess_polar(flight, backend=front_backend)
         else:
             chosen, reason = get_polar(polar), "chosen by the user"
         if mass_kg is not None:

@@ -371,7 +371,7 @@ class _Segment(Protocol):
 
 def circling_wind(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.ArrayLike,
                   segments: Sequence[_Segment], *, min_coverage_deg: float = 300.0,
-                  backend: str = "numpy") -> tuple[WindSeries, list[WindFit]]:
+                  backend: str = "numpy", fits: bool = True) -> tuple[WindSeries, list[WindFit]]:
     """Wind from circling drift over a recorded track: one circle fit per full turn of each segment.
 
     ``segments`` are circling segments given by fix indices ``start, end`` (e.g.
@@ -387,7 +387,10 @@ def circling_wind(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.Arr
     :func:`fit_velocity_circle` turn by turn to rounding (tests/test_wind.py: 1e-9 m/s).
     ``backend``: ``"numpy"`` (this module's turn search) or ``"compiled"`` (the search in one
     numba pass, :func:`thermaltrack.flightlog.front_kernels.full_turns`: the same turns, bit
-    for bit; numpy when numba is missing).
+    for bit; numpy when numba is missing); with it the kept turns and the series are a compiled
+    pass too (:func:`~thermaltrack.flightlog.front_passes.kept_turns`, the same bits).
+    ``fits=False``: the list of fits is left empty (the series is the same; ``analyse_flight``
+    keeps only the series).
     """
     if backend not in ("numpy", "compiled"):
         raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
@@ -410,6 +413,17 @@ def circling_wind(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.Arr
         if not first.size:
             return WindSeries.zero(), []
         cx, cy, r, res, dt_med, t_fit = fk.fit_turns(ve, vn, dt, tm, first, last)
+        from ..flightlog import front_passes as fp
+
+        span, half = fp.turn_half(t, tm, first, last, swept, dt_med)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            kept, v_kept, increasing, ts, e, n = fp.kept_turns(np.sin(half), half, r, res, span, t_fit, cx, cy)
+        if not kept.size:
+            return WindSeries.zero(), []
+        if increasing:   # the rule: the turns come in time order (else numpy's sort below)
+            out = [WindFit(*row) for row in zip(ts.tolist(), cx[kept].tolist(), cy[kept].tolist(), v_kept.tolist(),
+                                                res[kept].tolist())] if fits else []
+            return WindSeries(ts, e, n, origin=f"circling drift ({kept.size} turns)"), out
     span = t[last + 1] - t[first]
     omega = swept / np.maximum(tm[last] - tm[first], 1e-9)
     half = 0.5 * omega * dt_med
@@ -424,12 +438,14 @@ def circling_wind(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.Arr
     if not np.all(np.diff(ts) > 0):   # the turns come in time order: sorted already, as a rule
         order = np.argsort(ts)
         kept, ts, e, n = kept[order], ts[order], e[order], n[order]
-    fits = [WindFit(*row) for row in zip(ts.tolist(), e.tolist(), n.tolist(), v_air[kept].tolist(), res[kept].tolist())]
+    fit_list = [WindFit(*row) for row in zip(ts.tolist(), e.tolist(), n.tolist(), v_air[kept].tolist(),
+                                             res[kept].tolist())]
     # robust against a bad turn: each fit replaced by the median of itself and its neighbours
-    if len(fits) >= 3:
+    if len(fit_list) >= 3:
         e, n = _median_of_neighbours(e), _median_of_neighbours(n)
     keep = np.concatenate([[True], np.diff(ts) > 0])
-    return WindSeries(ts[keep], e[keep], n[keep], origin=f"circling drift ({len(fits)} turns)"), fits
+    return (WindSeries(ts[keep], e[keep], n[keep], origin=f"circling drift ({len(fit_list)} turns)"),
+            fit_list if fits else [])
 
 
 def _full_turns(ve: np.ndarray, vn: np.ndarray, segments: Sequence[_Segment],
