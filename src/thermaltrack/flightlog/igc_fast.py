@@ -314,18 +314,7 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
         if data is None:
             return read_igc(path, require_date=require_date)
         return _read_igc_bytes(raw, source, require_date)
-    data = raw if n_cr == n_crlf else raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
-    arr = np.frombuffer(data, np.uint8)
-    if kern is None or data is not raw:
-        nl = np.flatnonzero(arr == 10)
-    ends = np.concatenate([nl, [arr.size]]) if (arr.size and arr[-1] != 10) else nl
-    starts = np.concatenate([[0], ends[:-1] + 1]) if ends.size else ends
-    if n_cr and ends.size:   # CRLF: the line ends before its \r
-        ends = ends - (arr[np.maximum(ends - 1, 0)] == 13)
-    first = arr[np.minimum(starts, max(arr.size - 1, 0))] if arr.size else np.zeros(0, np.uint8)
-    is_b = (first == ord("B")) & (ends > starts)
-    b_idx = np.flatnonzero(is_b)
-    other = [(int(i), data[starts[i]:ends[i]].decode("latin-1")) for i in np.flatnonzero(~is_b)]
+    arr, starts, ends, b_idx, other = _split_lines(raw, nl if kern is not None else None, n_cr, n_crlf)
     # the header is the lines before the first B record (read_igc: its own HFDTE parser, the
     # same line numbers and errors)
     first_b = int(b_idx[0]) if b_idx.size else len(starts)
@@ -372,6 +361,25 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     defined = {e["extension_type"].lower() for e in b_ext}   # the others are NaN at every fix
     return finish_flight(t_abs, lat, lon, palt, galt, lambda key: at_keep(rec[key]) if key in defined else None,
                          utc_date, k_lines, k_ext, header, skipped, notes, source, compiled=kern is not None)
+
+
+def _split_lines(raw: bytes, nl: np.ndarray | None, n_cr: int, n_crlf: int):
+    """The file's lines as :func:`.igc.read_igc` sees them (``\n``, ``\r\n`` and ``\r`` end a
+    line): the bytes as uint8 (CR and CRLF made ``\n`` unless every CR is a CRLF's), each line's
+    start and end (before its ``\r``), the B lines' indices and the other lines as (index, text).
+    ``nl``: the scan's ``\n`` positions in ``raw`` (None: found here)."""
+    data = raw if n_cr == n_crlf else raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    arr = np.frombuffer(data, np.uint8)
+    if nl is None or data is not raw:
+        nl = np.flatnonzero(arr == 10)
+    ends = np.concatenate([nl, [arr.size]]) if (arr.size and arr[-1] != 10) else nl
+    starts = np.concatenate([[0], ends[:-1] + 1]) if ends.size else ends
+    if n_cr and ends.size:   # CRLF: the line ends before its \r
+        ends = ends - (arr[np.maximum(ends - 1, 0)] == 13)
+    first = arr[np.minimum(starts, max(arr.size - 1, 0))] if arr.size else np.zeros(0, np.uint8)
+    is_b = (first == ord("B")) & (ends > starts)
+    other = [(int(i), data[starts[i]:ends[i]].decode("latin-1")) for i in np.flatnonzero(~is_b)]
+    return arr, starts, ends, np.flatnonzero(is_b), other
 
 
 def _k_lines(other: list[tuple[int, str]], good_line: np.ndarray, day_after: np.ndarray, kept_line: np.ndarray,

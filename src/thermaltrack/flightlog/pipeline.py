@@ -107,6 +107,26 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
                                                        backend=front_backend)
     else:
         preset_reason = "chosen by the caller"
+    w, w_raw, path, netto, chosen, reason = _energy_rate(flight, ws, polar, mass_kg, front_backend)
+    if np.count_nonzero(np.isfinite(w)) < 3:
+        raise InputError("fewer than 3 samples in flight with an energy rate (on the ground the whole "
+                         "time, engine running, or no airspeed): nothing to track", source=flight.source)
+    calm = ws.is_calm_assumption
+    result = track_flight(flight, w, wind=None if calm else ws, preset=preset, model=model,
+                          progress=progress, wind_source="none" if calm else wind_source, backend=backend,
+                          memory=memory, run_backend=front_backend)
+    climbs = [c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS]
+    off = offline_thermals(flight, result, w_fit_mps=w_raw) if offline else None
+    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result,
+                    match_climbs(climbs, result, backend=front_backend),
+                    preset_reason, off)
+
+
+def _energy_rate(flight: Flight, ws: WindSeries, polar: str | SinkPolar | None, mass_kg: float | None,
+                 front_backend: str) -> tuple[np.ndarray, np.ndarray, str, NettoResult | None, SinkPolar | None, str]:
+    """:func:`analyse_flight`'s step 3 (module docstring): the energy rate, low-passed and raw, and
+    how it was made (path, the netto when computed, the polar and why it was chosen)."""
+    tel = flight.telemetry
     netto = None
     chosen: SinkPolar | None = None
     reason = ""
@@ -139,16 +159,4 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
         if flight.engine_on is not None:
             w = np.where(flight.engine_on, np.nan, w)
             w_raw = np.where(flight.engine_on, np.nan, w_raw)
-    if np.count_nonzero(np.isfinite(w)) < 3:
-        raise InputError("fewer than 3 samples in flight with an energy rate (on the ground the whole "
-                         "time, engine running, or no airspeed): nothing to track", source=flight.source)
-    calm = ws.is_calm_assumption
-    result = track_flight(flight, w, wind=None if calm else ws, preset=preset, model=model,
-                          progress=progress, wind_source="none" if calm else wind_source, backend=backend,
-                          memory=memory, run_backend=front_backend)
-    climbs = [c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS]
-    off = offline_thermals(flight, result, w_fit_mps=w_raw) if offline else None
-    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result,
-                    match_climbs(climbs, result, backend=front_backend),
-                    preset_reason, off)
-
+    return w, w_raw, path, netto, chosen, reason
