@@ -125,3 +125,27 @@ def test_automatic_rule_and_flight_netto_use_it():
         y_climb = lowpass_step(y_climb, np.array([w[k]]), dt, params.climb_tau_s)
         assert rule.w_trigger[0] == y_trig[0] and rule.w_climb[0] == y_climb[0], k  # the same bits
     assert rule.phase[0] == 0
+
+
+@pytest.mark.parametrize("tau_s", [0.5, 3.0])
+def test_series_after_a_gap_of_thousands_of_time_constants(tau_s):
+    """A logger's gap far longer than the series' 200-tau blocks (here up to 2,000 s, 4,000 tau):
+    the low-pass starts again from the new samples, as the step recursion does, on both
+    backends (before: e^-A overflowed past ~709 tau and every value after the gap was NaN)."""
+    import warnings
+
+    from thermaltrack.flightlog import front_kernels as fk
+    from thermaltrack.flightlog.igc_energy import _lowpass_compiled
+
+    t = np.concatenate([np.arange(0.0, 20.0), 1020.0 + np.arange(0.0, 20.0), 3020.0 + np.arange(0.0, 10.0)])
+    x = np.concatenate([np.full(20, 1.0), np.full(20, 5.0), np.full(10, -2.0)]) + 0.01 * np.arange(50)
+    steps = [x[0]]
+    for k in range(1, t.size):
+        steps.append(lowpass_step(steps[-1], float(x[k]), float(t[k] - t[k - 1]), tau_s))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")   # no overflow on the way
+        series = lowpass_series(t, x, tau_s)
+        assert np.all(np.isfinite(series))
+        np.testing.assert_allclose(series, steps, rtol=1e-12, atol=1e-12)
+        if fk.NUMBA_AVAILABLE:
+            np.testing.assert_array_equal(_lowpass_compiled(fk, t, x, tau_s), series)

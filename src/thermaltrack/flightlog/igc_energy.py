@@ -35,7 +35,7 @@ import numpy as np
 
 from .._numeric import median, nanmedian
 from ..errors import ConfigurationError
-from ..sensing.lowpass import lowpass_gain, lowpass_series
+from ..sensing.lowpass import BLOCK_TAUS, lowpass_gain, lowpass_series
 from ..sensing.polar import ARDUPILOT_DEFAULT_POLAR, STANDARD_GRAVITY_MPS2, SinkPolar
 from ..sensing.polar_presets import (
     ASG29_18M,
@@ -183,8 +183,8 @@ def _lowpass_compiled(fk, t: np.ndarray, x: np.ndarray, tau_s: float) -> np.ndar
     if good.size == 0:
         return out
     tg, xg = t[good], x[good]
-    anchor = fk.lowpass_blocks(tg, 200.0 * tau_s)
-    big_a = -(tg[1:] - tg[anchor]) / tau_s                       # A_j from its block's anchor
+    anchor = fk.lowpass_blocks(tg, BLOCK_TAUS * tau_s)
+    big_a = np.maximum(-(tg[1:] - tg[anchor]) / tau_s, -BLOCK_TAUS)   # A_j from its block's anchor, held as there
     weight = np.exp(-big_a) * lowpass_gain(np.diff(tg), tau_s)   # e^-A a_j
     out[good] = fk.lowpass_sums(float(xg[0]), weight, xg, np.exp(big_a), anchor)
     return out

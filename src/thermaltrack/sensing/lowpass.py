@@ -24,7 +24,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["LowPassForm", "LOWPASS_FORMS", "lowpass_gain", "lowpass_step", "lowpass_series"]
+__all__ = ["LowPassForm", "LOWPASS_FORMS", "BLOCK_TAUS", "lowpass_gain", "lowpass_step", "lowpass_series"]
 
 LowPassForm = Literal["exact", "thesis"]
 LOWPASS_FORMS: tuple[str, ...] = ("exact", "thesis")
@@ -54,6 +54,10 @@ def lowpass_step(y: ArrayLike, x: ArrayLike, dt_s: ArrayLike, tau_s: float,
     return np.where(np.isfinite(x), y + a * (x - y), y)
 
 
+#: the blocks of :func:`lowpass_series` in time constants: its exponentials stay within e^+-200
+BLOCK_TAUS = 200.0
+
+
 def lowpass_series(t_s: ArrayLike, x: ArrayLike, tau_s: float) -> NDArray:
     """The exact-form low-pass over the finite samples of a whole series ``x`` at times ``t_s``
     [s] (NaN where ``x`` is not finite), as :func:`lowpass_step` over them, in closed form.
@@ -62,6 +66,9 @@ def lowpass_series(t_s: ArrayLike, x: ArrayLike, tau_s: float) -> NDArray:
     ``y_k = e^{A_k} (y_0 + sum_j e^{-A_j} a_j x_j)``, ``y_0 = x_0``. The exponentials are kept
     below e^200 by restarting the sum every 200 tau of time (a loop over those blocks, not
     over samples); the result agrees with the step-by-step recursion to a few ulps of ``y``.
+    A single step longer than that (a logger's gap) has its ``A`` held at -200 (``e^-200 y``
+    of the old state is kept instead of ``e^(-dt/tau) y``: both far below an ulp of ``x``);
+    unheld, ``e^-A`` overflowed past ~709 tau and every value after the gap was NaN.
     """
     t = np.asarray(t_s, float)
     x = np.asarray(x, float)
@@ -72,13 +79,13 @@ def lowpass_series(t_s: ArrayLike, x: ArrayLike, tau_s: float) -> NDArray:
     tg, xg = t[good], x[good]
     y = np.empty(good.size)
     y[0] = xg[0]
-    span = 200.0 * tau_s
+    span = BLOCK_TAUS * tau_s
     a = 1
     while a < good.size:
         b = int(np.searchsorted(tg, tg[a - 1] + span, side="right"))
         b = min(max(b, a + 1), good.size)
         gain = lowpass_gain(np.diff(tg[a - 1:b]), tau_s)   # a_j
-        big_a = -(tg[a:b] - tg[a - 1]) / tau_s            # A_j relative to the block's anchor (the last finished sample)
+        big_a = np.maximum(-(tg[a:b] - tg[a - 1]) / tau_s, -BLOCK_TAUS)   # A_j from the block's anchor (the last finished sample)
         s = np.cumsum(np.exp(-big_a) * gain * xg[a:b])
         y[a:b] = np.exp(big_a) * (y[a - 1] + s)
         a = b
