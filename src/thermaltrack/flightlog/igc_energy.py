@@ -249,10 +249,18 @@ def netto_from_flight(flight: Flight, wind: WindSeries, polar: SinkPolar, *, tim
     he = h + v_pol ** 2 / (2.0 * g)
     te = np.gradient(he, t) if n >= 2 else np.zeros(n)
     sink = np.asarray(polar.sink_mps(v_pol, bank), float)
-    raw = te + sink
     gs = np.interp(t, tm, np.hypot(ve, vn)) if n >= 2 else np.zeros(n)
     vfly = (0.5 * vmin) if min_flying_speed_mps is None else min_flying_speed_mps
     flying = _median_above(gs, t, 30.0, vfly) if fk is None else fk.median_above(gs, t, 30.0, float(vfly))
+    return _netto_result(fk, flight, t, te, sink, v_pol, bank, omega, flying, source, polar, time_constant_s)
+
+
+def _netto_result(fk, flight: Flight, t: np.ndarray, te: np.ndarray, sink: np.ndarray, v_pol: np.ndarray,
+                  bank: np.ndarray, omega: np.ndarray, flying: np.ndarray, source: str, polar: SinkPolar,
+                  time_constant_s: float) -> NettoResult:
+    """Both backends' last steps: the engine's fixes out, the raw netto where flying, its
+    low-pass (compiled when ``fk`` is given), the result."""
+    raw = te + sink
     n_engine = 0
     if flight.engine_on is not None:
         # engine on and 30 s after it stops (the prop still windmilling / speed bleeding off)
@@ -290,13 +298,4 @@ def _netto_compiled(fk, flight: Flight, wind: WindSeries, polar: SinkPolar, time
     te, flying = fp.netto_energy(bank, float(np.radians(70.0)), np.asarray(flight.climb_alt_m, float), v_pol, t,
                                  2.0 * g, ve, vn, tm, 30.0, float(vfly))
     sink = np.asarray(polar.sink_mps(v_pol, bank), float)
-    raw = te + sink
-    n_engine = 0
-    if flight.engine_on is not None:
-        mask = _engine_mask(t, np.asarray(flight.engine_on, bool), 30.0)
-        n_engine = int(mask.sum())
-        flying &= ~mask
-    raw = np.where(flying, raw, np.nan)
-    out = _lowpass_compiled(fk, t, raw, time_constant_s)
-    return NettoResult(t, out, raw, te, sink, v_pol, bank, omega, flying, source,
-                       getattr(polar, "name", "polar"), n_engine)
+    return _netto_result(fk, flight, t, te, sink, v_pol, bank, omega, flying, source, polar, time_constant_s)
