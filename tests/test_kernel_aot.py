@@ -1,6 +1,9 @@
 """The one-filter loop built ahead of time (estimation/kernel_aot.py) is the JIT's loop:
 the same bits on every path of the step (plain updates, soft resets, NaN samples, the
-drift, a refused wind, the gate), and ``thermaltrack track`` runs it without numba."""
+drift, a refused wind, the gate), and ``thermaltrack track`` runs it without numba. The
+map's kernels built ahead of time give the JIT's results on the synthetic archive and every
+shared flight, with their own error model (IEEE division), and a call whose arguments do not
+match the build goes to the JIT rather than to a wrong number."""
 from __future__ import annotations
 
 import os
@@ -110,7 +113,7 @@ def test_a_stale_or_disabled_build_is_not_loaded(aot, monkeypatch, tmp_path):
     assert kernel_aot.load() is None
     monkeypatch.delenv("THERMALTRACK_NO_AOT")
     monkeypatch.setattr(kernel_aot, "_loaded", False)
-    monkeypatch.setattr(kernel_aot, "module_path", lambda: tmp_path / "run_one_0000.so")  # other sources: no file
+    monkeypatch.setattr(kernel_aot, "module_path", lambda build="filter": tmp_path / "run_one_0000.so")  # no file
     assert kernel_aot.load() is None
     assert ThermalUKF().backend == "numba"  # the JIT, as before the build
 
@@ -157,3 +160,112 @@ def test_the_offline_kernels_built_give_the_jit_thermals(aot, monkeypatch, name)
 
     assert kernel_aot.offline_kernels() is offline_kernels
     assert thermals() == built and len(built) >= 3
+
+
+def test_every_map_kernel_is_in_a_build(aot):
+    # the one list (MAP_MODULES, FILTER_MODULES) finds each module's table, and each entry is built
+    import importlib
+
+    for modname in kernel_aot.MAP_MODULES + kernel_aot.FILTER_MODULES:
+        ns = kernel_aot.compiled(modname)
+        assert isinstance(ns, kernel_aot._Built), modname
+        table = importlib.import_module(modname).AOT_SIGNATURES
+        assert table and all(getattr(ns, name).__doc__.startswith(f"{modname}.{name}, built") for name in table)
+
+
+def _archive_and_flights(tmp_path, n_flights=12):
+    from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
+
+    generate_archive(tmp_path, ArchiveConfig(n_flights=n_flights, n_hotspots=20, seed=3, hotspots_per_flight=(4, 8)))
+    data = [(p.name, p.read_bytes()) for p in sorted(tmp_path.rglob("*.igc"))]
+    shared = Path(__file__).resolve().parents[2] / "shared" / "flightdata"
+    real = [(p.name, p.read_bytes()) for p in sorted(shared.rglob("*")) if p.is_file()] if shared.is_dir() else []
+    return data, real
+
+
+def test_the_map_kernels_built_give_the_jit_catalogue(aot, monkeypatch, tmp_path):
+    # the whole per-flight pipeline (reader, circling, wind, netto, filter, records, trusted
+    # thermals, cells) through the builds, then through the JIT: every row the same, to the bit
+    import importlib
+    import pickle
+
+    import thermaltrack.maps.flights as mf
+
+    data, real = _archive_and_flights(tmp_path)
+
+    def outcomes():
+        out = []
+        for trusted in (True, False):
+            cfg = mf.FlightWorkConfig(trusted=trusted)
+            out.append(mf.process_many(data, cfg))
+            out += [mf.process_many([r], cfg) for r in real]   # one at a time: its own ground level
+        return pickle.dumps(out)
+
+    kernel_aot._facades.clear()
+    kernel_aot.FALLBACKS.clear()
+    built = outcomes()
+    assert kernel_aot.FALLBACKS == {}   # every call matched its build: none went to the JIT
+    monkeypatch.setattr(kernel_aot, "compiled", importlib.import_module)   # the JIT modules
+    monkeypatch.setattr(kernel_aot, "run_one_loops", lambda: kernels._RUN_ONE)
+    monkeypatch.setattr(kernel_aot, "_loaded", None)   # offline_kernels(): the JIT module
+    assert outcomes() == built
+    assert len(real) >= 5 or not (Path(__file__).resolve().parents[2] / "shared" / "flightdata").is_dir()
+
+
+def test_a_built_kernel_divides_as_numpy(aot):
+    # error_model="numpy" kernels built with it (numba.pycc's default raises ZeroDivisionError)
+    fk = kernel_aot.compiled("thermaltrack.flightlog.front_kernels")
+    from thermaltrack.flightlog import front_kernels as jit
+
+    t = np.array([0.0, 1.0, 1.0, 1.0, 2.0, 3.0])   # repeated times: zero spacings
+    e = np.array([0.0, 1.0, 2.0, 3.0, 5.0, 8.0])
+    n = np.zeros(6)
+    course = np.arctan2(np.diff(e), np.diff(n))
+    args = (t, e, n, course, 0.5, 3.0)
+    np.testing.assert_array_equal(fk.bearing_rate(*args), jit.bearing_rate(*args))
+    from thermaltrack.flightlog import front_passes as jit_fp
+
+    fp = kernel_aot.compiled("thermaltrack.flightlog.front_passes")
+    speeds = fp.speeds_above(t, e, n, 3.0)   # 1 m in 0 s: an infinite speed, not an error
+    np.testing.assert_array_equal(speeds, jit_fp.speeds_above(t, e, n, 3.0))
+    assert np.isinf(speeds).any()
+
+
+def test_a_call_the_build_does_not_match_goes_to_the_jit(aot):
+    # numba's ahead-of-time wrapper reads a strided or an int64 array where f8[::1] was built
+    # as raw memory; the check hands such calls to the JIT's function: the same numbers
+    tk = kernel_aot.compiled("thermaltrack.flightlog.track_kernels")
+    from thermaltrack.flightlog import track_kernels as jit
+
+    heading = np.cumsum(np.linspace(0.0, 0.5, 40))
+    kernel_aot.FALLBACKS.clear()
+    np.testing.assert_array_equal(tk.turns(heading), jit.turns(heading))
+    assert kernel_aot.FALLBACKS == {}
+    strided = np.repeat(heading, 2)[::2]
+    np.testing.assert_array_equal(tk.turns(strided), jit.turns(heading))
+    as_int = np.arange(40)
+    np.testing.assert_array_equal(tk.turns(as_int), jit.turns(as_int.astype(float)))
+    assert kernel_aot.FALLBACKS == {"thermaltrack.flightlog.track_kernels.turns": 2}
+
+
+def test_the_map_pipeline_runs_without_numba(aot, tmp_path):
+    # a fresh process: the synthetic archive's flights and the shared ones, trusted and not,
+    # with neither numba nor scipy imported (a worker's start: docs/maps.md)
+    from thermaltrack.maps.synthetic import ArchiveConfig, generate_archive
+
+    generate_archive(tmp_path, ArchiveConfig(n_flights=6, n_hotspots=20, seed=3, hotspots_per_flight=(4, 8)))
+    shared = Path(__file__).resolve().parents[2] / "shared" / "flightdata"
+    code = ("import sys\nfrom pathlib import Path\nimport thermaltrack.maps.flights as mf\n"
+            f"paths = sorted(Path({str(tmp_path)!r}).rglob('*.igc'))\n"
+            f"shared = Path({str(shared)!r})\n"
+            "paths += sorted(p for p in shared.rglob('*') if p.is_file()) if shared.is_dir() else []\n"
+            "n = 0\n"
+            "for trusted in (True, False):\n"
+            "    for p in paths:\n"
+            "        o = mf.process_many([(p.name, p.read_bytes())], mf.FlightWorkConfig(trusted=trusted))\n"
+            "        n += sum(x.flight['status'] == 'ok' for x in o)\n"
+            "print(n, ' '.join(sorted({m.split('.')[0] for m in sys.modules} & {'numba', 'scipy', 'llvmlite'})))\n")
+    out = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=SRC), capture_output=True,
+                         text=True, check=True).stdout.strip().splitlines()
+    n_ok, *imported = out[-1].split()
+    assert imported == [] and int(n_ok) >= 12   # every synthetic flight in both modes; none of the three imported

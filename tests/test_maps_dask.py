@@ -156,3 +156,31 @@ def test_a_fresh_process_keeps_dasks_configuration_while_the_cluster_closes(arch
     assert "KeyError" not in p.stderr and "Traceback" not in p.stderr, p.stderr[-2000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["processed"] == len(truth.flights) and out["cleanup"]
+
+
+def test_a_worker_runs_the_pipeline_without_numba(archive, tmp_path):
+    # with the kernels built ahead of time (estimation/kernel_aot.py), a worker of the cluster
+    # run_map starts never imports numba (nor scipy, which numba's np.linalg pulls in): about
+    # 1 CPU s a worker before its first flight (docs/maps.md, "Scale")
+    from thermaltrack.estimation import kernel_aot
+
+    try:
+        kernel_aot.build()   # a no-op once built for these sources
+    except RuntimeError as exc:
+        pytest.skip(f"the kernels cannot be compiled ahead of time here: {exc}")
+    if kernel_aot.load() is None or kernel_aot.load("map") is None:
+        pytest.skip("the kernels built ahead of time are not loadable here (THERMALTRACK_NO_AOT set?)")
+    d, truth, ref = archive
+    seen = []
+
+    def on_batch(k, client):
+        if k == 1:   # a lambda: cloudpickle sends it by value (the workers cannot import this test module)
+            seen.append(client.run(lambda: sorted({m.split(".")[0] for m in __import__("sys").modules}
+                                                  & {"numba", "scipy", "llvmlite"})))
+
+    out = tmp_path / "out"
+    r = run_map([d], out, MapConfig(batch_size=2), workers=1, on_batch=on_batch)
+    assert r.n_processed == len(truth.flights) and len(seen) == 1
+    (imported,) = seen[0].values()
+    assert imported == []
+    assert _rows(out)[:2] == _rows(ref)[:2]

@@ -560,7 +560,9 @@ def _velocity_from_track(t: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndar
 def _velocity_compiled(t: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarray, source: str) -> np.ndarray:
     """:func:`_velocity_from_track` in one numba pass (the same bits; 3 ``np.gradient`` calls and
     their temporaries were ~0.07 us per fix of an archive's flight); numpy without numba."""
-    from .flightlog import front_passes as fp
+    from .estimation.kernel_aot import compiled
+
+    fp = compiled("thermaltrack.flightlog.front_passes")   # built ahead of time, else the JIT's
 
     if not fp.NUMBA_AVAILABLE or t.shape[0] < 2:
         return _velocity_from_track(t, e, n, u, source)

@@ -64,6 +64,20 @@ def _jit(f):
     return _numba.njit(cache=True, fastmath=False, nogil=True)(f)
 
 
+#: the entries Python calls, built ahead of time with the one-filter loops (estimation/kernel_aot.py):
+#: name -> numba signature (any array layout, as these were first built); change it with the kernel
+AOT_SIGNATURES = {
+    "map_fit": "Tuple((f8, f8, b1))(i8, f8[:], f8[:], f8[:], f8[:,:], f8[:], f8[:,:], f8, f8[:], f8[:], i8, f8[:], "
+               "f8[:], f8[:,:])",
+    "rts_backward": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], b1[:], b1[:], f8[:,:], f8[:,:,:], f8[:,:,:])",
+    "rts_pieces_means": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], i8[:,:], f8[:,:])",
+    # the trusted stage's fits of a flight's climbs in one call, and its smoother from the filter's history
+    "fit_climbs": "i8(i8, f8[:], f8[:], f8[:], i8[:,:], f8[:,:,:], i8[:], f8[:,:], f8[:,:,:], f8, f8[:], f8[:], i8, "
+                  "f8[:], f8[:,:], f8[:,:,:], f8[:,:])",
+    "rts_pieces_frame": "f8[:,:](f8[:,:], f8[:,:,:], f8[:], f8[:], f8[:], f8[:], i8, i8[:,:], f8[:,:], f8[:,:])",
+}
+
+
 @_jit
 def _solve4(A, B, X, M):
     """X = A^-1 B for a 4 x 4 ``A`` and ``B [4, k]`` (Gaussian elimination with partial

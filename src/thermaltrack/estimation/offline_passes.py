@@ -38,6 +38,18 @@ def _jit(f):
     return _numba.njit(cache=True, fastmath=False, nogil=True)(f)
 
 
+#: the entries Python calls, built ahead of time with the one-filter loops (estimation/kernel_aot.py):
+#: name -> numba signature (any array layout, as these were first built); change it with the kernel
+AOT_SIGNATURES = {
+    "climb_runs": "i8(f8[:], f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, f8[:], i8[:,:])",
+    "climb_pieces": "i8(f8[:], f8[:], f8[:], f8[:], f8[:], i8[:,:], f8, f8, f8, f8, f8, f8[:,:])",
+    "centred_median": "f8[:](f8[:], i8, f8[:])",
+    "ground_pass": "b1[:](f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, b1[:])",
+    "segment_rows": "i8(f8[:], f8[:], b1[:], f8, f8, f8, f8, f8[:,:])",
+    "thermal_stats": "f8[:,:](f8[:], f8[:], i8[:,:], f8[:,:])",
+}
+
+
 #: 2 pi and 1.5 pi as the references compute them (``2 * np.pi``, ``1.5 * np.pi``)
 _TWO_PI = 2.0 * math.pi
 _ONE_HALF_PI = 1.5 * math.pi

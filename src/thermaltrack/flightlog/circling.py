@@ -82,7 +82,9 @@ def detect_circling(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.A
     h = np.asarray(alt_m, float)
     fk = None
     if backend == "compiled":
-        from . import front_kernels as fk
+        from ..estimation.kernel_aot import compiled
+
+        fk = compiled("thermaltrack.flightlog.front_kernels")   # built ahead of time, else the JIT's
 
         fk = fk if fk.NUMBA_AVAILABLE else None
     if fk is None:

@@ -42,6 +42,21 @@ def _jit(f):
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)   # IEEE division, as numpy: no raise
 
 
+#: the entries Python calls, built ahead of time for the map's workers (estimation/kernel_aot.py):
+#: name -> numba signature, arrays C-contiguous as the JIT types the pipeline's; change it with the kernel
+AOT_SIGNATURES = {
+    "circling_runs": "Tuple((i8[::1], i8[::1], f8[::1], f8[::1], f8[::1], f8[::1], i8[::1]))"
+                     "(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], b1[::1], f8)",
+    "bearing_rate": "f8[::1](f8[::1], f8[::1], f8[::1], f8[::1], f8, f8)",
+    "full_turns": "Tuple((i8[::1], i8[::1], f8[::1]))(f8[::1], i8[::1], i8[::1], f8, f8)",
+    "median_above": "b1[::1](f8[::1], f8[::1], f8, f8)",
+    "lowpass_blocks": "i8[::1](f8[::1], f8)",
+    "lowpass_sums": "f8[::1](f8, f8[::1], f8[::1], f8[::1], i8[::1])",
+    "fit_turns": "UniTuple(f8[::1], 6)(f8[::1], f8[::1], f8[::1], f8[::1], i8[::1], i8[::1])",
+    "unwrap": "f8[::1](f8[::1])",
+}
+
+
 @_jit
 def circling_runs(t, e, n, h, rate, circ, min_duration_s):
     """:func:`.circling.detect_circling`'s loop over runs of circling fixes: per kept run

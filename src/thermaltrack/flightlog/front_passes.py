@@ -29,6 +29,24 @@ __all__ = ["NUMBA_AVAILABLE", "velocity_from_track", "netto_chords", "netto_turn
            "track_mid_latitudes", "track_samples", "turn_half", "kept_turns", "speeds_above"]
 
 
+#: the entries Python calls, built ahead of time for the map's workers (estimation/kernel_aot.py):
+#: name -> numba signature, arrays C-contiguous as the JIT types the pipeline's; change it with the kernel
+AOT_SIGNATURES = {
+    "velocity_from_track": "f8[:,::1](f8[::1], f8[::1], f8[::1], f8[::1])",
+    "netto_chords": "UniTuple(f8[::1], 6)(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])",
+    "netto_turn": "UniTuple(f8[::1], 3)(f8[::1], f8[::1], f8[::1], i8)",
+    "netto_speed": "Tuple((f8[::1], f8[::1], b1))(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8, f8, "
+                   "f8[::1], f8)",
+    "netto_energy": "Tuple((f8[::1], b1[::1]))(f8[::1], f8, f8[::1], f8[::1], f8[::1], f8, f8[::1], f8[::1], f8[::1], f8, f8)",
+    "track_mid_latitudes": "UniTuple(f8[::1], 3)(f8[::1], f8[::1])",
+    "track_samples": "i8[::1](f8[::1], f8[::1], f8[::1], f8, f8)",
+    "turn_half": "UniTuple(f8[::1], 2)(f8[::1], f8[::1], i8[::1], i8[::1], f8[::1], f8[::1])",
+    "kept_turns": "Tuple((i8[::1], f8[::1], b1, f8[::1], f8[::1], f8[::1]))(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], "
+                  "f8[::1], f8[::1], f8[::1])",
+    "speeds_above": "f8[::1](f8[::1], f8[::1], f8[::1], f8)",
+}
+
+
 @_jit
 def _interp_sorted(x, xp, fp, out):
     """``out[:] = np.interp(x, xp, fp)`` for increasing ``x`` and strictly increasing ``xp``, bit

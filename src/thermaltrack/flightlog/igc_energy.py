@@ -84,7 +84,9 @@ def guess_polar(flight: Flight, *, backend: str = "numpy") -> tuple[SinkPolar, s
     if tel.airspeed_mps is not None and np.any(np.isfinite(tel.airspeed_mps)):
         v = nanmedian(tel.airspeed_mps)
     elif fk is not None:
-        from . import front_passes as fp
+        from ..estimation.kernel_aot import compiled
+
+        fp = compiled("thermaltrack.flightlog.front_passes")   # built ahead of time, else the JIT's
 
         s = fp.speeds_above(tel.time_s, tel.east_m, tel.north_m, 3.0)
         v = median(s) if s.size else 0.0
@@ -196,7 +198,9 @@ def _front_kernels(backend: str):
         raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
     if backend == "numpy":
         return None
-    from . import front_kernels as fk
+    from ..estimation.kernel_aot import compiled
+
+    fk = compiled("thermaltrack.flightlog.front_kernels")   # built ahead of time, else the JIT's
 
     return fk if fk.NUMBA_AVAILABLE else None
 
@@ -281,7 +285,9 @@ def _netto_compiled(fk, flight: Flight, wind: WindSeries, polar: SinkPolar, time
     polar's own sink: the same operations in the same order, so the same bits (the numpy steps
     above are the reference: tests/test_front_kernels.py). About 40 numpy calls on short arrays
     a flight became 4 kernel calls (docs/maps.md)."""
-    from . import front_passes as fp
+    from ..estimation.kernel_aot import compiled
+
+    fp = compiled("thermaltrack.flightlog.front_passes")   # built ahead of time, else the JIT's
 
     tel = flight.telemetry
     t = tel.time_s

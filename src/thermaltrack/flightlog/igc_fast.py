@@ -139,7 +139,9 @@ def _decode_compiled(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, nee
                      ext: dict[str, tuple[int, int]], ext_bytes: dict[str, int], out: dict[str, np.ndarray]) -> bool:
     """The column pass compiled (:mod:`.igc_fast_kernel`) into ``out`` (its ``simple`` too);
     False without numba."""
-    from . import igc_fast_kernel as kern
+    from ..estimation.kernel_aot import compiled
+
+    kern = compiled("thermaltrack.flightlog.igc_fast_kernel")   # built ahead of time, else the JIT's
 
     if not kern.NUMBA_AVAILABLE:
         return False
@@ -198,7 +200,9 @@ def _compiled_kernels(decoder: str):
     """:mod:`.igc_fast_kernel` for ``decoder="compiled"`` when numba is there, else None (the numpy path)."""
     if decoder != "compiled":
         return None
-    from . import igc_fast_kernel as kern
+    from ..estimation.kernel_aot import compiled
+
+    kern = compiled("thermaltrack.flightlog.igc_fast_kernel")   # built ahead of time, else the JIT's
 
     return kern if kern.NUMBA_AVAILABLE else None
 
@@ -208,7 +212,9 @@ def _accept_compiled(tod: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt_chec
                      first_bad: dict[str, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_accept` by :func:`.igc_fast_kernel.accept_fixes` (one pass, no restarts): the same
     kept fixes, times, day counters, counts and first lines (tests/test_maps_igc_fast.py)."""
-    from . import igc_fast_kernel as kern
+    from ..estimation.kernel_aot import compiled
+
+    kern = compiled("thermaltrack.flightlog.igc_fast_kernel")   # built ahead of time, else the JIT's
 
     n = tod.size
     keep = np.zeros(n, bool)

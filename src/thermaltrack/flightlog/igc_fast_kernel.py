@@ -38,6 +38,16 @@ def _jit(f):
     return _numba.njit(cache=True, nogil=True)(f)
 
 
+#: the entries Python calls, built ahead of time for the map's workers (estimation/kernel_aot.py):
+#: name -> numba signature, arrays C-contiguous as the JIT types the pipeline's; change it with the kernel
+AOT_SIGNATURES = {
+    "decode_columns": "void(u1[::1], i8[::1], i8[::1], i8, i8[:,::1], f8[::1], b1[::1], f8, b1, f8[::1], f8[::1], f8[::1], "
+                      "b1[::1], f8[::1], f8[::1], f8[:,::1], b1[::1], b1[::1])",
+    "scan_bytes": "Tuple((i8, b1, i8, i8, i8[::1]))(u1[::1], i8[::1])",
+    "accept_fixes": "void(f8[::1], f8[::1], f8[::1], f8[::1], b1[::1], f8, f8, f8, b1[::1], f8[::1], i8[::1], i1[::1])",
+}
+
+
 @_jit
 def _field(data, p, a, b, size):
     """Place value of the digit columns ``a..b-1`` of the line at ``p`` (-1: a non-digit)."""

@@ -54,9 +54,10 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     from ..constants import MAX_DT_S, MAX_POSITION_M, MAX_W_HAT_MPS
     from ..control.tracker import WIND_SOURCES, TrackerRun
     from ..errors import ConfigurationError
-    from ..estimation import kernels
+    from ..estimation.kernel_aot import compiled, run_one_loops
     from ..estimation.kernel_layout import _EMPTY_1, _P0, _R0, _RHI, _RLO, _W0, _WHI, _WLO, INIT, P0, REP, X0
-    from .track_kernels import recorded_steps
+
+    recorded_steps = compiled("thermaltrack.flightlog.track_kernels").recorded_steps   # built ahead of time, else the JIT's
 
     if source not in WIND_SOURCES:   # ThermalTracker's own check
         raise ConfigurationError(f"ThermalTracker: wind_source must be one of {', '.join(WIND_SOURCES)}, got {source!r}")
@@ -81,7 +82,7 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     w0, r0 = float(params[_W0]), float(params[_R0])
     p_diag = params[_P0:_P0 + 4]
     wlo, whi, rlo, rhi = (float(params[i]) for i in (_WLO, _WHI, _RLO, _RHI))
-    run_one = kernels._RUN_ONE[gedeon]
+    run_one = run_one_loops()[gedeon]   # built ahead of time, else the JIT's (kernels._RUN_ONE)
     cuts = np.flatnonzero(gap).tolist() + [m]
     for a, b in zip(cuts[:-1], cuts[1:]):
         # ThermalUKF.reset at the piece's first sample: the preset's W0, R0 there, P0, the clamped report
@@ -106,7 +107,10 @@ def cut_records_compiled(flight: Flight, run, steps, wind: WindSeries, near_dist
                           max_gap_s: float, rules: tuple[float, float, float]) -> tuple[list[ThermalRecord], np.ndarray]:
     """:func:`.tracking._near_span_bounds` and :func:`.tracking._cut_records_fast` in one compiled pass
     (:func:`.track_kernels.record_spans`), then the records (:func:`.tracking._records_of`)."""
-    from .track_kernels import record_spans, turns
+    from ..estimation.kernel_aot import compiled
+
+    tk = compiled("thermaltrack.flightlog.track_kernels")   # built ahead of time, else the JIT's
+    record_spans, turns = tk.record_spans, tk.turns
 
     min_duration_s, min_strength_mps, min_turn_deg = rules
     _, t, e, n, z, alt, _, _, _, _, _, _, d_east, d_north = steps

@@ -40,6 +40,20 @@ def _jit(f):
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(f)   # IEEE division, as numpy: no raise
 
 
+#: the entries Python calls, built ahead of time for the map's workers (estimation/kernel_aot.py):
+#: name -> numba signature, arrays C-contiguous as the JIT types the pipeline's; change it with the kernel
+AOT_SIGNATURES = {
+    "record_spans": "Tuple((i8[::1], i8[::1], f8[::1], f8[::1], f8[::1], f8[::1], b1[::1], i8))(f8[::1], f8[::1], f8[::1], "
+                    "f8[::1], f8[:,::1], b1[::1], f8[::1], f8[::1], f8, f8, f8, f8, f8)",
+    "recorded_steps": "Tuple((i8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], b1[::1], f8[::1], f8[::1], "
+                      "b1[::1], f8[:,::1], f8[::1], f8[::1]))(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], "
+                      "f8[::1], b1, f8, f8, f8)",
+    "turns": "f8[::1](f8[::1])",
+    "circle_radius": "f8(f8[::1], f8[::1], i8[::1], i8[::1])",
+    "climb_matches": "UniTuple(f8[::1], 2)(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])",
+}
+
+
 @_jit
 def _is_thermal(t, z, alt, dpsi, a, b, min_duration_s, min_strength_mps, min_turn_rad):
     """Whether steps ``a..b`` are a thermal by :func:`.tracking._cut_records`' rules (three steps

@@ -77,11 +77,12 @@ def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
     de, dn = (wind if wind is not None else WindSeries.zero()).displacement(t)
     ea, na = np.asarray(east_m, float) - de, np.asarray(north_m, float) - dn
     if backend == "compiled":
-        from .track_kernels import NUMBA_AVAILABLE, circle_radius
+        from ..estimation.kernel_aot import compiled
 
-        if NUMBA_AVAILABLE:
+        tk = compiled("thermaltrack.flightlog.track_kernels")   # built ahead of time, else the JIT's
+        if tk.NUMBA_AVAILABLE:
             bounds = np.array([(seg.start, seg.end) for seg in segments], dtype=np.int64).reshape(-1, 2)
-            return float(circle_radius(ea, na, np.ascontiguousarray(bounds[:, 0]), np.ascontiguousarray(bounds[:, 1])))
+            return float(tk.circle_radius(ea, na, np.ascontiguousarray(bounds[:, 0]), np.ascontiguousarray(bounds[:, 1])))
     radii = []
     for seg in segments:
         sl = slice(seg.start, seg.end + 1)
@@ -307,9 +308,9 @@ def _compiled_run_fits(memory, progress, backend: str, model, n_steps: int) -> b
         return False
     if model not in ("wharington", "gedeon"):
         return False
-    from .track_kernels import NUMBA_AVAILABLE
+    from ..estimation.kernel_aot import compiled
 
-    return NUMBA_AVAILABLE
+    return compiled("thermaltrack.flightlog.track_kernels").NUMBA_AVAILABLE   # built, or numba there
 
 
 def _step_wind(time_s: np.ndarray, idx: np.ndarray, wind: WindSeries) -> np.ndarray | None:
@@ -544,12 +545,14 @@ def match_climbs(climbs: list[CirclingSegment], result: TrackResult, *, min_over
     # the steps of [lo, hi] are a slice of a time-ordered run (the same steps, so the same means)
     ordered = bool(np.all(np.diff(t) >= 0)) if climbs and result.thermals else False
     if ordered and backend == "compiled":
-        from .track_kernels import NUMBA_AVAILABLE, climb_matches
+        from ..estimation.kernel_aot import compiled
+
+        tk = compiled("thermaltrack.flightlog.track_kernels")   # built ahead of time, else the JIT's
 
         c_t = np.array([(c.start_s, c.end_s, c.east_m, c.north_m) for c in climbs], float).reshape(-1, 4)
         r_t = np.array([(r.start_s, r.end_s) for r in result.thermals], float).reshape(-1, 2)
-        if NUMBA_AVAILABLE and np.all(np.isfinite(t)) and np.all(np.isfinite(c_t[:, :2])) and np.all(np.isfinite(r_t)):
-            covered, best = climb_matches(t, np.ascontiguousarray(est.east_m, float), np.ascontiguousarray(est.north_m, float),
+        if tk.NUMBA_AVAILABLE and np.all(np.isfinite(t)) and np.all(np.isfinite(c_t[:, :2])) and np.all(np.isfinite(r_t)):
+            covered, best = tk.climb_matches(t, np.ascontiguousarray(est.east_m, float), np.ascontiguousarray(est.north_m, float),
                                           *(np.ascontiguousarray(c_t[:, j]) for j in range(4)),
                                           np.ascontiguousarray(r_t[:, 0]), np.ascontiguousarray(r_t[:, 1]))
             for c, cov, b in zip(climbs, covered.tolist(), best.tolist()):

@@ -65,7 +65,9 @@ def track_cells(lat_deg: np.ndarray, lon_deg: np.ndarray, res: int, *, backend: 
     if backend not in ("numpy", "compiled"):
         raise ValueError(f"backend must be numpy or compiled, got {backend!r}")
     if backend == "compiled":
-        from ..flightlog import front_passes as fp
+        from ..estimation.kernel_aot import compiled
+
+        fp = compiled("thermaltrack.flightlog.front_passes")   # built ahead of time, else the JIT's
 
         if fp.NUMBA_AVAILABLE:
             lat, lon, mid = fp.track_mid_latitudes(np.asarray(lat_deg, float), np.asarray(lon_deg, float))

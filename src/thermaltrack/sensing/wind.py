@@ -413,7 +413,9 @@ def circling_wind(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.Arr
         if not first.size:
             return WindSeries.zero(), []
         cx, cy, r, res, dt_med, t_fit = fk.fit_turns(ve, vn, dt, tm, first, last)
-        from ..flightlog import front_passes as fp
+        from ..estimation.kernel_aot import compiled
+
+        fp = compiled("thermaltrack.flightlog.front_passes")   # built ahead of time, else the JIT's
 
         span, half = fp.turn_half(t, tm, first, last, swept, dt_med)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -474,7 +476,9 @@ def _full_turns(ve: np.ndarray, vn: np.ndarray, segments: Sequence[_Segment],
 
 def _front_kernels():
     """:mod:`thermaltrack.flightlog.front_kernels` when numba is there, else None (the numpy path)."""
-    from ..flightlog import front_kernels as fk
+    from ..estimation.kernel_aot import compiled
+
+    fk = compiled("thermaltrack.flightlog.front_kernels")   # built ahead of time, else the JIT's
 
     return fk if fk.NUMBA_AVAILABLE else None
 
