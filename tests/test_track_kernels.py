@@ -125,6 +125,26 @@ def test_compiled_run_falls_back_where_it_cannot_run(synthetic):
         track_flight(fl, w, **kw, run_backend="fast")
 
 
+def test_the_records_centres_converted_in_one_batch_are_those_flight_by_flight(synthetic):
+    """Inside batched_geodesy() (map's worker batch) the filter's records leave their latitudes
+    and longitudes (base, mid, top) to one conversion of the batch, a home per point: the same
+    records bit for bit as a conversion a flight, on both run backends."""
+    from thermaltrack.flightlog.deferred import _GEO_FIELDS, batched_geodesy
+
+    runs = [(fl, *_inputs(fl)) for fl in synthetic]
+    geo = [f for pair in _GEO_FIELDS for f in pair]
+    for backend in ("numpy", "compiled"):
+        ref = [track_flight(fl, w, **kw, run_backend=backend).thermals for fl, w, kw in runs]
+        assert sum(map(len, ref)) >= 8
+        assert all(set(geo) <= r.__dict__.keys() for rs in ref for r in rs)   # no batch: converted at once
+        with batched_geodesy():
+            got = [track_flight(fl, w, **kw, run_backend=backend).thermals for fl, w, kw in runs]
+            assert all("_deferred" in r.__dict__ and "lat_deg" not in r.__dict__ for rs in got for r in rs)
+        assert all("_deferred" not in r.__dict__ for rs in got for r in rs)   # converted at the close
+        _same(ref, got, backend)
+        assert got == ref
+
+
 def test_compiled_circle_radius_equals_the_reference(synthetic):
     """The median circling radius (the preset's choice) from the compiled loop, bit for bit, on
     every flight's circling (with its wind and in still air) and on random segments (short ones,

@@ -42,7 +42,8 @@ def _recorded_filter(preset: ThermalFilterPreset, model: str) -> tuple[np.ndarra
     return hit[1], hit[2], hit[3]
 
 
-def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wind: WindSeries, source: str):
+def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wind: WindSeries, source: str,
+                 displacement: tuple[np.ndarray, np.ndarray] | None = None):
     """``ThermalTracker(preset, model, wind_source=source).run(tel, w_hat_mps=w,
     wind_mps=_step_wind(...))`` (track_flight's reference) without the tracker's and the
     filter's objects, whose construction and argument handling were most of a 1,800-fix
@@ -50,7 +51,9 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     compiled pass (:func:`.track_kernels.recorded_steps`), the filter restarted at each gap
     as ``ThermalUKF.reset`` places it, straight in its compiled one-filter loop
     (:mod:`thermaltrack.estimation.kernels`, the loop ``ThermalUKF.run`` calls). The same
-    numbers, bit for bit (tests/test_track_kernels.py). Returns the run and the steps."""
+    numbers, bit for bit (tests/test_track_kernels.py). ``displacement``: the wind's
+    displacement at every fix when the caller has it (else computed here). Returns the run
+    and the steps."""
     from ..constants import MAX_DT_S, MAX_POSITION_M, MAX_W_HAT_MPS
     from ..control.tracker import WIND_SOURCES, TrackerRun
     from ..errors import ConfigurationError
@@ -63,7 +66,7 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     params, row, gedeon = _recorded_filter(preset, model)
     windy = not wind.is_calm_assumption
     if windy:
-        de_all, dn_all = wind.displacement(tel.time_s)
+        de_all, dn_all = displacement if displacement is not None else wind.displacement(tel.time_s)
     else:
         de_all = dn_all = np.zeros(0)
     steps = recorded_steps(np.asarray(tel.time_s, float), np.asarray(tel.east_m, float), np.asarray(tel.north_m, float),

@@ -42,9 +42,11 @@ import numpy as np
 from .._numeric import median
 from ..errors import ConfigurationError
 from ..estimation.contract import STATE_FIELDS, ThermalEstimate
+from ..estimation.thermal_fit import _made
 from ..geo import enu_to_geodetic
 from ..presets import RECORDED_FLIGHT, RECORDED_FLIGHT_SLOW, ThermalFilterPreset, get_preset
 from .circling import CirclingSegment
+from .deferred import _Deferred, _GeodesyBatch
 from .flight import Flight
 from .superlog import SuperlogRow
 from .wind import WindSeries
@@ -123,8 +125,9 @@ class ThermalSpan:
 
 
 @dataclass(frozen=True)
-class ThermalRecord(ThermalSpan):
-    """One thermal found in a flight (times on the flight clock [s]; UTC when known)."""
+class ThermalRecord(_Deferred, ThermalSpan):
+    """One thermal found in a flight (times on the flight clock [s]; UTC when known). Built by
+    the record cutting, its latitudes and longitudes may come later, in bulk (:mod:`.deferred`)."""
 
     index: int
     start_s: float
@@ -178,6 +181,10 @@ class TrackResult:
     #: (:class:`~thermaltrack.estimation.memory.ThermalMemory`), and its size after each step [m]
     memory: object | None = None
     memory_count: np.ndarray | None = None
+    #: ``(east, north)`` [n] the wind's displacement since the first fix at every telemetry
+    #: sample [m] (``wind.displacement(flight.telemetry.time_s)``) when there is a wind (the run
+    #: computes it; the trusted stage reuses it); None without one
+    wind_displacement_m: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def estimate(self) -> ThermalEstimate:
@@ -276,16 +283,19 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
     if near_distance_m is None:
         near_distance_m = 0.5 * preset.reset_min_distance_m if preset.reset_min_distance_m else 150.0
     rules = (min_duration_s, min_strength_mps, min_turn_deg)
+    # the air's displacement at every fix, once for the flight (the trusted stage reuses it)
+    displacement = None if wind.is_calm_assumption else wind.displacement(tel.time_s)
     if run_backend == "compiled" and _compiled_run_fits(memory, progress, backend, model, idx.size):
         from .track_compiled import cut_records_compiled, run_compiled
 
-        run, steps = run_compiled(preset, model, tel, w, wind, source)
+        run, steps = run_compiled(preset, model, tel, w, wind, source, displacement)
         records, in_thermal = cut_records_compiled(flight, run, steps, wind, near_distance_m, max_gap_s, rules)
     else:
         tracker = ThermalTracker(preset, model, wind_source=source, backend=backend, memory=memory)
         # without a progress bar the chunks only split the kernel calls (the same numbers; each call
         # costs its wrappers ~0.1 ms): one call a flight, below the JIT's threshold (kernel_aot.py)
-        run = tracker.run(tel, w_hat_mps=w, wind_mps=_step_wind(tel.time_s, idx, wind), progress=progress,
+        run = tracker.run(tel, w_hat_mps=w, wind_mps=_step_wind(tel.time_s, idx, wind, displacement),
+                          progress=progress,
                           chunk=chunk if progress is not None else max(chunk, min(idx.size, _ONE_CALL_STEPS)))
         est = run.estimate
         dist = est.distance_m(tel.east_m[idx], tel.north_m[idx])
@@ -296,7 +306,7 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
                        covariance=run.covariance, soft_reset=run.soft_reset, in_thermal=in_thermal, thermals=records,
                        wind=wind, preset=preset, model=str(model), notes=tuple(notes), wind_source=run.wind_source,
                        drift_mps=np.column_stack([run.wind_east_mps, run.wind_north_mps]),
-                       memory=run.memory, memory_count=run.memory_count)
+                       memory=run.memory, memory_count=run.memory_count, wind_displacement_m=displacement)
 
 
 def _compiled_run_fits(memory, progress, backend: str, model, n_steps: int) -> bool:
@@ -312,12 +322,14 @@ def _compiled_run_fits(memory, progress, backend: str, model, n_steps: int) -> b
     return NUMBA_AVAILABLE
 
 
-def _step_wind(time_s: np.ndarray, idx: np.ndarray, wind: WindSeries) -> np.ndarray | None:
+def _step_wind(time_s: np.ndarray, idx: np.ndarray, wind: WindSeries,
+               displacement: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray | None:
     """The wind over each filter step [n, 2] (ENU [m/s]): the series' displacement between
-    the two fixes over their spacing; None for no wind (no drift)."""
+    the two fixes over their spacing (``displacement``, at every fix, when the caller has it);
+    None for no wind (no drift)."""
     if wind.is_calm_assumption:
         return None
-    de_all, dn_all = wind.displacement(time_s)
+    de_all, dn_all = displacement if displacement is not None else wind.displacement(time_s)
     t_used = time_s[idx]
     wind_mps = np.full((time_s.size, 2), np.nan)
     wind_mps[idx[1:], 0] = np.diff(de_all[idx]) / np.diff(t_used)
@@ -414,24 +426,24 @@ def _records_of(flight: Flight, run, s0: np.ndarray, s1: np.ndarray, gain, mean_
     tel = flight.telemetry
     s0, s1 = np.asarray(s0, np.int64), np.asarray(s1, np.int64)
     pts_e, pts_n = _record_points_at(run, s0, s1)
-    lat, lon, _ = enu_to_geodetic(pts_e, pts_n, np.zeros(pts_e.shape), tel.home)
     t, state, cov = run.time_s, np.asarray(run.state, float), run.covariance
     Pc = cov[s1]
     we, wn = wind.at(0.5 * (t[s0] + t[s1]))
     as_list = (lambda v: v.tolist() if isinstance(v, np.ndarray) else list(v))
-    cols = zip(t[s0].tolist(), t[s1].tolist(), lat.tolist(), lon.tolist(), pts_e[:, 1].tolist(), pts_n[:, 1].tolist(),
+    cols = zip(t[s0].tolist(), t[s1].tolist(), pts_e[:, 1].tolist(), pts_n[:, 1].tolist(),
                state[s1, 0].tolist(), state[s1, 1].tolist(), np.sqrt(Pc[:, 0, 0]).tolist(), np.sqrt(Pc[:, 1, 1]).tolist(),
                Pc[:, 2, 2].tolist(), Pc[:, 3, 3].tolist(), Pc[:, 2, 3].tolist(), as_list(base), as_list(top), we.tolist(),
                wn.tolist(), s0.tolist(), s1.tolist(), as_list(gain), as_list(mean_w))
-    out = []
-    for k, (t0, t1, la, lo, e_m, n_m, W, R, sw, sr, ve, vn, c, lo_m, hi_m, w_e, w_n, a, b, g, mw) in enumerate(cols):
-        out.append(ThermalRecord(
-            index=k + 1, start_s=t0, end_s=t1, start_utc=flight.utc(t0), end_utc=flight.utc(t1),
-            lat_deg=la[1], lon_deg=lo[1], base_lat_deg=la[0], base_lon_deg=lo[0], top_lat_deg=la[2], top_lon_deg=lo[2],
-            east_m=e_m, north_m=n_m, strength_mps=W, radius_m=R, strength_sd_mps=sw, radius_sd_m=sr,
-            centre_cov_m2=(ve, vn, c), mean_climb_mps=g / (t1 - t0), height_gain_m=g, base_m=lo_m, top_m=hi_m,
-            mean_w_hat_mps=mw, drift_east_mps=w_e, drift_north_mps=w_n, n_samples=b - a + 1,
-            wind_source=run.wind_source))
+    source = run.wind_source
+    utc = flight.utc
+    # built without the generated __init__ (_made), their latitudes and longitudes (base, mid,
+    # top) left to the open geodesy batch (map's: one conversion for a worker's batch), else now
+    out = [_made(ThermalRecord, index=k + 1, start_s=t0, end_s=t1, start_utc=utc(t0), end_utc=utc(t1),
+                 east_m=e_m, north_m=n_m, strength_mps=W, radius_m=R, strength_sd_mps=sw, radius_sd_m=sr,
+                 centre_cov_m2=(ve, vn, c), mean_climb_mps=g / (t1 - t0), height_gain_m=g, base_m=lo_m, top_m=hi_m,
+                 mean_w_hat_mps=mw, drift_east_mps=w_e, drift_north_mps=w_n, n_samples=b - a + 1, wind_source=source)
+           for k, (t0, t1, e_m, n_m, W, R, sw, sr, ve, vn, c, lo_m, hi_m, w_e, w_n, a, b, g, mw) in enumerate(cols)]
+    _GeodesyBatch.current().add(pts_e, pts_n, tel.home, out)
     return out
 
 
