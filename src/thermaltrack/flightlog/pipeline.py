@@ -29,9 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigurationError, InputError
+from ..estimation.thermal_fit import _made
 from ..presets import ThermalFilterPreset
 from ..sensing.polar import SinkPolar, polar_at_mass
 from .circling import CirclingSegment, detect_circling
+from .deferred import _Deferred
 from .flight import Flight
 from .igc_energy import NettoResult, get_polar, guess_polar, netto_from_flight
 from .offline import OfflineResult, offline_thermals
@@ -45,7 +47,9 @@ MIN_CLIMB_FOR_MATCH_MPS = 0.5
 
 
 @dataclass(frozen=True, eq=False)
-class Analysis:
+class Analysis(_Deferred):
+    """What :func:`analyse_flight` found (``matches``: computed when first read)."""
+
     flight: Flight
     circling: list[CirclingSegment]
     wind: WindSeries
@@ -117,9 +121,10 @@ def analyse_flight(flight: Flight, *, polar: str | SinkPolar | None = None, wind
                           memory=memory, run_backend=front_backend)
     climbs = [c for c in circ if c.mean_climb_mps > MIN_CLIMB_FOR_MATCH_MPS]
     off = offline_thermals(flight, result, w_fit_mps=w_raw) if offline else None
-    return Analysis(flight, circ, ws, chosen, reason, path, w, netto, result,
-                    match_climbs(climbs, result, backend=front_backend),
-                    preset_reason, off)
+    # the climbs' matches to the filter's records when first read (map never reads them, nor the records)
+    return _made(Analysis, flight=flight, circling=circ, wind=ws, polar=chosen, polar_reason=reason, energy_path=path,
+                 w_hat_mps=w, netto=netto, result=result, preset_reason=preset_reason, offline=off,
+                 _deferred={"matches": lambda: {"matches": match_climbs(climbs, result, backend=front_backend)}})
 
 
 def _energy_rate(flight: Flight, ws: WindSeries, polar: str | SinkPolar | None, mass_kg: float | None,

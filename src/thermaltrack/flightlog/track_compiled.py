@@ -105,14 +105,24 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     return run, steps
 
 
-def cut_records_compiled(flight: Flight, run, steps, wind: WindSeries, near_distance_m: float,
+def cut_records_compiled(flight: Flight, run, wind: WindSeries, near_distance_m: float,
                           max_gap_s: float, rules: tuple[float, float, float]) -> tuple[list[ThermalRecord], np.ndarray]:
     """:func:`.tracking._near_span_bounds` and :func:`.tracking._cut_records_fast` in one compiled pass
-    (:func:`.track_kernels.record_spans`), then the records (:func:`.tracking._records_of`)."""
+    (:func:`.track_kernels.record_spans`), then the records (:func:`.tracking._records_of`).
+    ``run``: :func:`run_compiled`'s; the steps' positions, altitudes and ground-track legs are
+    taken again from the telemetry at the run's samples (the same values as
+    :func:`.track_kernels.recorded_steps` gave the run: a record cut later need not keep them)."""
     from .track_kernels import record_spans, turns
 
     min_duration_s, min_strength_mps, min_turn_deg = rules
-    _, t, e, n, z, alt, _, _, _, _, _, _, d_east, d_north = steps
+    tel = flight.telemetry
+    idx, t, z = run.index, run.time_s, run.w_hat_mps
+    e, n = np.asarray(tel.east_m, float)[idx], np.asarray(tel.north_m, float)[idx]
+    alt = np.asarray(tel.alt_m, float)[idx]
+    d_east, d_north = np.empty(idx.size), np.empty(idx.size)
+    d_east[:1] = d_north[:1] = np.nan   # recorded_steps' legs: none into the first step
+    np.subtract(e[1:], e[:-1], out=d_east[1:])
+    np.subtract(n[1:], n[:-1], out=d_north[1:])
     # _cut_records' turns: numpy's arctan2 over the flight (its last bit is numpy's, not libm's)
     dpsi = turns(np.arctan2(d_east, d_north))
     s0, s1, gain, mean_w, base, top, in_thermal, k = record_spans(

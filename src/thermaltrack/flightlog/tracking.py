@@ -159,8 +159,9 @@ class ThermalRecord(_Deferred, ThermalSpan):
 
 
 @dataclass(frozen=True, eq=False)
-class TrackResult:
-    """Everything one tracking run produced, per used sample ``[m]`` and per thermal."""
+class TrackResult(_Deferred):
+    """Everything one tracking run produced, per used sample ``[m]`` and per thermal. The compiled
+    run's records and in-thermal flags are cut when first read (:class:`.deferred._Deferred`)."""
 
     flight: Flight
     index: np.ndarray          #: telemetry sample index of each filter step [m]
@@ -288,25 +289,36 @@ def track_flight(flight: Flight, w_hat_mps: np.ndarray, *, wind: WindSeries | No
     if run_backend == "compiled" and _compiled_run_fits(memory, progress, backend, model, idx.size):
         from .track_compiled import cut_records_compiled, run_compiled
 
-        run, steps = run_compiled(preset, model, tel, w, wind, source, displacement)
-        records, in_thermal = cut_records_compiled(flight, run, steps, wind, near_distance_m, max_gap_s, rules)
-    else:
-        tracker = ThermalTracker(preset, model, wind_source=source, backend=backend, memory=memory)
-        # without a progress bar the chunks only split the kernel calls (the same numbers; each call
-        # costs its wrappers ~0.1 ms): one call a flight, below the JIT's threshold (kernel_aot.py)
-        run = tracker.run(tel, w_hat_mps=w, wind_mps=_step_wind(tel.time_s, idx, wind, displacement),
-                          progress=progress,
-                          chunk=chunk if progress is not None else max(chunk, min(idx.size, _ONE_CALL_STEPS)))
-        est = run.estimate
-        dist = est.distance_m(tel.east_m[idx], tel.north_m[idx])
-        near = dist <= np.maximum(2.0 * est.radius_m, near_distance_m)
-        first, last = _near_span_bounds(run.time_s, near, run.soft_reset, max_gap_s)
-        records, in_thermal = _cut_records_fast(flight, idx, run, first, last, wind, rules)
-    return TrackResult(flight=flight, index=idx, time_s=run.time_s, w_hat_mps=run.w_hat_mps, state=run.state,
-                       covariance=run.covariance, soft_reset=run.soft_reset, in_thermal=in_thermal, thermals=records,
-                       wind=wind, preset=preset, model=str(model), notes=tuple(notes), wind_source=run.wind_source,
-                       drift_mps=np.column_stack([run.wind_east_mps, run.wind_north_mps]),
-                       memory=run.memory, memory_count=run.memory_count, wind_displacement_m=displacement)
+        run, _ = run_compiled(preset, model, tel, w, wind, source, displacement)
+
+        def records() -> dict:   # the record cutting, when first read (map's trusted thermals never read it)
+            th, flags = cut_records_compiled(flight, run, wind, near_distance_m, max_gap_s, rules)
+            return {"thermals": th, "in_thermal": flags}
+
+        return _made(TrackResult, **_result_fields(flight, idx, run, wind, preset, model, notes, displacement),
+                     _deferred={"thermals": records, "in_thermal": records})
+    tracker = ThermalTracker(preset, model, wind_source=source, backend=backend, memory=memory)
+    # without a progress bar the chunks only split the kernel calls (the same numbers; each call
+    # costs its wrappers ~0.1 ms): one call a flight, below the JIT's threshold (kernel_aot.py)
+    run = tracker.run(tel, w_hat_mps=w, wind_mps=_step_wind(tel.time_s, idx, wind, displacement), progress=progress,
+                      chunk=chunk if progress is not None else max(chunk, min(idx.size, _ONE_CALL_STEPS)))
+    est = run.estimate
+    dist = est.distance_m(tel.east_m[idx], tel.north_m[idx])
+    near = dist <= np.maximum(2.0 * est.radius_m, near_distance_m)
+    first, last = _near_span_bounds(run.time_s, near, run.soft_reset, max_gap_s)
+    records, in_thermal = _cut_records_fast(flight, idx, run, first, last, wind, rules)
+    return TrackResult(**_result_fields(flight, idx, run, wind, preset, model, notes, displacement),
+                       thermals=records, in_thermal=in_thermal)
+
+
+def _result_fields(flight: Flight, idx: np.ndarray, run, wind: WindSeries, preset: ThermalFilterPreset, model,
+                   notes: list[str], displacement) -> dict:
+    """The fields of track_flight's TrackResult from the run (all but the records and the in-thermal flags)."""
+    return dict(flight=flight, index=idx, time_s=run.time_s, w_hat_mps=run.w_hat_mps, state=run.state,
+                covariance=run.covariance, soft_reset=run.soft_reset, wind=wind, preset=preset, model=str(model),
+                notes=tuple(notes), wind_source=run.wind_source,
+                drift_mps=np.column_stack([run.wind_east_mps, run.wind_north_mps]),
+                memory=run.memory, memory_count=run.memory_count, wind_displacement_m=displacement)
 
 
 def _compiled_run_fits(memory, progress, backend: str, model, n_steps: int) -> bool:
