@@ -42,6 +42,7 @@ import numpy as np
 from .._numeric import median
 from ..errors import ConfigurationError
 from ..estimation.contract import STATE_FIELDS, ThermalEstimate
+from ..estimation.kernel_aot import compiled   # the compiled kernels: built ahead of time, else the JIT's
 from ..estimation.thermal_fit import _made
 from ..geo import enu_to_geodetic
 from ..presets import RECORDED_FLIGHT, RECORDED_FLIGHT_SLOW, ThermalFilterPreset, get_preset
@@ -79,9 +80,7 @@ def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
     de, dn = (wind if wind is not None else WindSeries.zero()).displacement(t)
     ea, na = np.asarray(east_m, float) - de, np.asarray(north_m, float) - dn
     if backend == "compiled":
-        from ..estimation.kernel_aot import compiled
-
-        tk = compiled("thermaltrack.flightlog.track_kernels")   # built ahead of time, else the JIT's
+        tk = compiled("thermaltrack.flightlog.track_kernels")
         if tk.NUMBA_AVAILABLE:
             bounds = np.array([(seg.start, seg.end) for seg in segments], dtype=np.int64).reshape(-1, 2)
             return float(tk.circle_radius(ea, na, np.ascontiguousarray(bounds[:, 0]), np.ascontiguousarray(bounds[:, 1])))
@@ -330,8 +329,6 @@ def _compiled_run_fits(memory, progress, backend: str, model, n_steps: int) -> b
         return False
     if model not in ("wharington", "gedeon"):
         return False
-    from ..estimation.kernel_aot import compiled
-
     return compiled("thermaltrack.flightlog.track_kernels").NUMBA_AVAILABLE   # built, or numba there
 
 
@@ -569,10 +566,7 @@ def match_climbs(climbs: list[CirclingSegment], result: TrackResult, *, min_over
     # the steps of [lo, hi] are a slice of a time-ordered run (the same steps, so the same means)
     ordered = bool(np.all(np.diff(t) >= 0)) if climbs and result.thermals else False
     if ordered and backend == "compiled":
-        from ..estimation.kernel_aot import compiled
-
-        tk = compiled("thermaltrack.flightlog.track_kernels")   # built ahead of time, else the JIT's
-
+        tk = compiled("thermaltrack.flightlog.track_kernels")
         c_t = np.array([(c.start_s, c.end_s, c.east_m, c.north_m) for c in climbs], float).reshape(-1, 4)
         r_t = np.array([(r.start_s, r.end_s) for r in result.thermals], float).reshape(-1, 2)
         if tk.NUMBA_AVAILABLE and np.all(np.isfinite(t)) and np.all(np.isfinite(c_t[:, :2])) and np.all(np.isfinite(r_t)):
