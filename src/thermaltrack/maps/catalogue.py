@@ -159,7 +159,11 @@ class Catalogue:
         fs = file_schema(schema)
         tables = []
         for p in files:
-            t = pq.read_table(self.root / p, schema=fs)
+            # one file, read as it was written (fs): pq.read_table would import pyarrow.dataset
+            # (0.16 s) and look the path up as a dataset (5 ms a file, the client's, docs/maps.md)
+            t = pq.ParquetFile(self.root / p).read()
+            if not t.schema.equals(fs):
+                t = t.cast(fs)
             month = p.split("/")[1].split("=", 1)[1]
             t = t.add_column(schema.get_field_index("month"), "month", pa.array([month] * t.num_rows, pa.string()))
             tables.append(t)

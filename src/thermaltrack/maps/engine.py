@@ -55,6 +55,7 @@ DASK_LOG_LENGTH = 8
 #: second instead of 7, the client with its nanny 5.5 instead of 10.5: docs/maps.md)
 DASK_CONFIG = {
     "distributed.admin.low-level-log-length": DASK_LOG_LENGTH,
+    "distributed.worker.multiprocessing-method": "forkserver",   # FORKSERVER_PRELOAD
     "distributed.admin.tick.interval": "1s",
     "distributed.worker.profile.enabled": False,
     "distributed.scheduler.work-stealing": False,
@@ -65,6 +66,12 @@ DASK_CONFIG = {
 #: numba (Dask's nanny sets the first three already; numba's threading layer would start a
 #: thread per core in each worker process)
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+#: the workers the engine starts are forked from one fork server (multiprocessing's
+#: ``forkserver``), which imports these once: distributed, numpy and the per-flight pipeline
+#: with its kernels built ahead of time (:mod:`.preload`). With Dask's default (``spawn``)
+#: each worker imported them itself, about 0.65 CPU s a worker before its first flight, and
+#: took about 0.6 s to exit at the cluster's close (docs/maps.md, "Scale")
+FORKSERVER_PRELOAD = ("distributed", "numpy", "thermaltrack.maps.preload")
 #: batches per worker the automatic batch size aims at (the last batches leave a worker idle
 #: for half a batch on average: 1/32 of the run), and its bounds [flights]: up to 128 flights
 #: when the workers read the files themselves or the run is in-process (a task and a commit cost
@@ -296,7 +303,9 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
     cluster = None
     if scheduler is None:
         # the scheduler runs in this process (LocalCluster's default); single-threaded
-        # workers, their libraries single-threaded too (WORKER_ENV)
+        # workers, their libraries single-threaded too (WORKER_ENV), forked from a fork server
+        # that has the pipeline loaded (FORKSERVER_PRELOAD)
+        _start_forkserver()
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, silence_logs=40, env=dict(WORKER_ENV))
         client = Client(cluster)
@@ -345,6 +354,32 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
     return closing
 
 
+def _start_forkserver() -> None:
+    """Start (once a process) the fork server the workers are forked from, with
+    :data:`FORKSERVER_PRELOAD` imported and :data:`WORKER_ENV` in its environment (BLAS reads
+    its thread count when numpy loads, in the server: the worker's own environment comes too late)."""
+    import multiprocessing
+    from multiprocessing import forkserver
+
+    import distributed.utils as du
+
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(list(FORKSERVER_PRELOAD))
+    # distributed's get_mp_context() would set its own list (it imports pandas, 0.4 s, to see
+    # whether it can): ours is set, so it keeps it
+    du._forkserver_preload_set = True
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    os.environ.update(WORKER_ENV)
+    try:
+        forkserver.ensure_running()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _atomic_json(path: Path, obj: Any) -> None:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     tmp.write_text(json.dumps(obj, indent=1, default=str) + "\n")
@@ -365,7 +400,10 @@ def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None 
         "kml": write_kml(out / "cells.kml", cells),
         "cup": write_cup(out / "hotspots.cup", cells, n_best=cfg.n_best),
     }
-    fails = cat.failures(flights).select(["flight_id", "source", "error"]).to_pylist()
+    # the failed rows without pyarrow.compute (its import is 0.12 s of the client's CPU)
+    f = flights.select(["status", "flight_id", "source", "error"]).to_pydict()
+    fails = [{"flight_id": i, "source": s, "error": e} for st, i, s, e in
+             zip(f["status"], f["flight_id"], f["source"], f["error"]) if st == "failed"]
     tmp = out / ".failures.csv.tmp"
     import csv
 
@@ -391,7 +429,7 @@ def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None 
         subtitle=f"{n_ok} flights, {thermals.num_rows} thermals, {len(cells)} cells (H3 res {cfg.resolution}), "
                  f"{len(hot)} hotspots")
     if cfg.tracks:
-        for lat, lon in _tracks(cat, cfg.max_tracks):
+        for lat, lon in _tracks(flights, cfg.max_tracks):
             layers.lines.append({"coords": [[a, b] for a, b in zip(lat, lon)], "color": "#1f5fbf"})
     files["html"] = write_map(out, layers, name="map")
     if run is not None:
@@ -402,8 +440,8 @@ def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None 
     return cells
 
 
-def _tracks(cat: Catalogue, limit: int) -> list[tuple[list[float], list[float]]]:
-    f = cat.flights().select(["status", "track_lat", "track_lon"]).to_pydict()
+def _tracks(flights, limit: int) -> list[tuple[list[float], list[float]]]:
+    f = flights.select(["status", "track_lat", "track_lon"]).to_pydict()
     out = []
     for st, la, lo in zip(f["status"], f["track_lat"], f["track_lon"]):
         if st == "ok" and la:
