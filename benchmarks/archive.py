@@ -40,6 +40,8 @@ def archive(root: Path, n_flights: int, n_hotspots: int = 20, seed: int = 1,
 
 #: the issue's throughput target, end to end, per core [fixes/s]
 TARGET_FIXES_PER_S_PER_CORE = 500_000
+#: 1-worker and 2-worker runs back to back, this many times (the rows are the median pair)
+ENGINE_ROUNDS = 3
 
 
 def _load() -> float:
@@ -295,14 +297,23 @@ def bench_archive(root: Path, n_flights: int, *, big: int = 0, quick: bool = Fal
     keep()
     whole = subset <= 0 or subset >= len(synth)
     sub = synth if whole else synth[:subset]
-    r1, traces["1 worker"] = engine_row(sub, root / "sub_1", 1, f"LocalCluster 1 worker, {len(sub)} flights")
-    rows.append(r1)
-    keep()
-    r2, traces["2 workers"] = engine_row(sub, root / "sub_2", 2, f"LocalCluster 2 workers, {len(sub)} flights")
-    r2["speedup_vs_1_worker"] = r1["seconds"] / r2["seconds"]
+    # 1 and 2 workers back to back, ENGINE_ROUNDS times (a shared VM's speed drifts: one pair
+    # is one sample); the rows are the pair whose ratio is the median, the notes give the spread
+    pairs = []
+    for k in range(1 if quick else ENGINE_ROUNDS):
+        r1, t1 = engine_row(sub, root / "sub_1", 1, f"LocalCluster 1 worker, {len(sub)} flights")
+        r2, t2 = engine_row(sub, root / "sub_2", 2, f"LocalCluster 2 workers, {len(sub)} flights")
+        pairs.append((r1["seconds"] / r2["seconds"], k, r1, r2, t1, t2))
+        result["engine_rounds"] = [{"speedup_vs_1_worker": q[0], "seconds_1_worker": q[2]["seconds"],
+                                    "seconds_2_workers": q[3]["seconds"], "load_start": q[2]["load_start"],
+                                    "load_end": q[3]["load_end"]} for q in pairs]
+        keep()
+    ratio, _, r1, r2, traces["1 worker"], traces["2 workers"] = sorted(pairs, key=lambda q: (q[0], q[1]))[len(pairs) // 2]
+    r2["speedup_vs_1_worker"] = ratio
+    r2["speedup_rounds"] = sorted(q[0] for q in pairs)
     r2["steady_speedup_vs_1_worker"] = r2["steady_fixes_per_s"] / r1["steady_fixes_per_s"]
     r2["cores_obtained_vs_1_worker"] = r2["cores_obtained"] / r1["cores_obtained"]
-    rows.append(r2)
+    rows += [r1, r2]
     keep()
     if speed_only:
         result["memory_figure"] = str(memory_figure(traces, root / "maps_memory.png"))
@@ -368,7 +379,9 @@ def markdown(res: dict) -> str:
         if "cores_obtained" in r:
             note.append(f"{r['cores_obtained']:.2f} cores obtained (client + workers CPU / wall)")
         if "speedup_vs_1_worker" in r:
-            note.append(f"{r['speedup_vs_1_worker']:.2f}x one worker end to end, {r['steady_speedup_vs_1_worker']:.2f}x "
+            spread = r.get("speedup_rounds") or [r["speedup_vs_1_worker"]]
+            note.append(f"{r['speedup_vs_1_worker']:.2f}x one worker end to end (the median of {len(spread)} back-to-back "
+                        f"pairs: {', '.join(f'{x:.2f}' for x in spread)}), {r['steady_speedup_vs_1_worker']:.2f}x "
                         f"between the first and last batch (cores obtained {r['cores_obtained_vs_1_worker']:.2f}x)")
         if "first_commit_s" in r:
             note.append(f"first batch in at {r['first_commit_s']:.1f} s, last at {r['last_commit_s']:.1f} s, outputs and close "

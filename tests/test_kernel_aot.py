@@ -113,6 +113,7 @@ def test_a_stale_or_disabled_build_is_not_loaded(aot, monkeypatch, tmp_path):
     assert kernel_aot.load() is None
     monkeypatch.delenv("THERMALTRACK_NO_AOT")
     monkeypatch.setattr(kernel_aot, "_loaded", False)
+    monkeypatch.setattr(kernel_aot, "_paths", {})   # looked up again
     monkeypatch.setattr(kernel_aot, "module_path", lambda build="filter": tmp_path / "run_one_0000.so")  # no file
     assert kernel_aot.load() is None
     assert ThermalUKF().backend == "numba"  # the JIT, as before the build

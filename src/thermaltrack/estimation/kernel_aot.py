@@ -103,6 +103,7 @@ _BUILD_OF = {m: k for k, b in BUILDS.items() for m in b.modules}
 _loaded: ModuleType | None | bool = False  # False: not looked for yet (the filter build)
 _loaded_builds: dict[str, ModuleType | None] = {}  # the other builds, once looked for
 _facades: dict[str, object] = {}  # compiled(): per kernel module, its built entries or the module
+_specs: dict[str, dict | None] = {}  # per build, its argument specs (JSON beside it)
 _offline: _OfflineKernels | None = None
 _run_one_loops: tuple | None = None  # (the filter build, its checked one-filter loops)
 #: calls a built entry handed to the JIT because their arguments did not match its signature
@@ -134,6 +135,15 @@ def module_path(build: str = "filter") -> Path | None:
     return here / "__pycache__" / f"{prefix}_{h.hexdigest()[:16]}{suffix}"
 
 
+_paths: dict[str, Path | None] = {}  # module_path per build, for this process (hashing the sources costs ~1 ms)
+
+
+def _path_of(build: str) -> Path | None:
+    if build not in _paths:
+        _paths[build] = module_path(build)
+    return _paths[build]
+
+
 def _specs_path(path: Path) -> Path:
     """The build's argument specs (JSON, written before the module: a module means its specs are there)."""
     return path.with_name(path.name.split(".", 1)[0] + ".json")
@@ -155,7 +165,7 @@ def load(build: str = "filter") -> ModuleType | None:
 def _load(build: str) -> ModuleType | None:
     if os.environ.get("THERMALTRACK_NO_AOT", "") not in ("", "0"):
         return None
-    path = module_path(build)
+    path = _path_of(build)
     if path is None or not path.exists():
         return None
     spec = importlib.util.spec_from_file_location(BUILDS[build].name, path)
@@ -219,13 +229,19 @@ class _Built:
     def __init__(self, modules: tuple[str, ...], built: ModuleType, specs: dict[str, dict]):
         self._modules = modules
         self.module = built
-        for modname in modules:
-            for fname, spec in specs[modname].items():
-                setattr(self, fname, _checked(getattr(built, spec["symbol"]), spec["args"], modname, fname))
+        self._specs = specs
 
     def __getattr__(self, name: str):
         import importlib
 
+        if name.startswith("__") or name in ("_specs", "_modules", "module"):   # copy, pickle: not entries
+            raise AttributeError(name)
+        for modname in self._modules:   # an entry's check made on its first use (``track`` uses a few)
+            spec = self._specs[modname].get(name)
+            if spec is not None:
+                f = _checked(getattr(self.module, spec["symbol"]), spec["args"], modname, name)
+                setattr(self, name, f)
+                return f
         for modname in self._modules:
             mod = importlib.import_module(modname)
             if hasattr(mod, name):
@@ -284,12 +300,16 @@ def _build_specs(build: str) -> dict[str, dict] | None:
     """The argument specs the ``build`` was made with (its JSON), None when missing or unreadable."""
     import json
 
-    path = module_path(build)
+    if build in _specs:
+        return _specs[build]
+    path = _path_of(build)
     try:
         doc = json.loads(_specs_path(path).read_text())
-        return {**doc["modules"], **({"run_one": doc["run_one"]} if "run_one" in doc else {})}
-    except (OSError, ValueError, KeyError, AttributeError):
-        return None
+        specs = {**doc["modules"], **({"run_one": doc["run_one"]} if "run_one" in doc else {})}
+    except (OSError, ValueError, KeyError, AttributeError, TypeError):
+        specs = None
+    _specs[build] = specs
+    return specs
 
 
 def compiled(modname: str):
@@ -412,6 +432,8 @@ def build(verbose: bool = False, which: tuple[str, ...] = ("filter", "map")) -> 
     _loaded = False
     _loaded_builds.clear()
     _facades.clear()
+    _paths.clear()
+    _specs.clear()
     return first
 
 
