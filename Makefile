@@ -16,11 +16,13 @@ $(BIN)/python:
 # One stamp per extra, rebuilt when pyproject.toml changes.
 # Then the kernels a single recorded flight runs, compiled ahead of time so that
 # `thermaltrack track` starts without numba (estimation/kernel_aot.py; a no-op when built,
-# and where it cannot be built, no C compiler, the JIT stays the path: hence the -).
+# and where it cannot be built, no C compiler, the JIT stays the path: hence the -), and the
+# dataclasses' compiled methods beside the .pyc files (thermaltrack/_dataclass_code.py).
 $(VENV)/.stamp-%: pyproject.toml | $(BIN)/python
 	@echo "make: installing thermaltrack[$*] and its dependencies into $(VENV) (the first time: minutes)"
 	$(BIN)/python tools/heartbeat.py "make: still installing thermaltrack[$*]" $(BIN)/python -m pip install --quiet -e ".[$*]"
 	-$(BIN)/python tools/heartbeat.py "make: still compiling the kernels" $(BIN)/python -m thermaltrack.estimation.kernel_aot
+	-$(BIN)/python -m thermaltrack._compile_dataclasses
 	@touch $@
 
 venv: $(VENV)/.stamp-all

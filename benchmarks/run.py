@@ -371,6 +371,9 @@ def bench_track(runs: int) -> list[dict]:
     data = HERE.parent.parent / "shared" / "flightdata"
     py = sys.executable
     env = dict(os.environ, PYTHONPATH=str(HERE.parent / "src"), MPLBACKEND="Agg")
+    # and the dataclasses' compiled methods beside them (thermaltrack/_dataclass_code.py:
+    # what a first run writes where bytecode is written; 20-30 ms of each `track`)
+    subprocess.run([py, "-m", "thermaltrack._compile_dataclasses"], env=env, check=True, capture_output=True)
     out = []
     flights = [synthetic_5h_flight()] + [data / name for name in ("xcsoar_0asljd01.igc", "igc_lib_olsztyn.igc",
                                                                   "igc_lib_napret.igc")]

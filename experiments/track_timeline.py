@@ -33,6 +33,8 @@ STEPS = {
     ("thermaltrack.flightlog.pipeline", "analyse_flight"): "analysis",
     ("thermaltrack.report.exports", "write_exports"): "exports",
     ("thermaltrack.flightlog.superlog", "write_superlog"): "superlog.csv",
+    ("thermaltrack.flightlog.superlog", "format_superlog_rows"): "superlog rows",
+    ("thermaltrack.flightlog.superlog", "write_superlog_text"): "superlog.csv",
     ("thermaltrack.report.flight_map", "write_flight_map"): "map page",
 }
 

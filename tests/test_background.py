@@ -258,15 +258,15 @@ def test_several_flights_share_one_figure_worker_and_write_the_serial_bytes(tmp_
 
 @pytest.mark.flightdata
 def test_a_superlog_error_in_its_child_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
-    # the superlog is written by a forked child (cli/track.py): its error
-    # comes back as the serial run's would, and no superlog.csv (whole or part) is left
+    # the superlog is formatted by a forked child and this process (cli/track.py): its
+    # error comes back as the serial run's would, and no superlog.csv (whole or part) is left
     from thermaltrack.cli import main
     from thermaltrack.flightlog import superlog
 
     def broken(table):
         raise InputError("the superlog cannot be formatted")
 
-    monkeypatch.setattr(superlog, "format_superlog_table", broken)  # the child is forked after this
+    monkeypatch.setattr(superlog, "format_superlog_rows", broken)  # the child is forked after this
     _two_idle_cpus(monkeypatch)
     igc = flight_file("aerofiles_skytraxx21-2023-04-15.igc")
     assert main(["track", str(igc), "--out", str(tmp_path), "--quiet", "--no-figures"]) == 2

@@ -10,7 +10,12 @@ the sensing module's or scipy's imports until they are needed.
 """
 from __future__ import annotations
 
+from . import _dataclass_code
 from ._lazy import lazy_exports
+
+# before any of the package's dataclasses is defined: their generated methods' compiled
+# code from thermaltrack/__pycache__ (30-40 ms of `thermaltrack track`'s start; _dataclass_code.py)
+_dataclass_code.install()
 
 __version__ = "0.1.0"
 

@@ -294,31 +294,44 @@ def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, paral
     return doc
 
 
+#: the share of the superlog's rows a forked child formats while this process writes the
+#: other exports and then the rest (the exports, 15 ms, and the map page's child, 11 ms,
+#: against the superlog's 45 ms: both cores end together near this share)
+SUPERLOG_CHILD_SHARE = 0.75
+
+
 def _write_outputs(analysis, out: Path, *, parallel: bool) -> dict[str, Path]:
     """The exports and the map page into ``out``; ``parallel``: the superlog (its
-    float-to-text) and the map page (its track's JSON), the two longest, each written by a
-    forked child while this process writes the other exports (not while a figure worker
+    float-to-text) and the map page (its track's JSON), the two longest, by forked
+    children while this process writes the other exports (not while a figure worker
     imports matplotlib: the exports end before it does, and more processes would only
-    slow it)."""
+    slow it): the map page's child writes it, the superlog's formats the first
+    :data:`SUPERLOG_CHILD_SHARE` of its rows while this process, after the exports,
+    formats the rest and writes the file."""
     from ..report.exports import write_exports
     from ..report.flight_map import write_flight_map
 
-    superlog = page = None
+    head = page = None
     if parallel:
-        from ..flightlog.superlog import write_superlog
+        from ..flightlog.superlog import format_superlog_rows
         from ..report.background import start_background
 
         out.mkdir(parents=True, exist_ok=True)
-        superlog = start_background("superlog.csv", write_superlog, out / "superlog.csv", analysis.result.superlog_table())
+        table = analysis.result.superlog_table()
+        split = int(len(table) * SUPERLOG_CHILD_SHARE)
+        head = start_background("superlog.csv", format_superlog_rows, table[:split])
         page = start_background("flight_map.html", write_flight_map, analysis.result, out)
     try:
-        paths = write_exports(analysis.result, out, offline=analysis.offline, superlog=superlog is None)
+        paths = write_exports(analysis.result, out, offline=analysis.offline, superlog=head is None)
+        if head is not None:  # written before the map page, as the serial run does
+            from ..flightlog.superlog import write_superlog_text
+
+            tail = format_superlog_rows(table[split:])
+            paths["superlog"] = write_superlog_text(out / "superlog.csv", head.result() + tail)
         # flight_map.html: offline, the thermal map's component
         paths["map"] = write_flight_map(analysis.result, out) if page is None else page.result()
-        if superlog is not None:
-            paths["superlog"] = superlog.result()
     finally:
-        for child in (superlog, page):
+        for child in (head, page):
             if child is not None:
                 child.close()
     return paths

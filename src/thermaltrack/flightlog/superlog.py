@@ -274,23 +274,47 @@ class SuperlogWriter:
             pass
 
 
-def format_superlog_table(table: Any) -> str:
-    """The CSV text of a whole superlog given as an ``[N, 18]`` (or ``[N, 16]``) array in
-    :data:`SUPERLOG_ALL_COLUMNS` order, header included; the same text, value for value, as
-    :class:`SuperlogWriter` writes row by row (``repr`` of each float is what ``_format``
-    gives, ``nan``/``inf`` included), at about a tenth of the time."""
+def _superlog_array(table: Any) -> np.ndarray:
+    """``table`` as an ``[N, 18]`` float array (the wind ``nan`` for a table of 16 columns)."""
     a = np.asarray(table, dtype=float)
     if a.ndim != 2 or a.shape[1] not in (len(SUPERLOG_COLUMNS), len(SUPERLOG_ALL_COLUMNS)):
         raise InputError(f"a superlog table needs {len(SUPERLOG_COLUMNS)} or {len(SUPERLOG_ALL_COLUMNS)} columns, "
                          f"got shape {a.shape}")
     if a.shape[1] == len(SUPERLOG_COLUMNS):
         a = np.hstack([a, np.full((len(a), 2), np.nan)])
-    head = ",".join(SUPERLOG_ALL_COLUMNS) + "\n"
+    return a
+
+
+#: the superlog's header line
+SUPERLOG_HEADER = ",".join(SUPERLOG_ALL_COLUMNS) + "\n"
+
+
+def format_superlog_rows(table: Any) -> str:
+    """The CSV lines of the rows of ``table`` (an ``[N, 18]`` or ``[N, 16]`` array), without
+    the header: :func:`format_superlog_table` is the header and this, and the lines of a
+    table's consecutive blocks put together are the whole table's (``thermaltrack track``
+    formats two blocks at once, in two processes)."""
+    a = _superlog_array(table)
     if not len(a):
-        return head
+        return ""
     # the nested list's repr is every float's repr in one C loop: the same text as
     # ",".join(map(repr, row)) per row, a third of the time (docs/flights.md, "Speed")
-    return head + repr(a.tolist())[2:-2].replace("], [", "\n").replace(", ", ",") + "\n"
+    return repr(a.tolist())[2:-2].replace("], [", "\n").replace(", ", ",") + "\n"
+
+
+def format_superlog_table(table: Any) -> str:
+    """The CSV text of a whole superlog given as an ``[N, 18]`` (or ``[N, 16]``) array in
+    :data:`SUPERLOG_ALL_COLUMNS` order, header included; the same text, value for value, as
+    :class:`SuperlogWriter` writes row by row (``repr`` of each float is what ``_format``
+    gives, ``nan``/``inf`` included), at about a tenth of the time."""
+    return SUPERLOG_HEADER + format_superlog_rows(table)
+
+
+def write_superlog_text(path: str | os.PathLike[str], rows_text: str) -> Path:
+    """Write a superlog atomically from its rows' lines (:func:`format_superlog_rows`)."""
+    target = Path(path)
+    write_atomic(target, SUPERLOG_HEADER + rows_text, encoding="ascii")
+    return target
 
 
 def write_superlog(path: str | os.PathLike[str], rows: Iterable[SuperlogRow | Sequence[float]] | np.ndarray) -> Path:
