@@ -159,3 +159,19 @@ def test_outputs_get_the_usual_file_mode(tmp_path):
     finally:
         os.umask(old)
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_the_tracks_coordinates_are_the_per_fix_format():
+    # the KML track's text in one "%" (report/exports.py, _per_fix): what an f-string per
+    # fix with the same format specs gives, rounding ties and signs included
+    from thermaltrack.report.exports import _per_fix
+
+    rng = np.random.default_rng(3)
+    lat = np.concatenate([rng.uniform(-90, 90, 500), [0.0000005, -0.0000005, -0.0, 45.1234565]])
+    lon = np.concatenate([rng.uniform(-180, 180, 500), [179.9999995, -179.9999995, 0.0, 7.0]])
+    alt = np.concatenate([rng.uniform(-400, 9000, 500), [0.05, 0.15, -0.05, 1e5]])
+    want = "".join(f"<gx:coord>{lo:.6f} {la:.6f} {al:.1f}</gx:coord>" for la, lo, al in zip(lat, lon, alt))
+    assert _per_fix("<gx:coord>%.6f %.6f %.1f</gx:coord>", lon, lat, alt) == want
+    assert _per_fix("%.6f,%.6f,%.1f ", lon, lat, alt)[:-1] == " ".join(
+        f"{lo:.6f},{la:.6f},{al:.1f}" for la, lo, al in zip(lat, lon, alt))
+    assert _per_fix("%.6f ", lon[:0]) == ""

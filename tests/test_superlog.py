@@ -105,3 +105,26 @@ def test_bad_superlog_names_file_and_line(tmp_path, mutate, where):
 def test_wrong_row_length_refused(tmp_path):
     with SuperlogWriter(tmp_path / "x.csv") as w, pytest.raises(InputError):
         w.write([1.0] * 15)
+
+
+def test_the_table_text_is_the_writers_and_its_blocks_make_it(tmp_path):
+    # format_superlog_table (a whole run at once) writes what SuperlogWriter writes row by
+    # row, special values included; the lines of consecutive blocks put together are the
+    # table's (thermaltrack track formats two blocks in two processes)
+    from thermaltrack.flightlog.superlog import SUPERLOG_ALL_COLUMNS, format_superlog_rows, format_superlog_table
+
+    rng = np.random.default_rng(7)
+    table = rng.normal(size=(40, len(SUPERLOG_ALL_COLUMNS))) * 10.0 ** rng.integers(-8, 18, size=(40, 1))
+    table[3, 6], table[5, 2], table[6, 4], table[8, 0], table[9, 9] = np.nan, np.inf, -np.inf, -0.0, 1e16
+    table[10, :] = [1e-5, 0.0001, 123456789012345678.0, 2.0, 0.1, 1 / 3] * 3
+    path = tmp_path / "rowwise.csv"
+    with SuperlogWriter(path) as log:
+        for row in table.tolist():
+            log.write(row)
+    text = format_superlog_table(table)
+    assert text == path.read_text()
+    head = ",".join(SUPERLOG_ALL_COLUMNS) + "\n"
+    for k in (0, 1, 17, 39, 40):
+        assert head + format_superlog_rows(table[:k]) + format_superlog_rows(table[k:]) == text
+    assert format_superlog_table(table[:0]) == head
+    assert format_superlog_table(table[:, :16]).splitlines()[1].endswith(",nan,nan")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -41,14 +40,28 @@ def new_file_mode() -> int:
     return 0o666 & ~mask
 
 
+def _new_temporary(dest: Path) -> str:
+    """A new empty file ``.NAME.XXXXXXXX.tmp`` beside ``dest``, mode 0600, as
+    ``tempfile.mkstemp`` makes it (exclusive create, a random name, tried again if taken),
+    without tempfile's import (shutil, random, bz2, lzma: 2-4 ms of ``thermaltrack track``'s start)."""
+    flags = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        name = os.path.join(dest.parent, f".{dest.name}.{os.urandom(4).hex()}.tmp")
+        try:
+            os.close(os.open(name, flags, 0o600))
+            return name
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary file name beside {dest}")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """A temporary path beside ``path`` to write; on success it replaces ``path`` (with the
     usual mode), on any error it is removed and ``path`` is untouched. Parents are created."""
     dest = Path(path)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
-    os.close(fd)
+    tmp = _new_temporary(dest)
     try:
         yield Path(tmp)
         os.chmod(tmp, dest.stat().st_mode & 0o7777 if dest.exists() else new_file_mode())

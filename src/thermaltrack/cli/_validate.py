@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -99,6 +98,19 @@ def _nearest_existing(p: Path) -> Path:
 def _check_writable_folder(folder: Path, text: str) -> None:
     if not folder.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r}: {str(folder)!r} is a file, not a folder")
+    try:
+        # an unnamed file in the folder (Linux's O_TMPFILE, what tempfile.TemporaryFile tries
+        # first), without tempfile's import (shutil, random, bz2, lzma: 2-4 ms of `track`'s start)
+        fd = os.open(folder, os.O_TMPFILE | os.O_WRONLY, 0o600) if hasattr(os, "O_TMPFILE") else None
+    except (IsADirectoryError, PermissionError, NotImplementedError):  # no O_TMPFILE here: as tempfile does
+        fd = None
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: cannot write in {str(folder)!r} ({exc.strerror})") from None
+    if fd is not None:
+        os.close(fd)
+        return
+    import tempfile
+
     try:
         with tempfile.TemporaryFile(dir=folder):
             pass

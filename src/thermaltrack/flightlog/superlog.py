@@ -295,11 +295,14 @@ def format_superlog_rows(table: Any) -> str:
     table's consecutive blocks put together are the whole table's (``thermaltrack track``
     formats two blocks at once, in two processes)."""
     a = _superlog_array(table)
-    if not len(a):
-        return ""
-    # the nested list's repr is every float's repr in one C loop: the same text as
-    # ",".join(map(repr, row)) per row, a third of the time (docs/flights.md, "Speed")
-    return repr(a.tolist())[2:-2].replace("], [", "\n").replace(", ", ",") + "\n"
+    # one "%r" per value over the row's template repeated: every float's repr in one C loop
+    # (the same text as ",".join(map(repr, row)) per row; 15 % less time than the nested
+    # list's repr with its two replaces, which was a third of the per-row join's: docs/flights.md, "Speed")
+    return (_ROW_TEMPLATE * len(a)) % tuple(a.ravel().tolist())
+
+
+#: one row's line: 18 values' repr, comma-separated
+_ROW_TEMPLATE = ",".join(["%r"] * len(SUPERLOG_ALL_COLUMNS)) + "\n"
 
 
 def format_superlog_table(table: Any) -> str:

@@ -181,6 +181,14 @@ def _kml_when(epoch_s: np.ndarray) -> list[str]:
     return [w + "Z" for w in text.tolist()]
 
 
+def _per_fix(template: str, *columns: np.ndarray) -> str:
+    """``template % (column values of fix k)`` for every fix, joined: one ``%`` over the
+    template repeated (the same text as an f-string per fix with the same format specs,
+    ``%.6f`` is ``format(x, ".6f")``, in a quarter of the time: docs/flights.md, "Speed")."""
+    n = len(columns[0]) if columns else 0
+    return (template * n) % tuple(np.column_stack(columns).ravel().tolist()) if n else ""
+
+
 def thermals_kml(thermals: list[ThermalRecord], *, track: tuple | None = None, name: str = "thermals",
                  preset=None, no_lift=(), track_epoch_s: np.ndarray | None = None) -> str:
     """KML 2.2; ``track`` = (lat_deg, lon_deg, alt_m) arrays of the flight, optional;
@@ -223,14 +231,11 @@ def thermals_kml(thermals: list[ThermalRecord], *, track: tuple | None = None, n
                 raise ValueError(f"track_epoch_s has {t.shape[0]} times for {lat.shape[0]} fixes")
             ok &= np.isfinite(t)
             whens = "".join(["<when>" + "</when><when>".join(_kml_when(t[ok])) + "</when>"] if ok.any() else [])
-            # Python floats (tolist) format as the numpy scalars do, in half the time
-            coords = "".join(f"<gx:coord>{lo:.6f} {la:.6f} {al:.1f}</gx:coord>"
-                             for la, lo, al in zip(lat[ok].tolist(), lon[ok].tolist(), alt[ok].tolist()))
+            coords = _per_fix("<gx:coord>%.6f %.6f %.1f</gx:coord>", lon[ok], lat[ok], alt[ok])
             out.append("<Placemark><name>flight</name><styleUrl>#track</styleUrl><gx:Track><altitudeMode>absolute"
                        f"</altitudeMode>{whens}{coords}</gx:Track></Placemark>")
         else:
-            coords = " ".join(f"{lo:.6f},{la:.6f},{al:.1f}"
-                              for la, lo, al in zip(lat[ok].tolist(), lon[ok].tolist(), alt[ok].tolist()))
+            coords = _per_fix("%.6f,%.6f,%.1f ", lon[ok], lat[ok], alt[ok])[:-1]
             out.append("<Placemark><name>flight</name><styleUrl>#track</styleUrl><LineString><altitudeMode>absolute"
                        f"</altitudeMode><coordinates>{coords}</coordinates></LineString></Placemark>")
     out += ["</Document>", "</kml>"]
