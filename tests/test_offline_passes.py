@@ -214,8 +214,26 @@ def test_the_centres_of_many_flights_converted_together_are_those_flight_by_flig
         assert [[tuple(getattr(th, f) for f in names) for th in ths] for ths in first] == ref   # read inside
     with offline_mod.batched_geodesy():
         later = [offline_mod.offline_thermals(fl, res, **kw).thermals for fl, res, kw in calls]
-    assert all("_deferred" not in th.__dict__ for ths in later for th in ths)                  # converted at the close
+    assert all(set(names) <= th.__dict__.keys() for ths in later for th in ths)                 # converted at the close
     assert [[tuple(getattr(th, f) for f in names) for th in ths] for ths in later] == ref
+
+
+def test_the_flights_in_the_file_are_found_when_first_read(synthetic, real):
+    # the compiled path leaves the flight segments (OfflineResult.segments, each thermal's
+    # `flight`) until one is read (map reads neither): then the reference's, whichever is read first
+    n_flight = 0
+    for fl, res, kw in synthetic + real:
+        ref = offline_mod.offline_thermals(fl, res, **kw, backend="numpy")
+        for first in ("segments", "flight"):
+            off = offline_mod.offline_thermals(fl, res, **kw)
+            assert "segments" not in off.__dict__ and not any("flight" in th.__dict__ for th in off.thermals)
+            if first == "flight":
+                assert [th.flight for th in off.thermals] == [th.flight for th in ref.thermals]
+            assert off.segments == ref.segments
+            assert [th.flight for th in off.thermals] == [th.flight for th in ref.thermals]
+            assert all("flight" in th.__dict__ for th in off.thermals)
+        n_flight += sum(th.flight > 0 for th in ref.thermals)
+    assert n_flight >= 10   # thermals inside a flight segment: their numbers are read, not all 0
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)

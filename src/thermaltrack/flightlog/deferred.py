@@ -49,6 +49,25 @@ class _Deferred:
         return dict(self.__dict__)
 
 
+def fill_each(records: list, name: str, values) -> None:
+    """Leave field ``name`` of every record for later: on the first read of it in any of
+    them, ``values()`` gives the list of all of theirs (in order) at once."""
+    def fill() -> dict:
+        for r, v in zip(records, values()):
+            d = r.__dict__
+            if name not in d:
+                d[name] = v
+                pending = {k: f for k, f in d.get("_deferred", {}).items() if k not in d}
+                if pending:
+                    d["_deferred"] = pending
+                else:
+                    d.pop("_deferred", None)
+        return {}
+
+    for r in records:
+        r.__dict__.setdefault("_deferred", {})[name] = fill
+
+
 #: a thermal's fields from its centre's conversion to latitude and longitude, at (start, mid, end)
 _GEO_FIELDS = (("base_lat_deg", "base_lon_deg"), ("lat_deg", "lon_deg"), ("top_lat_deg", "top_lon_deg"))
 
@@ -81,8 +100,9 @@ class _GeodesyBatch:
 
     def add(self, east_m: np.ndarray, north_m: np.ndarray, home: tuple, records: list) -> None:
         """The centres ``[k, 3]`` (start, mid, end of each of ``records``, the local ENU frame about ``home``)."""
-        for r in records:
-            r.__dict__["_deferred"] = dict.fromkeys((f for pair in _GEO_FIELDS for f in pair), self.resolve)
+        for r in records:   # beside any other field the record leaves for later
+            r.__dict__.setdefault("_deferred", {}).update(dict.fromkeys((f for pair in _GEO_FIELDS for f in pair),
+                                                                        self.resolve))
         with self._lock:
             self._items.append((east_m, north_m, tuple(home)[:3], records))
 

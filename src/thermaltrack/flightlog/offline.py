@@ -36,7 +36,7 @@ from ..estimation.smoother import urts_smooth
 from ..estimation.thermal_fit import ThermalFit, ThermalFitConfig, _made, ellipse_axes, fit_thermal, fit_thermals
 from ..presets import NOISE_SCALINGS
 from .climbs import Climb, ClimbConfig, find_climbs
-from .deferred import _GEO_FIELDS, _Deferred, _GeodesyBatch, batched_geodesy  # noqa: F401 (re-exported)
+from .deferred import _GEO_FIELDS, _Deferred, _GeodesyBatch, batched_geodesy, fill_each  # noqa: F401 (re-exported)
 from .flight import Flight
 from .segments import FlightSegment, SegmentConfig, flight_segments
 from .tracking import ThermalSpan, TrackResult
@@ -164,7 +164,13 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     ea = tel.east_m - de_all
     na = tel.north_m - dn_all
     alt = np.asarray(tel.alt_m, float)
-    segments = flight_segments(t_all, tel.east_m, tel.north_m, alt, config=segment_config, backend=backend)
+    found: list = []
+
+    def segments() -> list[FlightSegment]:   # the flights in the file, once (map never reads them)
+        if not found:
+            found.append(flight_segments(t_all, tel.east_m, tel.north_m, alt, config=segment_config, backend=backend))
+        return found[0]
+
     climbs = find_climbs(t_all, ea, na, np.asarray(flight.climb_alt_m, float), east_m=tel.east_m,
                          north_m=tel.north_m, config=climb_config, backend=backend)
     idx = result.index
@@ -200,16 +206,19 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     else:   # every thermal's base, top and mean energy rate in one call (the same bits)
         spans = np.array([(c.start, c.end) for c, *_ in fitted], np.int64).reshape(-1, 2)
         stats = ok.thermal_stats(alt, np.ascontiguousarray(w_all), spans, np.empty((spans.shape[0], 3))).tolist()
-    thermals = [_thermal(flight, c, fit, i + 1, _segment_of(segments, 0.5 * (c.start_s + c.end_s)), stats[i],
-                         x_end, x_mid, drift[i], we[i], wn[i])
+    thermals = [_thermal(flight, c, fit, i + 1, stats[i], x_end, x_mid, drift[i], we[i], wn[i])
                 for i, (c, fit, _, _, x_end, x_mid) in enumerate(fitted)]
     if thermals:   # their latitudes and longitudes: with the open batch's, else now
         _GeodesyBatch.current().add(centre[..., 0], centre[..., 1], tel.home, thermals)
     no_lift = [c for c in climbs if not c.is_thermal]
-    if callable(sm_ground):   # the compiled path: the whole smoothed history when it is read
-        return _made(OfflineResult, thermals=thermals, no_lift=no_lift, climbs=climbs, segments=segments,
-                     climb_config=climb_config, notes=tuple(notes), _deferred={"smoothed_state": sm_ground})
-    return OfflineResult(thermals, no_lift, climbs, segments, climb_config, sm_ground, tuple(notes))
+    if callable(sm_ground):   # the compiled path: the whole smoothed history and the flights in the file when read
+        fill_each(thermals, "flight", lambda: [_segment_of(segments(), 0.5 * (th.start_s + th.end_s)) for th in thermals])
+        return _made(OfflineResult, thermals=thermals, no_lift=no_lift, climbs=climbs, climb_config=climb_config,
+                     notes=tuple(notes), _deferred={"smoothed_state": sm_ground,
+                                                    "segments": lambda: {"segments": segments()}})
+    for th in thermals:
+        th.__dict__["flight"] = _segment_of(segments(), 0.5 * (th.start_s + th.end_s))
+    return OfflineResult(thermals, no_lift, climbs, segments(), climb_config, sm_ground, tuple(notes))
 
 
 def _compiled_kernels(backend: str):
@@ -422,13 +431,14 @@ def _thermal_stats(alt_m: np.ndarray, w_hat_mps: np.ndarray) -> tuple[float, flo
     return float(alt_m.min()), float(alt_m.max()), mean_w
 
 
-def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, segment: int, stats: tuple | list,
+def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, stats: tuple | list,
              filtered_air: np.ndarray, smoothed_air: np.ndarray,
              drift_m: list, wind_east_mps: float, wind_north_mps: float) -> OfflineThermal:
     """The record of one fitted climb: the air-mass centre moved to its start, mid and end times
     (``drift_m`` [3][2]: the air's displacement since the first fix at them; the wind at mid
     time); ``stats``: its base, top and mean energy rate (:func:`_thermal_stats`); its
-    latitudes and longitudes come from :class:`_GeodesyBatch`."""
+    latitudes and longitudes come from :class:`_GeodesyBatch`, its flight segment number
+    (``flight``) from the caller."""
     W, R, ce, cn = fit.state.tolist()
     (_, _), (dme, dmn), (_, _) = drift_m
     P = fit.covariance.tolist()
@@ -436,7 +446,7 @@ def _thermal(flight: Flight, c: Climb, fit: ThermalFit, index: int, segment: int
     fe, fn = filtered_air[2:].tolist()
     se, sn = smoothed_air[2:].tolist()
     return _made(
-        OfflineThermal, index=index, flight=segment, start_s=c.start_s, end_s=c.end_s,
+        OfflineThermal, index=index, start_s=c.start_s, end_s=c.end_s,
         start_utc=flight.utc(c.start_s), end_utc=flight.utc(c.end_s),
         east_m=ce + dme, north_m=cn + dmn,
         strength_mps=W, radius_m=R, strength_sd_mps=_sqrt(P[0][0]), radius_sd_m=_sqrt(P[1][1]),
