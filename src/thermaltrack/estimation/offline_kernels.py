@@ -64,19 +64,19 @@ def _jit(f):
     return _numba.njit(cache=True, fastmath=False, nogil=True)(f)
 
 
-@_jit
-def _solve4(A, B, X, M):
-    """X = A^-1 B for a 4 x 4 ``A`` and ``B [4, k]`` (Gaussian elimination with partial
-    pivoting, LAPACK gesv's algorithm); False when a pivot is exactly 0 or not finite
-    (where LAPACK raises LinAlgError or returns NaN). ``M [4, 4 + k]`` is scratch space;
-    ``A`` and ``B`` are not changed."""
-    k = B.shape[1]
-    w = 4 + k
-    for i in range(4):
-        for j in range(4):
-            M[i, j] = A[i, j]
-        for j in range(k):
-            M[i, 4 + j] = B[i, j]
+def _jit_inline(f):
+    """:func:`_jit` for a small helper inlined into its callers (numba's IR inlining)."""
+    if _numba is None:  # pragma: no cover
+        return f
+    return _numba.njit(cache=True, fastmath=False, nogil=True, inline="always")(f)
+
+
+@_jit_inline
+def _eliminate4(M, w):
+    """Gaussian elimination with partial pivoting (LAPACK gesv's algorithm) of ``M [4, w]``'s
+    left 4 x 4 block, in place, the right-hand sides ``M[:, 4:w]`` with it; False when a pivot
+    is exactly 0 or not finite (where LAPACK raises LinAlgError or returns NaN). The one
+    elimination of :func:`_solve4` and :func:`_rts_air_step`."""
     for c in range(4):
         p = c
         best = abs(M[c, c])
@@ -97,12 +97,34 @@ def _solve4(A, B, X, M):
             if f != 0.0:
                 for j in range(c, w):
                     M[i, j] -= f * M[c, j]
+    return True
+
+
+@_jit_inline
+def _back4(M, k, X):
+    """The back substitution after :func:`_eliminate4`: ``X [4, k]`` from ``M [4, 4 + k]``."""
     for r in range(k):
         for i in range(3, -1, -1):
             s = M[i, 4 + r]
             for j in range(i + 1, 4):
                 s -= M[i, j] * X[j, r]
             X[i, r] = s / M[i, i]
+
+
+@_jit
+def _solve4(A, B, X, M):
+    """X = A^-1 B for a 4 x 4 ``A`` and ``B [4, k]`` (:func:`_eliminate4`, :func:`_back4`);
+    False when a pivot is exactly 0 or not finite. ``M [4, 4 + k]`` is scratch space; ``A``
+    and ``B`` are not changed."""
+    k = B.shape[1]
+    for i in range(4):
+        for j in range(4):
+            M[i, j] = A[i, j]
+        for j in range(k):
+            M[i, 4 + j] = B[i, j]
+    if not _eliminate4(M, 4 + k):
+        return False
+    _back4(M, k, X)
     return True
 
 
@@ -476,43 +498,16 @@ def _rts_air_step(m, P, q, ms, j, M, GkT, dm):
     """:func:`_rts_mean_step` for the air-mass frame's zero drift (``+ 0.0``, as the drift's
     zeros are added there), with ``sym(P_j)``, its sum with the process noise and the
     right-hand sides written straight into the elimination's array ``M [4, 8]``: then
-    :func:`_solve4`'s elimination, back substitution and the mean's update, the same
-    operations in the same order (the same bits, tests/test_offline_passes.py)."""
+    :func:`_solve4`'s elimination and back substitution (:func:`_eliminate4`, :func:`_back4`)
+    and the mean's update (the same bits, tests/test_offline_passes.py)."""
     for i in range(4):
         for c in range(4):
             v = 0.5 * (P[j, c, i] + P[j, i, c])    # Ct[c, i] = Pp[c, i] = sym(P_j)[i, c]
             M[i, 4 + c] = v
             M[i, c] = v
         M[i, i] += q[j + 1, i]
-    ok = True
-    for c in range(4):
-        p = c
-        best = abs(M[c, c])
-        for i in range(c + 1, 4):
-            if abs(M[i, c]) > best:
-                best = abs(M[i, c])
-                p = i
-        if best == 0.0 or not math.isfinite(best):
-            ok = False
-            break
-        if p != c:
-            for jj in range(8):
-                t = M[c, jj]
-                M[c, jj] = M[p, jj]
-                M[p, jj] = t
-        piv = M[c, c]
-        for i in range(c + 1, 4):
-            f = M[i, c] / piv
-            if f != 0.0:
-                for jj in range(c, 8):
-                    M[i, jj] -= f * M[c, jj]
-    if ok:
-        for r in range(4):
-            for i in range(3, -1, -1):
-                s = M[i, 4 + r]
-                for jj in range(i + 1, 4):
-                    s -= M[i, jj] * GkT[jj, r]
-                GkT[i, r] = s / M[i, i]
+    if _eliminate4(M, 8):
+        _back4(M, 4, GkT)
     else:
         GkT[:, :] = np.nan
     for i in range(4):
