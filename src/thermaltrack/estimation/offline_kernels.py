@@ -64,6 +64,20 @@ def _jit(f):
     return _numba.njit(cache=True, fastmath=False, nogil=True)(f)
 
 
+#: the entries Python calls, built ahead of time with the one-filter loops (estimation/kernel_aot.py):
+#: name -> numba signature (any array layout, as these were first built); change it with the kernel
+AOT_SIGNATURES = {
+    "map_fit": "Tuple((f8, f8, b1))(i8, f8[:], f8[:], f8[:], f8[:,:], f8[:], f8[:,:], f8, f8[:], f8[:], i8, f8[:], "
+               "f8[:], f8[:,:])",
+    "rts_backward": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], b1[:], b1[:], f8[:,:], f8[:,:,:], f8[:,:,:])",
+    "rts_pieces_means": "f8[:,:](f8[:,:], f8[:,:,:], f8[:,:], f8[:,:], i8[:,:], f8[:,:])",
+    # the trusted stage's fits of a flight's climbs in one call, and its smoother from the filter's history
+    "fit_climbs": "i8(i8, f8[:], f8[:], f8[:], i8[:,:], f8[:,:,:], i8[:], f8[:,:], f8[:,:,:], f8, f8[:], f8[:], i8, "
+                  "f8[:], f8[:,:], f8[:,:,:], f8[:,:])",
+    "rts_pieces_frame": "f8[:,:](f8[:,:], f8[:,:,:], f8[:], f8[:], f8[:], f8[:], i8, i8[:,:], f8[:,:], f8[:,:])",
+}
+
+
 def _jit_inline(f):
     """:func:`_jit` for a small helper inlined into its callers (numba's IR inlining)."""
     if _numba is None:  # pragma: no cover

@@ -57,9 +57,10 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     from ..constants import MAX_DT_S, MAX_POSITION_M, MAX_W_HAT_MPS
     from ..control.tracker import WIND_SOURCES, TrackerRun
     from ..errors import ConfigurationError
-    from ..estimation import kernels
+    from ..estimation.kernel_aot import compiled, run_one_loops
     from ..estimation.kernel_layout import _EMPTY_1, _P0, _R0, _RHI, _RLO, _W0, _WHI, _WLO, INIT, P0, REP, X0
-    from .track_kernels import recorded_steps
+
+    recorded_steps = compiled("thermaltrack.flightlog.track_kernels").recorded_steps   # built ahead of time, else the JIT's
 
     if source not in WIND_SOURCES:   # ThermalTracker's own check
         raise ConfigurationError(f"ThermalTracker: wind_source must be one of {', '.join(WIND_SOURCES)}, got {source!r}")
@@ -84,7 +85,7 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     w0, r0 = float(params[_W0]), float(params[_R0])
     p_diag = params[_P0:_P0 + 4]
     wlo, whi, rlo, rhi = (float(params[i]) for i in (_WLO, _WHI, _RLO, _RHI))
-    run_one = kernels._RUN_ONE[gedeon]
+    run_one = run_one_loops()[gedeon]   # built ahead of time, else the JIT's (kernels._RUN_ONE)
     cuts = np.flatnonzero(gap).tolist() + [m]
     for a, b in zip(cuts[:-1], cuts[1:]):
         # ThermalUKF.reset at the piece's first sample: the preset's W0, R0 there, P0, the clamped report
@@ -112,7 +113,10 @@ def cut_records_compiled(flight: Flight, run, wind: WindSeries, near_distance_m:
     ``run``: :func:`run_compiled`'s; the steps' positions, altitudes and ground-track legs are
     taken again from the telemetry at the run's samples (the same values as
     :func:`.track_kernels.recorded_steps` gave the run: a record cut later need not keep them)."""
-    from .track_kernels import record_spans, turns
+    from ..estimation.kernel_aot import compiled
+
+    tk = compiled("thermaltrack.flightlog.track_kernels")   # built ahead of time, else the JIT's
+    record_spans, turns = tk.record_spans, tk.turns
 
     min_duration_s, min_strength_mps, min_turn_deg = rules
     tel = flight.telemetry
