@@ -43,7 +43,6 @@ def _jit(f):
 AOT_SIGNATURES = {
     "climb_runs": "i8(f8[:], f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, f8[:], i8[:,:])",
     "climb_pieces": "i8(f8[:], f8[:], f8[:], f8[:], f8[:], i8[:,:], f8, f8, f8, f8, f8, f8[:,:])",
-    "centred_median": "f8[:](f8[:], i8, f8[:])",
     "ground_pass": "b1[:](f8[:], f8[:], f8[:], f8[:], f8, f8, f8, f8, b1[:])",
     "segment_rows": "i8(f8[:], f8[:], b1[:], f8, f8, f8, f8, f8[:,:])",
     "thermal_stats": "f8[:,:](f8[:], f8[:], i8[:,:], f8[:,:])",
