@@ -116,9 +116,12 @@ def test_track_runs_without_what_it_does_not_use(tmp_path):
     # nor what the libraries it uses import for features it does not use: dateutil's parser
     # (pymap3d's str2dt, aerofiles' OpenAir reader: geo.py, flightlog/__init__.py), aerofiles'
     # other formats, OpenSSL's hashlib (the kernels' key: estimation/kernel_aot.py), numpy.ma
-    # (np.median, np.unique, np.isin import it: _numeric.py), html's entity table (report/io.py)
+    # (np.median, np.unique, np.isin import it: _numeric.py), html's entity table (report/io.py),
+    # tempfile and shutil with bz2 and lzma (fileio.py, cli/_validate.py; argparse's formatter:
+    # cli/__init__.py), signal (report/background.py, for a killed child)
     assert not mods & {"dateutil.parser", "dateutil.tz", "aerofiles.openair", "aerofiles.welt2000",
-                       "aerofiles.xcsoar", "aerofiles.flarmcfg", "hashlib", "_hashlib", "numpy.ma", "html.entities"}
+                       "aerofiles.xcsoar", "aerofiles.flarmcfg", "hashlib", "_hashlib", "numpy.ma", "html.entities",
+                       "tempfile", "shutil", "bz2", "lzma", "signal"}
     assert {"pymap3d", "aerofiles.igc.reader", "aerofiles.seeyou"} <= mods  # they did their work
     if "numba" not in mods:  # the kernels built ahead of time (tests/test_kernel_aot.py); numba imports zipfile
         assert not mods & {"zipfile", "importlib.readers"}
@@ -177,3 +180,18 @@ def test_the_program_ends_without_teardown_but_with_its_exit_work(tmp_path):
     assert p.stdout.readline() == "ending\n"
     out, _ = p.communicate("go\n", timeout=60)
     assert p.returncode == 0 and out == "thread got go\n"
+
+
+@pytest.mark.parametrize("columns", [None, "", "abc", "0", "-3", "57", "200"])
+def test_the_help_width_is_shutils(monkeypatch, columns):
+    # cli/__init__.py asks for the terminal's width as shutil.get_terminal_size does (COLUMNS,
+    # else standard output's terminal, else 80), without importing shutil
+    import shutil
+
+    from thermaltrack.cli import _terminal_columns
+
+    if columns is None:
+        monkeypatch.delenv("COLUMNS", raising=False)
+    else:
+        monkeypatch.setenv("COLUMNS", columns)
+    assert _terminal_columns() == shutil.get_terminal_size().columns

@@ -42,9 +42,32 @@ COMMAND_HELP: dict[str, str] = {
 }
 
 
+def _terminal_columns() -> int:
+    """``shutil.get_terminal_size().columns`` (COLUMNS, else the terminal of standard
+    output, else 80), what argparse's formatter asks for, without shutil's import (which
+    imports bz2, lzma and zlib: 2-3 ms of ``thermaltrack track``'s start, where argparse
+    makes a formatter for each option it adds)."""
+    try:
+        columns = int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        columns = 0
+    if columns > 0:
+        return columns
+    try:
+        size = os.get_terminal_size(sys.__stdout__.fileno())
+    except (AttributeError, ValueError, OSError):
+        return 80
+    return size.columns or 80
+
+
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Every command's help: each option's default shown (unless its help already says it,
     or it has none), and plain text: reStructuredText's double backticks are dropped."""
+
+    def __init__(self, prog: str, indent_increment: int = 2, max_help_position: int = 24, width: int | None = None):
+        if width is None:  # as argparse's: the terminal's width less 2
+            width = _terminal_columns() - 2
+        super().__init__(prog, indent_increment, max_help_position, width)
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""

@@ -321,15 +321,19 @@ def _write_outputs(analysis, out: Path, *, parallel: bool) -> dict[str, Path]:
         split = int(len(table) * SUPERLOG_CHILD_SHARE)
         head = start_background("superlog.csv", format_superlog_rows, table[:split])
         page = start_background("flight_map.html", write_flight_map, analysis.result, out)
-    try:
-        paths = write_exports(analysis.result, out, offline=analysis.offline, superlog=head is None)
-        if head is not None:  # written before the map page, as the serial run does
-            from ..flightlog.superlog import write_superlog_text
+    from ..fileio import deferred_sync
 
-            tail = format_superlog_rows(table[split:])
-            paths["superlog"] = write_superlog_text(out / "superlog.csv", head.result() + tail)
-        # flight_map.html: offline, the thermal map's component
-        paths["map"] = write_flight_map(analysis.result, out) if page is None else page.result()
+    try:
+        # each file's fsync and rename beside the next one's formatting (fileio.deferred_sync)
+        with deferred_sync():
+            paths = write_exports(analysis.result, out, offline=analysis.offline, superlog=head is None)
+            if head is not None:  # written before the map page, as the serial run does
+                from ..flightlog.superlog import write_superlog_text
+
+                tail = format_superlog_rows(table[split:])
+                paths["superlog"] = write_superlog_text(out / "superlog.csv", head.result() + tail)
+            # flight_map.html: offline, the thermal map's component
+            paths["map"] = write_flight_map(analysis.result, out) if page is None else page.result()
     finally:
         for child in (head, page):
             if child is not None:

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import os
 import pickle
-import signal
 import struct
 import sys
 from collections.abc import Callable
@@ -157,6 +156,8 @@ def _reap(pid: int, what: str) -> str | None:
     except ChildProcessError:
         return None
     if os.WIFSIGNALED(status):
+        import signal  # here: a child killed is rare (0.5 ms of the command's start otherwise)
+
         sig = os.WTERMSIG(status)
         return f"{what}: its process was killed by signal {sig} ({signal.Signals(sig).name})"
     code = os.waitstatus_to_exitcode(status)
@@ -274,6 +275,8 @@ class Worker:
         if self._pid is not None:
             pid, self._pid = self._pid, None
             if self._pending == 0:
+                import signal
+
                 try:
                     os.kill(pid, signal.SIGTERM)
                 except ProcessLookupError:
