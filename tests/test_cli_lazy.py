@@ -118,10 +118,12 @@ def test_track_runs_without_what_it_does_not_use(tmp_path):
     # other formats, OpenSSL's hashlib (the kernels' key: estimation/kernel_aot.py), numpy.ma
     # (np.median, np.unique, np.isin import it: _numeric.py), html's entity table (report/io.py),
     # tempfile and shutil with bz2 and lzma (fileio.py, cli/_validate.py; argparse's formatter:
-    # cli/__init__.py), signal (report/background.py, for a killed child)
+    # cli/__init__.py), signal (report/background.py, for a killed child), strptime's module
+    # (aerofiles decodes the HFDTE date and the C records' dates with it: flightlog/igc.py
+    # gives it neither, their results are not read)
     assert not mods & {"dateutil.parser", "dateutil.tz", "aerofiles.openair", "aerofiles.welt2000",
                        "aerofiles.xcsoar", "aerofiles.flarmcfg", "hashlib", "_hashlib", "numpy.ma", "html.entities",
-                       "tempfile", "shutil", "bz2", "lzma", "signal"}
+                       "tempfile", "shutil", "bz2", "lzma", "signal", "_strptime"}
     assert {"pymap3d", "aerofiles.igc.reader", "aerofiles.seeyou"} <= mods  # they did their work
     if "numba" not in mods:  # the kernels built ahead of time (tests/test_kernel_aot.py); numba imports zipfile
         assert not mods & {"zipfile", "importlib.readers"}

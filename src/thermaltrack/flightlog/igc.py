@@ -192,9 +192,9 @@ def _non_fix_lines(lines: _Lines, source: str) -> tuple[list[str], int | None]:
     return head_lines, n_before_b
 
 
-#: record types _parse_header does not give aerofiles: their results (aerofiles' k_records,
-#: event, satellite, security, comment and DGPS lists) are not read
-_UNUSED_RECORDS = frozenset("KEFGLD")
+#: record types _parse_header does not give aerofiles: their results (aerofiles' task,
+#: k_records, event, satellite, security, comment and DGPS lists) are not read
+_UNUSED_RECORDS = frozenset("CKEFGLD")
 
 
 def _parse_header(head_lines: list[str], source: str, Reader) -> tuple[dict, list, list, list[str]]:
@@ -203,8 +203,11 @@ def _parse_header(head_lines: list[str], source: str, Reader) -> tuple[dict, lis
     B extensions, the J record's K extensions, notes)."""
     # without the records whose aerofiles result is not used here and whose decoding cannot
     # fail the read (each goes into its own list; K, E, F decode a time each: 86 strptime
-    # calls on xcsoar_0asljd01.igc); the K records are decoded by the fix pass
-    used = [ln for ln in head_lines if ln[:1] not in _UNUSED_RECORDS]
+    # calls on xcsoar_0asljd01.igc); the K records are decoded by the fix pass, and the
+    # HFDTE date by _hfdte_date (aerofiles' strptime of it, the first of the process, with
+    # _strptime's import and locale tables, was 1-2 ms of `track`'s start; its result, the
+    # header's utc_date, is not read, and a bad date is one of the header's errors, not raised)
+    used = [ln for ln in head_lines if ln[:1] not in _UNUSED_RECORDS and not (ln[:1] == "H" and ln[2:5] == "DTE")]
     try:
         parsed = Reader().read(io.StringIO("\n".join(used) + "\n"))
     except Exception as exc:  # aerofiles raises bare exceptions on some malformed headers
