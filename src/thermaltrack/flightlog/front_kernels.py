@@ -33,7 +33,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
 from ..estimation.numpy_twins import pairwise_sum as _pairwise_sum, unwrap  # noqa: F401 (unwrap: re-exported)
 
 __all__ = ["NUMBA_AVAILABLE", "bearing_rate", "circling_runs", "full_turns", "fit_turns", "unwrap", "median_above", "lowpass_blocks",
-           "lowpass_sums"]
+           "lowpass_sums", "lowpass_prepare", "lowpass_apply"]
 
 
 def _jit(f):
@@ -238,6 +238,60 @@ def lowpass_sums(x0, weight, xg, e_pos, anchor):
         s = term if (j == 1 or anchor[j - 2] != a) else s + term
         y[j] = e_pos[j - 1] * (y[a] + s)
     return y
+
+
+@_jit
+def lowpass_prepare(t, x, tau_s, block_taus):
+    """:func:`thermaltrack.flightlog.igc_energy._lowpass_compiled` up to its exponentials: the
+    finite samples (index, time, value), their blocks' anchors (:func:`lowpass_blocks`), and the
+    exponents ``A_j = max(-(t_j - t_anchor) / tau, -block_taus)``, ``-A_j`` and ``-(dt_j / tau)``
+    (the gain's ``expm1`` argument), each as :func:`~thermaltrack.sensing.lowpass.lowpass_series`'s
+    numpy expressions compute it."""
+    size = x.size
+    g = 0
+    for k in range(size):
+        if np.isfinite(x[k]):
+            g += 1
+    good = np.empty(g, np.int64)
+    tg = np.empty(g)
+    xg = np.empty(g)
+    j = 0
+    for k in range(size):
+        if np.isfinite(x[k]):
+            good[j] = k
+            tg[j] = t[k]
+            xg[j] = x[k]
+            j += 1
+    anchor = lowpass_blocks(tg, block_taus * tau_s)
+    m = max(g - 1, 0)
+    big_a = np.empty(m)
+    neg_a = np.empty(m)
+    neg_z = np.empty(m)
+    for k in range(m):
+        a = -(tg[k + 1] - tg[anchor[k]]) / tau_s
+        if not a >= -block_taus:   # np.maximum: NaN wins
+            a = a if np.isnan(a) else -block_taus
+        big_a[k] = a
+        neg_a[k] = -a
+        neg_z[k] = -((tg[k + 1] - tg[k]) / tau_s)
+    return good, xg, anchor, big_a, neg_a, neg_z
+
+
+@_jit
+def lowpass_apply(size, good, xg, e_neg, expm1_neg_z, e_pos, anchor):
+    """The low-passed series at every sample (NaN where the input is not finite): the weights
+    ``e^-A a`` (``a = -expm1(-z)``) and :func:`lowpass_sums` over the finite samples."""
+    g = xg.size
+    out = np.full(size, np.nan)
+    if g == 0:
+        return out
+    weight = np.empty(max(g - 1, 0))
+    for k in range(g - 1):
+        weight[k] = e_neg[k] * (-expm1_neg_z[k])
+    y = lowpass_sums(xg[0], weight, xg, e_pos, anchor)
+    for k in range(g):
+        out[good[k]] = y[k]
+    return out
 
 
 @_jit

@@ -391,6 +391,11 @@ def finish_flight(t_abs, lat, lon, palt, galt, column, utc_date, k_lines, k_ext,
         w = resample(Series(wind.time_s, np.column_stack([wind.east_mps, wind.north_mps]), wind.origin),
                      np.asarray(t, float), max_gap_s=K_WIND_MAX_GAP_S)
         wind_cols = {"wind_east_mps": w[:, 0], "wind_north_mps": w[:, 1]}
+    # the readers' columns are this call's own (fresh arrays): read-only, the Telemetry keeps
+    # them as they are instead of copying each (palt may also be the Flight's pressure altitude)
+    for col in (t, lat, lon) + ((alt,) if alt is not palt else ()):
+        if col.base is None and col.dtype == np.float64:
+            col.setflags(write=False)
     tel = Telemetry.from_geodetic(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, source=source,
                                   airspeed_mps=airspeed, velocity_backend="compiled" if compiled else "numpy",
                                   **wind_cols)

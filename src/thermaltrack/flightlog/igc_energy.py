@@ -35,7 +35,7 @@ import numpy as np
 
 from .._numeric import median, nanmedian
 from ..errors import ConfigurationError
-from ..sensing.lowpass import BLOCK_TAUS, lowpass_gain, lowpass_series
+from ..sensing.lowpass import BLOCK_TAUS, lowpass_series
 from ..sensing.polar import ARDUPILOT_DEFAULT_POLAR, STANDARD_GRAVITY_MPS2, SinkPolar
 from ..sensing.polar_presets import (
     ASG29_18M,
@@ -176,18 +176,12 @@ first_order_lowpass = lowpass_series
 
 def _lowpass_compiled(fk, t: np.ndarray, x: np.ndarray, tau_s: float) -> np.ndarray:
     """:func:`~thermaltrack.sensing.lowpass.lowpass_series` with its loops compiled
-    (:mod:`.front_kernels`): the blocks and the sums in one pass each, its exponentials as
-    numpy calls over the whole series instead of per block; the same values, bit for bit."""
-    out = np.full(x.size, np.nan)
-    good = np.flatnonzero(np.isfinite(x))
-    if good.size == 0:
-        return out
-    tg, xg = t[good], x[good]
-    anchor = fk.lowpass_blocks(tg, BLOCK_TAUS * tau_s)
-    big_a = np.maximum(-(tg[1:] - tg[anchor]) / tau_s, -BLOCK_TAUS)   # A_j from its block's anchor, held as there
-    weight = np.exp(-big_a) * lowpass_gain(np.diff(tg), tau_s)   # e^-A a_j
-    out[good] = fk.lowpass_sums(float(xg[0]), weight, xg, np.exp(big_a), anchor)
-    return out
+    (:mod:`.front_kernels`): the finite samples, the blocks, the exponents and the sums in two
+    passes, its exponentials (``exp``, ``expm1``) as numpy calls over the whole series between
+    them instead of per block; the same values, bit for bit."""
+    good, xg, anchor, big_a, neg_a, neg_z = fk.lowpass_prepare(np.asarray(t, float), np.asarray(x, float),
+                                                               float(tau_s), BLOCK_TAUS)
+    return fk.lowpass_apply(x.size, good, xg, np.exp(neg_a), np.expm1(neg_z), np.exp(big_a), anchor)
 
 
 def _front_kernels(backend: str):

@@ -149,7 +149,7 @@ def _decode_compiled(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, nee
     div = np.array([10.0 ** max(ext_bytes[k] - 3, 0) for k in used])
     is_speed = np.array([k in ("TAS", "IAS") for k in used], bool)
     ext_out = np.full((len(used), n), np.nan)
-    kern.decode_columns(data, starts.astype(np.int64), ends.astype(np.int64), need, cols, div, is_speed, _KMH,
+    kern.decode_columns(data, starts.astype(np.int64, copy=False), ends.astype(np.int64, copy=False), need, cols, div, is_speed, _KMH,
                         bool(used), out["tod"], out["lat"], out["lon"], out["valid"], out["palt"], out["galt"],
                         ext_out, out["bad"], out["simple"])
     for j, k in enumerate(used):

@@ -54,6 +54,44 @@ def _field(data, p, a, b, size):
 
 
 @_jit
+def _digits(data, p, a, b):
+    """:func:`_field` for a line whose columns ``a..b-1`` are all inside ``data`` (no clamping)."""
+    v = 0
+    for c in range(a, b):
+        d = np.int64(data[p + c]) - 48
+        if d < 0 or d > 9:
+            return -1
+        v = v * 10 + d
+    return v
+
+
+@_jit
+def _unchecked_columns(need, ext_cols):
+    """The columns ``0..need-1`` that no field's digits cover (the record letter, N/S, E/W, the
+    validity, the altitudes' sign places, and any column beyond 35 outside the extensions): with
+    every field decoded as digits, these are the only columns whose printability is still open."""
+    covered = np.zeros(need, np.bool_)
+    for a, b in ((1, 14), (15, 23), (26, 30), (31, 35)):
+        for c in range(a, b):
+            covered[c] = True
+    for k in range(ext_cols.shape[0]):
+        for c in range(ext_cols[k, 0], ext_cols[k, 1]):
+            if c < need:
+                covered[c] = True
+    m = 0
+    for c in range(need):
+        if not covered[c]:
+            m += 1
+    out = np.empty(m, np.int64)
+    m = 0
+    for c in range(need):
+        if not covered[c]:
+            out[m] = c
+            m += 1
+    return out
+
+
+@_jit
 def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, check_blank,
                    tod, lat, lon, valid, palt, galt, ext_out, bad, simple):
     """Fill the output columns for every line (the numpy pass's rules, module docstring).
@@ -62,43 +100,50 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
     ``ext_kmh`` [k]: each one's divisor and whether it is a speed (km/h -> m/s by ``kmh``);
     ``check_blank``: extensions are used (aerofiles strips the extension string: a blank at
     column 35 shifts it, so such a line is not simple). ``ext_out [k, n]``.
+
+    A line of ``need`` bytes or more (the rule) is decided without a printability test of every
+    byte: its fields first; only when all are digits and N/S, E/W are right, the columns the
+    digits do not cover (:func:`_unchecked_columns`) are tested. The same decision as testing
+    every byte first (a digit is printable), and the same values: :func:`_decode_short` is the
+    per-byte form, kept for the lines shorter than ``need``.
     """
     size = data.size
     n = starts.size
+    rest = _unchecked_columns(need, ext_cols)
+    n_ext = ext_cols.shape[0]
     for i in range(n):
         p = starts[i]
-        ok = ends[i] - p >= need
-        for c in range(need):
-            q = p + c
-            if q > size - 1:
-                q = size - 1
-            x = data[q]
-            if x < 32 or x > 126:
-                ok = False
-        q14 = min(p + 14, size - 1)
-        q23 = min(p + 23, size - 1)
-        q24 = min(p + 24, size - 1)
-        ns, ew, val = data[q14], data[q23], data[q24]
-        neg_p = data[min(p + 25, size - 1)] == 45     # '-': int() takes a sign
-        neg_g = data[min(p + 30, size - 1)] == 45
-        hh = _field(data, p, 1, 3, size)
-        mi = _field(data, p, 3, 5, size)
-        ss = _field(data, p, 5, 7, size)
-        lat_d = _field(data, p, 7, 9, size)
-        lat_m = _field(data, p, 9, 14, size)
-        lon_d = _field(data, p, 15, 18, size)
-        lon_m = _field(data, p, 18, 23, size)
-        pa = _field(data, p, 26 if neg_p else 25, 30, size)
-        ga = _field(data, p, 31 if neg_g else 30, 35, size)
+        if ends[i] - p < need or p + need > size:
+            _decode_short(data, i, p, ends[i], need, ext_cols, ext_div, ext_kmh, kmh, check_blank,
+                          tod, lat, lon, valid, palt, galt, ext_out, bad, simple)
+            continue
+        ns, ew, val = data[p + 14], data[p + 23], data[p + 24]
+        neg_p = data[p + 25] == 45     # '-': int() takes a sign
+        neg_g = data[p + 30] == 45
+        hh = _digits(data, p, 1, 3)
+        mi = _digits(data, p, 3, 5)
+        ss = _digits(data, p, 5, 7)
+        lat_d = _digits(data, p, 7, 9)
+        lat_m = _digits(data, p, 9, 14)
+        lon_d = _digits(data, p, 15, 18)
+        lon_m = _digits(data, p, 18, 23)
+        pa = _digits(data, p, 26 if neg_p else 25, 30)
+        ga = _digits(data, p, 31 if neg_g else 30, 35)
         digits = min(hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga) >= 0
-        for k in range(ext_cols.shape[0]):
-            v = _field(data, p, ext_cols[k, 0], ext_cols[k, 1], size)
+        for k in range(n_ext):
+            v = _digits(data, p, ext_cols[k, 0], ext_cols[k, 1])
             if v < 0:
                 digits = False
             else:
                 fv = float(v)
                 ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
-        s = ok and digits and (ns == 78 or ns == 83) and (ew == 69 or ew == 87)
+        s = digits and (ns == 78 or ns == 83) and (ew == 69 or ew == 87)
+        if s:
+            for j in range(rest.size):
+                x = data[p + rest[j]]
+                if x < 32 or x > 126:
+                    s = False
+                    break
         if check_blank and data[min(p + 35, size - 1)] == 32:
             s = False
         simple[i] = s
@@ -114,6 +159,61 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
         lon[i] = -lo if ew == 87 else lo
         palt[i] = -float(pa) if neg_p else float(pa)
         galt[i] = -float(ga) if neg_g else float(ga)
+
+
+@_jit
+def _decode_short(data, i, p, end, need, ext_cols, ext_div, ext_kmh, kmh, check_blank,
+                  tod, lat, lon, valid, palt, galt, ext_out, bad, simple):
+    """One line of :func:`decode_columns` byte by byte, every column clamped to the data (a line
+    shorter than ``need``: never simple, its extension values and validity still set)."""
+    size = data.size
+    ok = end - p >= need
+    for c in range(need):
+        q = p + c
+        if q > size - 1:
+            q = size - 1
+        x = data[q]
+        if x < 32 or x > 126:
+            ok = False
+    q14 = min(p + 14, size - 1)
+    q23 = min(p + 23, size - 1)
+    q24 = min(p + 24, size - 1)
+    ns, ew, val = data[q14], data[q23], data[q24]
+    neg_p = data[min(p + 25, size - 1)] == 45     # '-': int() takes a sign
+    neg_g = data[min(p + 30, size - 1)] == 45
+    hh = _field(data, p, 1, 3, size)
+    mi = _field(data, p, 3, 5, size)
+    ss = _field(data, p, 5, 7, size)
+    lat_d = _field(data, p, 7, 9, size)
+    lat_m = _field(data, p, 9, 14, size)
+    lon_d = _field(data, p, 15, 18, size)
+    lon_m = _field(data, p, 18, 23, size)
+    pa = _field(data, p, 26 if neg_p else 25, 30, size)
+    ga = _field(data, p, 31 if neg_g else 30, 35, size)
+    digits = min(hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga) >= 0
+    for k in range(ext_cols.shape[0]):
+        v = _field(data, p, ext_cols[k, 0], ext_cols[k, 1], size)
+        if v < 0:
+            digits = False
+        else:
+            fv = float(v)
+            ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
+    s = ok and digits and (ns == 78 or ns == 83) and (ew == 69 or ew == 87)
+    if check_blank and data[min(p + 35, size - 1)] == 32:
+        s = False
+    simple[i] = s
+    valid[i] = val == 65
+    if not s:
+        return
+    la = float(lat_d) + (float(lat_m) / 1000.0) / 60.0
+    lo = float(lon_d) + (float(lon_m) / 1000.0) / 60.0
+    fh, fm, fs = float(hh), float(mi), float(ss)
+    bad[i] = hh > 23 or mi > 59 or ss > 59 or la > 90.0 or lo > 180.0 or (val != 65 and val != 86)
+    tod[i] = fh * 3600 + fm * 60 + fs
+    lat[i] = -la if ns == 83 else la
+    lon[i] = -lo if ew == 87 else lo
+    palt[i] = -float(pa) if neg_p else float(pa)
+    galt[i] = -float(ga) if neg_g else float(ga)
 
 
 @_jit
@@ -182,10 +282,18 @@ def accept_fixes(tod, lat, lon, alt, valid, max_ground_mps, max_vertical_mps, ra
                 code = 2
             else:
                 dlon = (lon[i] - l_lon + 180.0) % 360.0 - 180.0
-                x = (dlon * deg) * math.cos((0.5 * (l_lat + lat[i])) * deg)
+                x0 = dlon * deg
                 y = (lat[i] - l_lat) * deg
-                dist = radius_m * math.hypot(x, y)
-                if dist > max_ground_mps * dtt or abs(alt[i] - l_alt) > max_vertical_mps * dtt + 20.0:
+                reach = max_ground_mps * dtt
+                # the rule: far within reach. |x| <= |x0| (the cosine is at most 1) and hypot is
+                # at most the sum of its sides, so below this bound (a margin far above rounding)
+                # the distance cannot exceed the reach: the same decision without cos and hypot
+                if radius_m * (abs(x0) + abs(y)) * (1.0 + 1e-9) <= reach:
+                    far = False
+                else:
+                    x = x0 * math.cos((0.5 * (l_lat + lat[i])) * deg)
+                    far = radius_m * math.hypot(x, y) > reach
+                if far or abs(alt[i] - l_alt) > max_vertical_mps * dtt + 20.0:
                     code = 3
         elif not valid[i]:
             code = 2

@@ -26,6 +26,7 @@ Privacy: pilot name and registration (HFPLT, HFGID) are kept only with
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import tempfile
@@ -265,10 +266,19 @@ def _rows(d: _Analysed, g_lat: np.ndarray, g_lon: np.ndarray, cfg: FlightWorkCon
     if cfg.keep_names:
         row["pilot"] = flight.meta.get("pilot")
         row["registration"] = flight.meta.get("glider_registration")
-    k = np.unique(np.linspace(0, len(tel) - 1, min(TRACK_POINTS, len(tel))).astype(int))
+    k = _track_points(len(tel))
     row["track_lat"] = np.round(tel.lat_deg[k], 5).tolist()
     row["track_lon"] = np.round(tel.lon_deg[k], 5).tolist()
     return FlightOutcome(row, thermals, len(tel))
+
+
+@functools.lru_cache(maxsize=4096)
+def _track_points(n: int) -> np.ndarray:
+    """The fixes of an ``n``-fix track kept for the map's flight lines: ``TRACK_POINTS`` evenly
+    spaced (all of a shorter track). Depends on ``n`` alone, so worked out once per length."""
+    k = np.unique(np.linspace(0, n - 1, min(TRACK_POINTS, n)).astype(int))
+    k.setflags(write=False)
+    return k
 
 
 def process_many(batch: list[tuple[str, bytes | str | ByReference]], cfg: FlightWorkConfig = FlightWorkConfig()) -> list[FlightOutcome]:

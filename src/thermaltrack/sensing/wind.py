@@ -334,6 +334,14 @@ class WindSeries:
     north_mps: np.ndarray
     origin: str
 
+    def __post_init__(self) -> None:
+        # read-only copies (a series is a few samples, one per turn): nothing can change a
+        # series after it is made, so what displacement() remembers stays right
+        for name in ("time_s", "east_mps", "north_mps"):
+            col = np.array(getattr(self, name), dtype=float)
+            col.setflags(write=False)
+            object.__setattr__(self, name, col)
+
     @classmethod
     def zero(cls, origin: str = "none (assumed calm)") -> WindSeries:
         return cls(np.array([0.0]), np.array([0.0]), np.array([0.0]), origin)
@@ -350,11 +358,30 @@ class WindSeries:
         drifts with the air, where a thermal carried by the wind stands still.
         """
         t = np.asarray(time_s, float)
+        memo = self.__dict__.get("_displacement_memo")
+        if memo is not None and memo[0] is t:
+            return memo[1], memo[2]
         we, wn = self.at(t)
         dt = np.diff(t)
         de = np.concatenate([[0.0], np.cumsum(0.5 * (we[1:] + we[:-1]) * dt)])
         dn = np.concatenate([[0.0], np.cumsum(0.5 * (wn[1:] + wn[:-1]) * dt)])
+        if not t.flags.writeable and t.base is None:
+            # the pipeline asks this for the flight's own (read-only) times three times (the
+            # preset's radius, the filter, the trusted stage): computed once, kept with the very
+            # array it was asked for (nothing can change either), handed out read-only
+            de.setflags(write=False)
+            dn.setflags(write=False)
+            object.__setattr__(self, "_displacement_memo", (t, de, dn))
         return de, dn
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_displacement_memo", None)   # a cache, not the series
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.__post_init__()   # read-only again (unpickled arrays are writable)
 
     @property
     def is_calm_assumption(self) -> bool:
