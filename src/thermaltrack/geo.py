@@ -68,6 +68,11 @@ def as_home(home: HomePoint | tuple[float, float] | tuple[float, float, float], 
     InputError
         If the point has the wrong number of values, or is not finite, or is out of range.
     """
+    from math import isfinite
+
+    if type(home) is HomePoint and all(type(v) is float and isfinite(v) for v in home) \
+            and -90.0 <= home.lat_deg <= 90.0 and -180.0 <= home.lon_deg <= 360.0:
+        return home   # already a checked point (the checks below, on plain floats, pass): itself
     try:
         values = tuple(float(v) for v in home)  # type: ignore[union-attr]
     except (TypeError, ValueError) as exc:

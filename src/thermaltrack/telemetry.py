@@ -386,10 +386,16 @@ class Telemetry:
         for name, arr in (("lat_deg", lat), ("lon_deg", lon), ("alt_m", alt)):
             _check_range(name, arr, source, t)
         if home is None:
-            ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt))
-            if ok.size == 0:
-                raise InputError("no sample with a finite position to take as home", source=source)
-            home = HomePoint(float(lat[ok[0]]), float(lon[ok[0]]), float(alt[ok[0]]))
+            from math import isfinite
+
+            if lat.size and isfinite(lat[0]) and isfinite(lon[0]) and isfinite(alt[0]):
+                k = 0   # the rule: the first sample (no mask of every sample for it)
+            else:
+                ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt))
+                if ok.size == 0:
+                    raise InputError("no sample with a finite position to take as home", source=source)
+                k = int(ok[0])
+            home = HomePoint(float(lat[k]), float(lon[k]), float(alt[k]))
         hp = as_home(home, source=source)
         return cls._in_both_frames(t, (lat, lon, alt), geodetic_to_enu(lat, lon, alt, hp), hp, vel_ned_mps, source,
                                    optional, velocity_backend == "compiled")

@@ -76,13 +76,15 @@ def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_e
     ext_bytes = {k: b[1] - b[0] + 1 for k, b in ext.items()}
     used = [k for k in ("TAS", "IAS", "ENL", "MOP") if k in ext]
     need = max([35] + [ext[k][1] for k in used])
+    if n and decoder == "compiled":
+        out = _decode_compiled(data, starts, ends, need, used, ext, ext_bytes)
+        if out is not None:
+            _reference_lines(data, starts, ends, out.pop("simple"), b_ext, ext_bytes, out)
+            return out
     out = {k: np.full(n, np.nan) for k in ("tod", "lat", "lon", "palt", "galt", "tas", "ias", "enl", "mop")}
     out["valid"] = np.zeros(n, bool)
     out["bad"] = np.zeros(n, bool)
     if n == 0:
-        return out
-    if decoder == "compiled" and _decode_compiled(data, starts, ends, need, used, ext, ext_bytes, out):
-        _reference_lines(data, starts, ends, out.pop("simple"), b_ext, ext_bytes, out)
         return out
     lens = ends - starts
     # the first `need` bytes of every B line (past a short line's end: masked out below). The
@@ -136,25 +138,23 @@ def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_e
 
 
 def _decode_compiled(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, need: int, used: list[str],
-                     ext: dict[str, tuple[int, int]], ext_bytes: dict[str, int], out: dict[str, np.ndarray]) -> bool:
-    """The column pass compiled (:mod:`.igc_fast_kernel`) into ``out`` (its ``simple`` too);
-    False without numba."""
+                     ext: dict[str, tuple[int, int]], ext_bytes: dict[str, int]) -> dict[str, np.ndarray] | None:
+    """The column pass compiled (:mod:`.igc_fast_kernel`): :func:`decode_b_records`' columns
+    and ``simple``, in fresh arrays; None without numba."""
     from . import igc_fast_kernel as kern
 
     if not kern.NUMBA_AVAILABLE:
-        return False
-    n = starts.size
-    out["simple"] = np.zeros(n, bool)
+        return None
     cols = np.array([(ext[k][0] - 1, ext[k][1]) for k in used], np.int64).reshape(-1, 2)
     div = np.array([10.0 ** max(ext_bytes[k] - 3, 0) for k in used])
     is_speed = np.array([k in ("TAS", "IAS") for k in used], bool)
-    ext_out = np.full((len(used), n), np.nan)
-    kern.decode_columns(data, starts.astype(np.int64, copy=False), ends.astype(np.int64, copy=False), need, cols, div, is_speed, _KMH,
-                        bool(used), out["tod"], out["lat"], out["lon"], out["valid"], out["palt"], out["galt"],
-                        ext_out, out["bad"], out["simple"])
-    for j, k in enumerate(used):
-        out[k.lower()] = ext_out[j]
-    return True
+    tod, lat, lon, valid, palt, galt, ext_out, bad, simple = kern.decode_lines(
+        data, starts.astype(np.int64, copy=False), ends.astype(np.int64, copy=False), need, cols, div, is_speed, _KMH,
+        bool(used))
+    out = {"tod": tod, "lat": lat, "lon": lon, "palt": palt, "galt": galt, "valid": valid, "bad": bad, "simple": simple}
+    for k in ("TAS", "IAS", "ENL", "MOP"):   # an extension the file does not define: NaN throughout
+        out[k.lower()] = ext_out[used.index(k)] if k in used else np.full(starts.size, np.nan)
+    return out
 
 
 def _reference_lines(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, simple: np.ndarray, b_ext: list[dict],
@@ -203,29 +203,24 @@ def _compiled_kernels(decoder: str):
     return kern if kern.NUMBA_AVAILABLE else None
 
 
-def _accept_compiled(tod: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt_check: np.ndarray, valid: np.ndarray,
-                     lineno: np.ndarray, skipped: dict[str, int],
+def _accept_compiled(rec: dict[str, np.ndarray], good: np.ndarray, lineno: np.ndarray, skipped: dict[str, int],
                      first_bad: dict[str, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_accept` by :func:`.igc_fast_kernel.accept_fixes` (one pass, no restarts): the same
-    kept fixes, times, day counters, counts and first lines (tests/test_maps_igc_fast.py)."""
+    """:func:`_accept` by :func:`.igc_fast_kernel.accept_decoded` (one pass, no restarts) over the
+    decodable lines ``good`` of the decoded columns ``rec``: the same kept fixes, times, day
+    counters, counts and first lines (tests/test_maps_igc_fast.py). ``lineno``: the decodable
+    lines' numbers."""
     from . import igc_fast_kernel as kern
 
-    n = tod.size
-    keep = np.zeros(n, bool)
-    t_abs = np.zeros(n)
-    day_after = np.zeros(n, np.int64)
-    code = np.zeros(n, np.int8)
-    kern.accept_fixes(np.ascontiguousarray(tod), np.ascontiguousarray(lat), np.ascontiguousarray(lon),
-                      np.ascontiguousarray(alt_check), np.ascontiguousarray(valid), MAX_GROUND_SPEED_MPS,
-                      MAX_VERTICAL_SPEED_MPS, MEAN_EARTH_RADIUS_M, keep, t_abs, day_after, code)
-    if not keep.all():
+    idx, t_kept, day_after, code = kern.accept_decoded(rec["tod"], rec["lat"], rec["lon"], rec["galt"], rec["palt"],
+                                                       rec["valid"], good, good.size == rec["tod"].size,
+                                                       MAX_GROUND_SPEED_MPS, MAX_VERTICAL_SPEED_MPS, MEAN_EARTH_RADIUS_M)
+    if idx.size < code.size:
         for c, why in ((1, "time not increasing"), (2, "invalid fix (V)"), (3, "position jump")):
             at = np.flatnonzero(code == c)
             if at.size:
                 skipped[why] += int(at.size)
                 first_bad.setdefault(why, int(lineno[at[0]]))
-    idx = np.flatnonzero(keep)
-    return idx, t_abs[idx], day_after
+    return idx, t_kept, day_after
 
 
 def _accept(tod: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt_check: np.ndarray, valid: np.ndarray,
@@ -340,10 +335,12 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     good = np.flatnonzero(~bad)
     # every line decodable (the rule): the columns themselves, not copies of them by index
     at_good = (lambda a: a) if good.size == n_b else (lambda a: a[good])
-    alt_check = np.where(rec["galt"] != 0, rec["galt"], rec["palt"])
-    accept = _accept if kern is None else _accept_compiled
-    sel, t_abs, day_after = accept(at_good(rec["tod"]), at_good(rec["lat"]), at_good(rec["lon"]), at_good(alt_check),
-                                   at_good(rec["valid"]), at_good(lineno), skipped, first_bad)
+    if kern is None:
+        alt_check = np.where(rec["galt"] != 0, rec["galt"], rec["palt"])
+        sel, t_abs, day_after = _accept(at_good(rec["tod"]), at_good(rec["lat"]), at_good(rec["lon"]), at_good(alt_check),
+                                        at_good(rec["valid"]), at_good(lineno), skipped, first_bad)
+    else:
+        sel, t_abs, day_after = _accept_compiled(rec, good, at_good(lineno), skipped, first_bad)
     keep = good[sel]
     at_keep = (lambda a: a) if keep.size == n_b else (lambda a: a[keep])   # the columns are this call's own
     k_lines = (_k_lines(other, b_idx[good], day_after, b_idx[keep], rec["tod"][keep])
@@ -370,8 +367,15 @@ def _split_lines(raw: bytes, nl: np.ndarray | None, n_cr: int, n_crlf: int):
     ``nl``: the scan's ``\n`` positions in ``raw`` (None: found here)."""
     data = raw if n_cr == n_crlf else raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     arr = np.frombuffer(data, np.uint8)
-    if nl is None or data is not raw:
-        nl = np.flatnonzero(arr == 10)
+    if nl is not None:   # the compiled scan's: the same arithmetic in one pass (igc_fast_kernel.line_bounds)
+        from . import igc_fast_kernel as kern
+
+        if data is not raw:
+            nl = np.flatnonzero(arr == 10)
+        starts, ends, b_idx, o_idx = kern.line_bounds(arr, nl, bool(n_cr))
+        other = [(i, data[starts[i]:ends[i]].decode("latin-1")) for i in o_idx.tolist()]
+        return arr, starts, ends, b_idx, other
+    nl = np.flatnonzero(arr == 10)
     ends = np.concatenate([nl, [arr.size]]) if (arr.size and arr[-1] != 10) else nl
     starts = np.concatenate([[0], ends[:-1] + 1]) if ends.size else ends
     if n_cr and ends.size:   # CRLF: the line ends before its \r

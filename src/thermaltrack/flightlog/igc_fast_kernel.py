@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
-__all__ = ["NUMBA_AVAILABLE", "decode_columns", "scan_bytes", "accept_fixes"]
+__all__ = ["NUMBA_AVAILABLE", "decode_columns", "scan_bytes", "accept_fixes", "line_bounds", "decode_lines", "accept_decoded"]
 
 
 def _jit(f):
@@ -162,6 +162,25 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
 
 
 @_jit
+def decode_lines(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, check_blank):
+    """:func:`decode_columns` into fresh columns: ``tod, lat, lon, palt, galt`` (NaN where not
+    decoded), ``valid``, ``ext_out [k, n]`` (NaN), ``bad`` and ``simple``."""
+    n = starts.size
+    tod = np.full(n, np.nan)
+    lat = np.full(n, np.nan)
+    lon = np.full(n, np.nan)
+    palt = np.full(n, np.nan)
+    galt = np.full(n, np.nan)
+    valid = np.zeros(n, np.bool_)
+    bad = np.zeros(n, np.bool_)
+    simple = np.zeros(n, np.bool_)
+    ext_out = np.full((ext_cols.shape[0], n), np.nan)
+    decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, check_blank,
+                   tod, lat, lon, valid, palt, galt, ext_out, bad, simple)
+    return tod, lat, lon, valid, palt, galt, ext_out, bad, simple
+
+
+@_jit
 def _decode_short(data, i, p, end, need, ext_cols, ext_div, ext_kmh, kmh, check_blank,
                   tod, lat, lon, valid, palt, galt, ext_out, bad, simple):
     """One line of :func:`decode_columns` byte by byte, every column clamped to the data (a line
@@ -246,6 +265,87 @@ def scan_bytes(data, byte_class):
                 if i + 1 < n and data[i + 1] == 10:
                     n_crlf += 1
     return n_bin, odd != 0, n_cr, n_crlf, nl[:n_nl].copy()
+
+
+@_jit
+def line_bounds(data, nl, has_cr):
+    """:func:`.igc_fast._split_lines`' arithmetic over the ``\\n`` positions ``nl`` of ``data``: each
+    line's start and end (a last line without ``\\n`` too; with ``has_cr`` the end before a
+    closing ``\\r``), and the indices of the B lines (``B`` first, not empty) and of the others."""
+    size = data.size
+    extra = 1 if (size > 0 and data[size - 1] != 10) else 0
+    m = nl.size + extra
+    starts = np.empty(m, np.int64)
+    ends = np.empty(m, np.int64)
+    for k in range(nl.size):
+        ends[k] = nl[k]
+    if extra:
+        ends[m - 1] = size
+    for k in range(m):
+        starts[k] = 0 if k == 0 else ends[k - 1] + 1
+    if has_cr:
+        for k in range(m):
+            e = ends[k]
+            if data[max(e - 1, 0)] == 13:
+                ends[k] = e - 1
+    is_b = np.zeros(m, np.bool_)
+    n_b = 0
+    last = max(size - 1, 0)
+    for k in range(m):
+        if data[min(starts[k], last)] == 66 and ends[k] > starts[k]:
+            is_b[k] = True
+            n_b += 1
+    b_idx = np.empty(n_b, np.int64)
+    o_idx = np.empty(m - n_b, np.int64)
+    j = 0
+    o = 0
+    for k in range(m):
+        if is_b[k]:
+            b_idx[j] = k
+            j += 1
+        else:
+            o_idx[o] = k
+            o += 1
+    return starts, ends, b_idx, o_idx
+
+
+@_jit
+def accept_decoded(tod, lat, lon, galt, palt, valid, good, all_good, max_ground_mps, max_vertical_mps, radius_m):
+    """:func:`accept_fixes` over the decodable lines ``good`` (all of them when ``all_good``), the
+    check altitude each one's GNSS altitude, its pressure altitude where that is 0 (read_igc's
+    rule), in fresh arrays. Returns the kept fixes' indices into the decodable ones, their
+    absolute times, the day counter after each decodable fix and each one's fail code."""
+    m = tod.size if all_good else good.size
+    t_ = np.empty(m)
+    la = np.empty(m)
+    lo = np.empty(m)
+    al = np.empty(m)
+    va = np.empty(m, np.bool_)
+    for j in range(m):
+        i = j if all_good else good[j]
+        t_[j] = tod[i]
+        la[j] = lat[i]
+        lo[j] = lon[i]
+        al[j] = galt[i] if galt[i] != 0 else palt[i]
+        va[j] = valid[i]
+    keep = np.zeros(m, np.bool_)
+    t_abs = np.zeros(m)
+    day_after = np.zeros(m, np.int64)
+    code = np.zeros(m, np.int8)
+    accept_fixes(t_, la, lo, al, va, max_ground_mps, max_vertical_mps, radius_m, keep, t_abs, day_after, code)
+    k = 0
+    for j in range(m):
+        if keep[j]:
+            k += 1
+    idx = np.empty(k, np.int64)
+    t_kept = np.empty(k)
+    k = 0
+    for j in range(m):
+        if keep[j]:
+            idx[k] = j
+            t_kept[k] = t_abs[j]
+            k += 1
+    return idx, t_kept, day_after, code
 
 
 @_jit
