@@ -199,3 +199,38 @@ def test_the_column_decoder_is_used(tmp_path, monkeypatch):
         assert len(fl.telemetry) > 100 and calls == []
     with pytest.raises(ValueError, match="decoder must be"):
         read_igc_fast(tmp_path / truth.flights[0].path, decoder="fortran")
+
+
+def test_fixes_at_the_jump_limit_decided_as_read_igc(tmp_path):
+    # the compiled acceptance skips the cosine when a fix is far within reach (a bound): fixes
+    # moving diagonally at 140..160 m/s (the limit is 150 m/s over the interval) are kept or
+    # skipped as position jumps exactly as read_igc decides
+    head = ["AXXX001 TEST", "HFDTE010120"]
+    rows, lat_min, lon_min, t = [], 12.0, 49.0, 12 * 3600
+    for k in range(60):
+        speed = 140.0 + 20.0 * (k % 21) / 20.0 if k % 2 else 20.0
+        step_min = speed * 2.0 / 1852.0 / np.sqrt(2.0)   # metres over 2 s, half north, half east (scaled)
+        lat_min += step_min
+        lon_min += step_min / np.cos(np.radians(46.2))
+        t += 2
+        rows.append(_b(t, lat_min, 12, lon_min, alt=1000 + k))
+    p = tmp_path / "limit.igc"
+    p.write_text("\n".join(head + rows) + "\n")
+    _compare(p)
+    fl = read_igc_fast(p, decoder="compiled")
+    assert 0 < fl.skipped.get("position jump", 0) < 30 and len(fl.telemetry) > 30
+
+
+@pytest.mark.parametrize("sep, tail", [("\n", True), ("\r\n", True), ("\r", True), ("\n", False), ("\r\n", False),
+                                       ("mixed", True)])
+def test_line_separators_and_a_last_line_without_one(tmp_path, sep, tail):
+    # the compiled scan's line bounds (igc_fast_kernel.line_bounds) against read_igc's lines
+    truth = generate_archive(tmp_path / "src", ArchiveConfig(n_flights=1, seed=2))
+    lines = (tmp_path / "src" / truth.flights[0].path).read_text(encoding="latin-1").splitlines()
+    if sep == "mixed":
+        text = "".join(ln + ("\r\n" if k % 3 == 0 else "\n") for k, ln in enumerate(lines))
+    else:
+        text = sep.join(lines) + (sep if tail else "")
+    p = tmp_path / "sep.igc"
+    p.write_bytes(text.encode("latin-1"))
+    _compare(p)

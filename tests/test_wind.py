@@ -139,3 +139,38 @@ def test_median_of_neighbours_is_numpys_median_of_each_window():
     x = rng.normal(size=g.size)
     ref = [np.median(x[g == k]) for k in range(4)]
     np.testing.assert_array_equal(_group_median(x, g, n), ref)
+
+
+def test_displacement_remembered_for_read_only_times_and_the_same_values():
+    # the pipeline asks a flight's wind for its displacement at the flight's own (read-only)
+    # times three times: the second answer is the first, and both equal a fresh computation
+    from thermaltrack.sensing.wind import WindSeries
+
+    rng = np.random.default_rng(4)
+    t = np.cumsum(rng.uniform(0.5, 3.0, 500))
+    ws = WindSeries(np.array([10.0, 200.0, 700.0]), np.array([3.0, -1.0, 2.5]), np.array([0.5, 4.0, -2.0]), "test")
+    fresh = ws.displacement(t.copy())   # a writable array: not remembered
+    assert "_displacement_memo" not in ws.__dict__
+    t.setflags(write=False)
+    first = ws.displacement(t)
+    second = ws.displacement(t)
+    assert second[0] is first[0] and not first[0].flags.writeable
+    np.testing.assert_array_equal(first[0], fresh[0])
+    np.testing.assert_array_equal(first[1], fresh[1])
+    # the trapezoids by hand: the integral of a piecewise-linear wind
+    we = np.interp(t, ws.time_s, ws.east_mps)
+    assert first[0][-1] == pytest.approx(np.sum(0.5 * (we[1:] + we[:-1]) * np.diff(t)), rel=1e-12)
+    # the series cannot change under the memo: its columns are read-only copies
+    with pytest.raises(ValueError):
+        ws.east_mps[0] = 9.0
+
+
+def test_still_air_displacement_is_the_trapezoids_zeros():
+    from thermaltrack.sensing.wind import WindSeries
+
+    t = np.arange(0.0, 50.0, 2.0)
+    de, dn = WindSeries.zero().displacement(t)
+    assert np.all(de == 0) and not np.any(np.signbit(de)) and not np.any(np.signbit(dn))
+    # a series that is not still takes the trapezoids (a negative zero is not +0.0)
+    de2, _ = WindSeries(np.array([0.0]), np.array([-0.0]), np.array([0.0]), "x").displacement(t)
+    assert np.all(de2 == 0)

@@ -357,21 +357,27 @@ class WindSeries:
         ``p_air = p_ground - displacement`` is the aircraft's position in a frame that
         drifts with the air, where a thermal carried by the wind stands still.
         """
-        t = np.asarray(time_s, float)
         memo = self.__dict__.get("_displacement_memo")
-        if memo is not None and memo[0] is t:
+        if memo is not None and memo[0] is time_s:
             return memo[1], memo[2]
-        we, wn = self.at(t)
-        dt = np.diff(t)
-        de = np.concatenate([[0.0], np.cumsum(0.5 * (we[1:] + we[:-1]) * dt)])
-        dn = np.concatenate([[0.0], np.cumsum(0.5 * (wn[1:] + wn[:-1]) * dt)])
-        if not t.flags.writeable and t.base is None:
+        t = np.asarray(time_s, float)
+        if self.is_still() and t.size and np.isfinite(t).all() and np.all(np.diff(t) >= 0):
+            # no wind at all (the calm assumption) over finite, increasing times: the
+            # trapezoids below are +0.0 * dt, their sums +0.0 exactly
+            de, dn = np.zeros(t.size), np.zeros(t.size)
+        else:
+            we, wn = self.at(t)
+            dt = np.diff(t)
+            de = np.concatenate([[0.0], np.cumsum(0.5 * (we[1:] + we[:-1]) * dt)])
+            dn = np.concatenate([[0.0], np.cumsum(0.5 * (wn[1:] + wn[:-1]) * dt)])
+        if (type(time_s) is np.ndarray and time_s.dtype == np.float64 and not time_s.flags.writeable
+                and time_s.base is None):
             # the pipeline asks this for the flight's own (read-only) times three times (the
             # preset's radius, the filter, the trusted stage): computed once, kept with the very
             # array it was asked for (nothing can change either), handed out read-only
             de.setflags(write=False)
             dn.setflags(write=False)
-            object.__setattr__(self, "_displacement_memo", (t, de, dn))
+            object.__setattr__(self, "_displacement_memo", (time_s, de, dn))
         return de, dn
 
     def __getstate__(self) -> dict:
@@ -382,6 +388,12 @@ class WindSeries:
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self.__post_init__()   # read-only again (unpickled arrays are writable)
+
+    def is_still(self) -> bool:
+        """One sample of exactly +0.0 both ways (``zero()``): the wind is +0.0 at every time."""
+        e, n = self.east_mps, self.north_mps
+        return (e.size == 1 and n.size == 1 and e[0] == 0.0 and n[0] == 0.0
+                and not np.signbit(e[0]) and not np.signbit(n[0]))
 
     @property
     def is_calm_assumption(self) -> bool:
