@@ -115,12 +115,12 @@ def unwrap(p):
     cum = 0.0
     for j in range(1, m):
         dd = p[j] - p[j - 1]
-        ddmod = (dd + pi) % two_pi - pi
-        if ddmod == -pi and dd > 0:
-            ddmod = pi
-        corr = ddmod - dd
-        if abs(dd) < pi:
-            corr = 0.0
+        corr = 0.0
+        if not abs(dd) < pi:   # else the correction is 0.0 whatever the remainder: not worked out
+            ddmod = (dd + pi) % two_pi - pi
+            if ddmod == -pi and dd > 0:
+                ddmod = pi
+            corr = ddmod - dd
         cum = corr if j == 1 else cum + corr
         out[j] = p[j] + cum
     return out

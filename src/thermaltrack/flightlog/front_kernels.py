@@ -107,7 +107,10 @@ def bearing_rate(t, e, n, course, min_bearing_dt_s, min_ground_speed_mps):
         while j + 1 < legs and t[j + 2] <= v:
             j += 1
         if j >= 0:
-            d = (bearing[k] - bearing[j] + 180.0) % 360.0 - 180.0
+            d = bearing[k] - bearing[j] + 180.0
+            if not (0.0 < d < 360.0):   # x % 360 is x within (0, 360): fmod is exact there
+                d = d % 360.0
+            d = d - 180.0
             rate[k + 1] = d / (t[k + 1] - t[j + 1])
     return rate
 
@@ -136,12 +139,12 @@ def full_turns(course, seg_start, seg_end, full_rad, min_coverage_deg):
         cum = 0.0
         for j in range(1, m):
             dd = course[a + j] - course[a + j - 1]
-            ddmod = (dd + pi) % two_pi - pi   # numba's float % is CPython's: fmod, then the sign of the divisor, as np.mod
-            if ddmod == -pi and dd > 0:
-                ddmod = pi
-            corr = ddmod - dd
-            if abs(dd) < pi:
-                corr = 0.0
+            corr = 0.0
+            if not abs(dd) < pi:   # else the correction is 0.0 whatever the remainder (np.unwrap's rule)
+                ddmod = (dd + pi) % two_pi - pi   # numba's float % is CPython's: fmod, then the sign of the divisor, as np.mod
+                if ddmod == -pi and dd > 0:
+                    ddmod = pi
+                corr = ddmod - dd
             cum = corr if j == 1 else cum + corr   # np.cumsum: the first term as it is
             heading[j] = course[a + j] + cum
         k0 = 0

@@ -381,7 +381,10 @@ def accept_fixes(tod, lat, lon, alt, valid, max_ground_mps, max_vertical_mps, ra
             elif not valid[i]:
                 code = 2
             else:
-                dlon = (lon[i] - l_lon + 180.0) % 360.0 - 180.0
+                dlon = lon[i] - l_lon + 180.0
+                if not (0.0 < dlon < 360.0):   # x % 360 is x within (0, 360): fmod is exact there
+                    dlon = dlon % 360.0
+                dlon = dlon - 180.0
                 x0 = dlon * deg
                 y = (lat[i] - l_lat) * deg
                 reach = max_ground_mps * dtt
