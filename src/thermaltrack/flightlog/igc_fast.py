@@ -141,7 +141,9 @@ def _decode_compiled(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, nee
                      ext: dict[str, tuple[int, int]], ext_bytes: dict[str, int]) -> dict[str, np.ndarray] | None:
     """The column pass compiled (:mod:`.igc_fast_kernel`): :func:`decode_b_records`' columns
     and ``simple``, in fresh arrays; None without numba."""
-    from . import igc_fast_kernel as kern
+    from ..estimation.kernel_aot import compiled
+
+    kern = compiled("thermaltrack.flightlog.igc_fast_kernel")   # built ahead of time, else the JIT's
 
     if not kern.NUMBA_AVAILABLE:
         return None
@@ -198,7 +200,9 @@ def _compiled_kernels(decoder: str):
     """:mod:`.igc_fast_kernel` for ``decoder="compiled"`` when numba is there, else None (the numpy path)."""
     if decoder != "compiled":
         return None
-    from . import igc_fast_kernel as kern
+    from ..estimation.kernel_aot import compiled
+
+    kern = compiled("thermaltrack.flightlog.igc_fast_kernel")   # built ahead of time, else the JIT's
 
     return kern if kern.NUMBA_AVAILABLE else None
 
@@ -209,7 +213,9 @@ def _accept_compiled(rec: dict[str, np.ndarray], good: np.ndarray, lineno: np.nd
     decodable lines ``good`` of the decoded columns ``rec``: the same kept fixes, times, day
     counters, counts and first lines (tests/test_maps_igc_fast.py). ``lineno``: the decodable
     lines' numbers."""
-    from . import igc_fast_kernel as kern
+    from ..estimation.kernel_aot import compiled
+
+    kern = compiled("thermaltrack.flightlog.igc_fast_kernel")   # built ahead of time, else the JIT's
 
     idx, t_kept, day_after, code = kern.accept_decoded(rec["tod"], rec["lat"], rec["lon"], rec["galt"], rec["palt"],
                                                        rec["valid"], good, good.size == rec["tod"].size,
@@ -368,7 +374,9 @@ def _split_lines(raw: bytes, nl: np.ndarray | None, n_cr: int, n_crlf: int):
     data = raw if n_cr == n_crlf else raw.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     arr = np.frombuffer(data, np.uint8)
     if nl is not None:   # the compiled scan's: the same arithmetic in one pass (igc_fast_kernel.line_bounds)
-        from . import igc_fast_kernel as kern
+        from ..estimation.kernel_aot import compiled
+
+        kern = compiled("thermaltrack.flightlog.igc_fast_kernel")   # built ahead of time, else the JIT's
 
         if data is not raw:
             nl = np.flatnonzero(arr == 10)

@@ -42,7 +42,8 @@ def _recorded_filter(preset: ThermalFilterPreset, model: str) -> tuple[np.ndarra
     return hit[1], hit[2], hit[3]
 
 
-def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wind: WindSeries, source: str):
+def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wind: WindSeries, source: str,
+                 displacement: tuple[np.ndarray, np.ndarray] | None = None):
     """``ThermalTracker(preset, model, wind_source=source).run(tel, w_hat_mps=w,
     wind_mps=_step_wind(...))`` (track_flight's reference) without the tracker's and the
     filter's objects, whose construction and argument handling were most of a 1,800-fix
@@ -50,20 +51,23 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     compiled pass (:func:`.track_kernels.recorded_steps`), the filter restarted at each gap
     as ``ThermalUKF.reset`` places it, straight in its compiled one-filter loop
     (:mod:`thermaltrack.estimation.kernels`, the loop ``ThermalUKF.run`` calls). The same
-    numbers, bit for bit (tests/test_track_kernels.py). Returns the run and the steps."""
+    numbers, bit for bit (tests/test_track_kernels.py). ``displacement``: the wind's
+    displacement at every fix when the caller has it (else computed here). Returns the run
+    and the steps."""
     from ..constants import MAX_DT_S, MAX_POSITION_M, MAX_W_HAT_MPS
     from ..control.tracker import WIND_SOURCES, TrackerRun
     from ..errors import ConfigurationError
-    from ..estimation import kernels
+    from ..estimation.kernel_aot import compiled, run_one_loops
     from ..estimation.kernel_layout import _EMPTY_1, _P0, _R0, _RHI, _RLO, _W0, _WHI, _WLO, INIT, P0, REP, X0
-    from .track_kernels import recorded_steps
+
+    recorded_steps = compiled("thermaltrack.flightlog.track_kernels").recorded_steps   # built ahead of time, else the JIT's
 
     if source not in WIND_SOURCES:   # ThermalTracker's own check
         raise ConfigurationError(f"ThermalTracker: wind_source must be one of {', '.join(WIND_SOURCES)}, got {source!r}")
     params, row, gedeon = _recorded_filter(preset, model)
     windy = not wind.is_calm_assumption
     if windy:
-        de_all, dn_all = wind.displacement(tel.time_s)
+        de_all, dn_all = displacement if displacement is not None else wind.displacement(tel.time_s)
     else:
         de_all = dn_all = np.zeros(0)
     steps = recorded_steps(np.asarray(tel.time_s, float), np.asarray(tel.east_m, float), np.asarray(tel.north_m, float),
@@ -81,7 +85,7 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     w0, r0 = float(params[_W0]), float(params[_R0])
     p_diag = params[_P0:_P0 + 4]
     wlo, whi, rlo, rhi = (float(params[i]) for i in (_WLO, _WHI, _RLO, _RHI))
-    run_one = kernels._RUN_ONE[gedeon]
+    run_one = run_one_loops()[gedeon]   # built ahead of time, else the JIT's (kernels._RUN_ONE)
     cuts = np.flatnonzero(gap).tolist() + [m]
     for a, b in zip(cuts[:-1], cuts[1:]):
         # ThermalUKF.reset at the piece's first sample: the preset's W0, R0 there, P0, the clamped report
@@ -102,14 +106,27 @@ def run_compiled(preset: ThermalFilterPreset, model: str, tel, w: np.ndarray, wi
     return run, steps
 
 
-def cut_records_compiled(flight: Flight, run, steps, wind: WindSeries, near_distance_m: float,
+def cut_records_compiled(flight: Flight, run, wind: WindSeries, near_distance_m: float,
                           max_gap_s: float, rules: tuple[float, float, float]) -> tuple[list[ThermalRecord], np.ndarray]:
     """:func:`.tracking._near_span_bounds` and :func:`.tracking._cut_records_fast` in one compiled pass
-    (:func:`.track_kernels.record_spans`), then the records (:func:`.tracking._records_of`)."""
-    from .track_kernels import record_spans, turns
+    (:func:`.track_kernels.record_spans`), then the records (:func:`.tracking._records_of`).
+    ``run``: :func:`run_compiled`'s; the steps' positions, altitudes and ground-track legs are
+    taken again from the telemetry at the run's samples (the same values as
+    :func:`.track_kernels.recorded_steps` gave the run: a record cut later need not keep them)."""
+    from ..estimation.kernel_aot import compiled
+
+    tk = compiled("thermaltrack.flightlog.track_kernels")   # built ahead of time, else the JIT's
+    record_spans, turns = tk.record_spans, tk.turns
 
     min_duration_s, min_strength_mps, min_turn_deg = rules
-    _, t, e, n, z, alt, _, _, _, _, _, _, d_east, d_north = steps
+    tel = flight.telemetry
+    idx, t, z = run.index, run.time_s, run.w_hat_mps
+    e, n = np.asarray(tel.east_m, float)[idx], np.asarray(tel.north_m, float)[idx]
+    alt = np.asarray(tel.alt_m, float)[idx]
+    d_east, d_north = np.empty(idx.size), np.empty(idx.size)
+    d_east[:1] = d_north[:1] = np.nan   # recorded_steps' legs: none into the first step
+    np.subtract(e[1:], e[:-1], out=d_east[1:])
+    np.subtract(n[1:], n[:-1], out=d_north[1:])
     # _cut_records' turns: numpy's arctan2 over the flight (its last bit is numpy's, not libm's)
     dpsi = turns(np.arctan2(d_east, d_north))
     s0, s1, gain, mean_w, base, top, in_thermal, k = record_spans(
