@@ -174,16 +174,13 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     climbs = find_climbs(t_all, ea, na, np.asarray(flight.climb_alt_m, float), east_m=tel.east_m,
                          north_m=tel.north_m, config=climb_config, backend=backend)
     idx = result.index
-    if w_fit_mps is None:
-        w_all = np.full(t_all.size, np.nan)
-        w_all[idx] = result.w_hat_mps
-    else:
-        w_all = np.asarray(w_fit_mps, float)
-        if w_all.shape != t_all.shape:
-            raise ValueError(f"w_fit_mps has shape {w_all.shape}, telemetry has {t_all.size} samples")
-        used = np.zeros(t_all.size, bool)
-        used[idx] = True
-        w_all = np.where(used, w_all, np.nan)  # the samples the filter used
+    if w_fit_mps is not None:
+        w_fit_mps = np.asarray(w_fit_mps, float)
+        if w_fit_mps.shape != t_all.shape:
+            raise ValueError(f"w_fit_mps has shape {w_fit_mps.shape}, telemetry has {t_all.size} samples")
+    w_all = np.full(t_all.size, np.nan)   # the fits' energy rate at the samples the filter used, NaN elsewhere
+    if any(c.is_thermal for c in climbs):   # (only a thermal is fitted)
+        w_all[idx] = result.w_hat_mps if w_fit_mps is None else w_fit_mps[idx]
     ok = _compiled_kernels(backend)
     if ok is None:   # the reference: the smoother piece by piece through urts_smooth, one fit_thermal a climb
         sm = _PieceSmoother(result, de_all[idx], dn_all[idx], backend)
@@ -194,6 +191,26 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     else:
         fitted, notes, sm_ground = _fit_climbs_compiled(ok, climbs, result, de_all[idx], dn_all[idx], ea, na, alt,
                                                         w_all, fit_config)
+    if not fitted:   # no thermal to fit (four flights in ten on the synthetic archive): nothing more to find
+        thermals = []
+    else:
+        thermals = _thermals(flight, fitted, result, ok, t_all, de_all, dn_all, alt, w_all)
+    no_lift = [c for c in climbs if not c.is_thermal]
+    if callable(sm_ground):   # the compiled path: the whole smoothed history and the flights in the file when read
+        fill_each(thermals, "flight", lambda: [_segment_of(segments(), 0.5 * (th.start_s + th.end_s)) for th in thermals])
+        return _made(OfflineResult, thermals=thermals, no_lift=no_lift, climbs=climbs, climb_config=climb_config,
+                     notes=tuple(notes), _deferred={"smoothed_state": sm_ground,
+                                                    "segments": lambda: {"segments": segments()}})
+    for th in thermals:
+        th.__dict__["flight"] = _segment_of(segments(), 0.5 * (th.start_s + th.end_s))
+    return OfflineResult(thermals, no_lift, climbs, segments(), climb_config, sm_ground, tuple(notes))
+
+
+def _thermals(flight: Flight, fitted: list[tuple], result: TrackResult, ok, t_all: np.ndarray, de_all: np.ndarray,
+              dn_all: np.ndarray, alt: np.ndarray, w_all: np.ndarray) -> list[OfflineThermal]:
+    """The records of the fitted climbs (:func:`_thermal`), their latitudes and longitudes with
+    the open geodesy batch's, else now."""
+    tel = flight.telemetry
     # the air's displacement at every thermal's start, mid and end time, and the centres
     # there on the ground, in one interpolation and one conversion for the flight
     tq = np.array([(c.start_s, 0.5 * (c.start_s + c.end_s), c.end_s) for c, *_ in fitted]).reshape(-1)
@@ -208,17 +225,8 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
         stats = ok.thermal_stats(alt, np.ascontiguousarray(w_all), spans, np.empty((spans.shape[0], 3))).tolist()
     thermals = [_thermal(flight, c, fit, i + 1, stats[i], x_end, x_mid, drift[i], we[i], wn[i])
                 for i, (c, fit, _, _, x_end, x_mid) in enumerate(fitted)]
-    if thermals:   # their latitudes and longitudes: with the open batch's, else now
-        _GeodesyBatch.current().add(centre[..., 0], centre[..., 1], tel.home, thermals)
-    no_lift = [c for c in climbs if not c.is_thermal]
-    if callable(sm_ground):   # the compiled path: the whole smoothed history and the flights in the file when read
-        fill_each(thermals, "flight", lambda: [_segment_of(segments(), 0.5 * (th.start_s + th.end_s)) for th in thermals])
-        return _made(OfflineResult, thermals=thermals, no_lift=no_lift, climbs=climbs, climb_config=climb_config,
-                     notes=tuple(notes), _deferred={"smoothed_state": sm_ground,
-                                                    "segments": lambda: {"segments": segments()}})
-    for th in thermals:
-        th.__dict__["flight"] = _segment_of(segments(), 0.5 * (th.start_s + th.end_s))
-    return OfflineResult(thermals, no_lift, climbs, segments(), climb_config, sm_ground, tuple(notes))
+    _GeodesyBatch.current().add(centre[..., 0], centre[..., 1], tel.home, thermals)
+    return thermals
 
 
 def _compiled_kernels(backend: str):
@@ -267,8 +275,6 @@ def _fit_climbs_compiled(ok, climbs: list[Climb], result: TrackResult, de: np.nd
     smoothed first, and only from their end down to the earliest of them (half the steps on
     the synthetic archive); ``map`` never reads the rest."""
     T = result.time_s.size
-    ms_air = np.empty((T, 4))
-    ms_ground = np.empty((T, 4))
     cands = [c for c in climbs if c.is_thermal]
     fitted: list[tuple] = []
     keep: list[int] = []
@@ -279,7 +285,6 @@ def _fit_climbs_compiled(ok, climbs: list[Climb], result: TrackResult, de: np.nd
     # [a, b, a] rows for the smoothed history, and for the fits' seeds now only the pieces
     # holding a mid time, from their end down to the earliest (the rest when it is read)
     pieces = np.zeros((0, 3), np.int64)
-    now = pieces
     preset = result.preset
     pn = np.ascontiguousarray(preset.process_noise, float)
     scaling = NOISE_SCALINGS.index(preset.process_noise_scaling)
@@ -298,7 +303,8 @@ def _fit_climbs_compiled(ok, climbs: list[Climb], result: TrackResult, de: np.nd
         for p, j in zip(pm.tolist(), jm.tolist()):
             stop[p] = min(stop.get(p, j), j)
         now = np.array([(starts[p], starts[p + 1], j) for p, j in sorted(stop.items())], np.int64).reshape(-1, 3)
-    ok.rts_pieces_frame(result.state, result.covariance, result.time_s, de, dn, pn, scaling, now, ms_air, ms_ground)
+        ms_air, ms_ground = np.empty((T, 4)), np.empty((T, 4))
+        ok.rts_pieces_frame(result.state, result.covariance, result.time_s, de, dn, pn, scaling, now, ms_air, ms_ground)
 
     def smoothed_state() -> dict:   # the whole pieces, when read (rts_pieces_frame's rows: the same bits)
         air, ground = np.empty((T, 4)), np.empty((T, 4))
