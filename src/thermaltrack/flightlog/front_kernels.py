@@ -33,7 +33,7 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
 from ..estimation.numpy_twins import pairwise_sum as _pairwise_sum, unwrap  # noqa: F401 (unwrap: re-exported)
 
 __all__ = ["NUMBA_AVAILABLE", "bearing_rate", "circling_runs", "full_turns", "fit_turns", "unwrap", "median_above", "lowpass_blocks",
-           "lowpass_sums"]
+           "lowpass_sums", "lowpass_prepare", "lowpass_apply"]
 
 
 def _jit(f):
@@ -50,8 +50,8 @@ AOT_SIGNATURES = {
     "bearing_rate": "f8[::1](f8[::1], f8[::1], f8[::1], f8[::1], f8, f8)",
     "full_turns": "Tuple((i8[::1], i8[::1], f8[::1]))(f8[::1], i8[::1], i8[::1], f8, f8)",
     "median_above": "b1[::1](f8[::1], f8[::1], f8, f8)",
-    "lowpass_blocks": "i8[::1](f8[::1], f8)",
-    "lowpass_sums": "f8[::1](f8, f8[::1], f8[::1], f8[::1], i8[::1])",
+    "lowpass_prepare": "Tuple((i8[::1], f8[::1], i8[::1], f8[::1], f8[::1], f8[::1]))(f8[::1], f8[::1], f8, f8)",
+    "lowpass_apply": "f8[::1](i8, i8[::1], f8[::1], f8[::1], f8[::1], f8[::1], i8[::1])",
     "fit_turns": "UniTuple(f8[::1], 6)(f8[::1], f8[::1], f8[::1], f8[::1], i8[::1], i8[::1])",
     "unwrap": "f8[::1](f8[::1])",
 }
@@ -122,7 +122,10 @@ def bearing_rate(t, e, n, course, min_bearing_dt_s, min_ground_speed_mps):
         while j + 1 < legs and t[j + 2] <= v:
             j += 1
         if j >= 0:
-            d = (bearing[k] - bearing[j] + 180.0) % 360.0 - 180.0
+            d = bearing[k] - bearing[j] + 180.0
+            if not (0.0 < d < 360.0):   # x % 360 is x within (0, 360): fmod is exact there
+                d = d % 360.0
+            d = d - 180.0
             rate[k + 1] = d / (t[k + 1] - t[j + 1])
     return rate
 
@@ -151,12 +154,12 @@ def full_turns(course, seg_start, seg_end, full_rad, min_coverage_deg):
         cum = 0.0
         for j in range(1, m):
             dd = course[a + j] - course[a + j - 1]
-            ddmod = (dd + pi) % two_pi - pi   # numba's float % is CPython's: fmod, then the sign of the divisor, as np.mod
-            if ddmod == -pi and dd > 0:
-                ddmod = pi
-            corr = ddmod - dd
-            if abs(dd) < pi:
-                corr = 0.0
+            corr = 0.0
+            if not abs(dd) < pi:   # else the correction is 0.0 whatever the remainder (np.unwrap's rule)
+                ddmod = (dd + pi) % two_pi - pi   # numba's float % is CPython's: fmod, then the sign of the divisor, as np.mod
+                if ddmod == -pi and dd > 0:
+                    ddmod = pi
+                corr = ddmod - dd
             cum = corr if j == 1 else cum + corr   # np.cumsum: the first term as it is
             heading[j] = course[a + j] + cum
         k0 = 0
@@ -253,6 +256,60 @@ def lowpass_sums(x0, weight, xg, e_pos, anchor):
         s = term if (j == 1 or anchor[j - 2] != a) else s + term
         y[j] = e_pos[j - 1] * (y[a] + s)
     return y
+
+
+@_jit
+def lowpass_prepare(t, x, tau_s, block_taus):
+    """:func:`thermaltrack.flightlog.igc_energy._lowpass_compiled` up to its exponentials: the
+    finite samples (index, time, value), their blocks' anchors (:func:`lowpass_blocks`), and the
+    exponents ``A_j = max(-(t_j - t_anchor) / tau, -block_taus)``, ``-A_j`` and ``-(dt_j / tau)``
+    (the gain's ``expm1`` argument), each as :func:`~thermaltrack.sensing.lowpass.lowpass_series`'s
+    numpy expressions compute it."""
+    size = x.size
+    g = 0
+    for k in range(size):
+        if np.isfinite(x[k]):
+            g += 1
+    good = np.empty(g, np.int64)
+    tg = np.empty(g)
+    xg = np.empty(g)
+    j = 0
+    for k in range(size):
+        if np.isfinite(x[k]):
+            good[j] = k
+            tg[j] = t[k]
+            xg[j] = x[k]
+            j += 1
+    anchor = lowpass_blocks(tg, block_taus * tau_s)
+    m = max(g - 1, 0)
+    big_a = np.empty(m)
+    neg_a = np.empty(m)
+    neg_z = np.empty(m)
+    for k in range(m):
+        a = -(tg[k + 1] - tg[anchor[k]]) / tau_s
+        if not a >= -block_taus:   # np.maximum: NaN wins
+            a = a if np.isnan(a) else -block_taus
+        big_a[k] = a
+        neg_a[k] = -a
+        neg_z[k] = -((tg[k + 1] - tg[k]) / tau_s)
+    return good, xg, anchor, big_a, neg_a, neg_z
+
+
+@_jit
+def lowpass_apply(size, good, xg, e_neg, expm1_neg_z, e_pos, anchor):
+    """The low-passed series at every sample (NaN where the input is not finite): the weights
+    ``e^-A a`` (``a = -expm1(-z)``) and :func:`lowpass_sums` over the finite samples."""
+    g = xg.size
+    out = np.full(size, np.nan)
+    if g == 0:
+        return out
+    weight = np.empty(max(g - 1, 0))
+    for k in range(g - 1):
+        weight[k] = e_neg[k] * (-expm1_neg_z[k])
+    y = lowpass_sums(xg[0], weight, xg, e_pos, anchor)
+    for k in range(g):
+        out[good[k]] = y[k]
+    return out
 
 
 @_jit
