@@ -192,9 +192,9 @@ def _non_fix_lines(lines: _Lines, source: str) -> tuple[list[str], int | None]:
     return head_lines, n_before_b
 
 
-#: record types _parse_header does not give aerofiles: their results (aerofiles' k_records,
-#: event, satellite, security, comment and DGPS lists) are not read
-_UNUSED_RECORDS = frozenset("KEFGLD")
+#: record types _parse_header does not give aerofiles: their results (aerofiles' task,
+#: k_records, event, satellite, security, comment and DGPS lists) are not read
+_UNUSED_RECORDS = frozenset("CKEFGLD")
 
 
 def _parse_header(head_lines: list[str], source: str, Reader) -> tuple[dict, list, list, list[str]]:
@@ -203,8 +203,11 @@ def _parse_header(head_lines: list[str], source: str, Reader) -> tuple[dict, lis
     B extensions, the J record's K extensions, notes)."""
     # without the records whose aerofiles result is not used here and whose decoding cannot
     # fail the read (each goes into its own list; K, E, F decode a time each: 86 strptime
-    # calls on xcsoar_0asljd01.igc); the K records are decoded by the fix pass
-    used = [ln for ln in head_lines if ln[:1] not in _UNUSED_RECORDS]
+    # calls on xcsoar_0asljd01.igc); the K records are decoded by the fix pass, and the
+    # HFDTE date by _hfdte_date (aerofiles' strptime of it, the first of the process, with
+    # _strptime's import and locale tables, was 1-2 ms of `track`'s start; its result, the
+    # header's utc_date, is not read, and a bad date is one of the header's errors, not raised)
+    used = [ln for ln in head_lines if ln[:1] not in _UNUSED_RECORDS and not (ln[:1] == "H" and ln[2:5] == "DTE")]
     try:
         parsed = Reader().read(io.StringIO("\n".join(used) + "\n"))
     except Exception as exc:  # aerofiles raises bare exceptions on some malformed headers
@@ -391,6 +394,11 @@ def finish_flight(t_abs, lat, lon, palt, galt, column, utc_date, k_lines, k_ext,
         w = resample(Series(wind.time_s, np.column_stack([wind.east_mps, wind.north_mps]), wind.origin),
                      np.asarray(t, float), max_gap_s=K_WIND_MAX_GAP_S)
         wind_cols = {"wind_east_mps": w[:, 0], "wind_north_mps": w[:, 1]}
+    # the readers' columns are this call's own (fresh arrays): read-only, the Telemetry keeps
+    # them as they are instead of copying each (palt may also be the Flight's pressure altitude)
+    for col in (t, lat, lon) + ((alt,) if alt is not palt else ()):
+        if col.base is None and col.dtype == np.float64:
+            col.setflags(write=False)
     tel = Telemetry.from_geodetic(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, source=source,
                                   airspeed_mps=airspeed, velocity_backend="compiled" if compiled else "numpy",
                                   **wind_cols)
