@@ -158,16 +158,22 @@ class RssSampler(PeriodicSampler):
     def __init__(self, every_s: float = 2.0):
         super().__init__(every_s)
         self.trace: list[tuple[float, float, float]] = []   # t, client MB, workers MB
-        self.child_cpu: dict[int, float] = {}                # last CPU seconds seen per child process
+        self.child_cpu: dict[int, float] = {}                # CPU seconds per child process since the sampler began
+        self._cpu_before: dict[int, float] | None = None     # a child's CPU when first seen, if it ran before
 
     def sample(self) -> None:
         own = self.proc.memory_info().rss
         kids = 0
+        first = self._cpu_before is None
+        if first:
+            self._cpu_before = {}
         for c in self.proc.children(recursive=True):
             try:
                 kids += c.memory_info().rss
                 ct = c.cpu_times()
-                self.child_cpu[c.pid] = ct.user + ct.system
+                if first:   # a child of an earlier run (a fork server): only what it does from now on
+                    self._cpu_before[c.pid] = ct.user + ct.system
+                self.child_cpu[c.pid] = ct.user + ct.system - self._cpu_before.get(c.pid, 0.0)
             except Exception:  # noqa: BLE001 - a worker that just died
                 pass
         self.trace.append((time.perf_counter() - self.t0, own / 2**20, kids / 2**20))
@@ -189,6 +195,7 @@ def engine_row(inputs: list, out: Path, workers: int, label: str, *, fresh: bool
             mem.dump_to = trace_file
         r = run_map(inputs, out, MapConfig(), workers=workers)
     client_cpu = time.process_time() - c0
+    _stop_forkserver()
     workers_cpu = sum(mem.child_cpu.values())   # CPU of the worker processes (sampled every second)
     tr = np.array(mem.trace)
     n = len(tr)
@@ -215,6 +222,18 @@ def engine_row(inputs: list, out: Path, workers: int, label: str, *, fresh: bool
            "cpu_us_per_fix_workers_outside_pipeline": (workers_cpu - r.pipeline_cpu_s) / max(r.n_fixes, 1) * 1e6,
            "load_start": load0, "load_end": _load()}
     return row, {"trace": tr.tolist(), "run": r.__dict__}
+
+
+def _stop_forkserver() -> None:
+    """Stop the fork server the engine's workers came from (maps/engine.py), so that the next
+    run starts its own as ``thermaltrack map`` does in a new process (its imports, about 0.55
+    CPU s, counted in each run, not only in the first). ``_stop`` is multiprocessing's own
+    (3.8+, used by its tests); without it the server stays and later runs reuse it."""
+    from multiprocessing import forkserver
+
+    stop = getattr(getattr(forkserver, "_forkserver", None), "_stop", None)
+    if stop is not None:
+        stop()
 
 
 def stage_table(files: list[Path], repeat: int = 3) -> dict:
