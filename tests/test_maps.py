@@ -206,11 +206,11 @@ def test_cli_map_and_its_errors(archive, tmp_path, capsys):
     assert main(["map", str(arch), "--out", str(out), "--resolution", "12"]) == 2
 
 
-def test_automatic_batch_size_aims_at_16_tasks_per_worker_within_8_to_128(archive, tmp_path):
+def test_automatic_batch_size_aims_at_8_tasks_per_worker_within_8_to_128(archive, tmp_path):
     from thermaltrack.maps.engine import BATCHES_PER_WORKER, BYTES_BATCH_MAX, auto_batch_size
 
-    assert BATCHES_PER_WORKER == 16
-    assert auto_batch_size(300, 2) == 10 and auto_batch_size(2000, 2) == 63 and auto_batch_size(2000, 1) == 125
+    assert BATCHES_PER_WORKER == 8
+    assert auto_batch_size(300, 2) == 19 and auto_batch_size(2000, 2) == 125 and auto_batch_size(2000, 1) == 128
     assert auto_batch_size(10, 2) == 8 and auto_batch_size(10**6, 4) == 128 and auto_batch_size(0, 0) == 8
     # the bytes through the scheduler (a cluster elsewhere): at most 64 flights a task
     assert BYTES_BATCH_MAX == 64 and auto_batch_size(2000, 1, BYTES_BATCH_MAX) == 64
@@ -219,10 +219,10 @@ def test_automatic_batch_size_aims_at_16_tasks_per_worker_within_8_to_128(archiv
     assert r.batch_size == 8 and json.loads((tmp_path / "out" / "summary.json").read_text())["batch_size"] == 8
     assert 0 < r.first_commit_s <= r.last_commit_s < r.elapsed_s and r.outputs_s > 0
     assert main(["map", str(arch), "--out", str(tmp_path / "cli"), "--batch-size", "-1", "--quiet"]) == 2
-    # the last batches shrink (at most the inputs left over 4 batches a worker, at least 8)
+    # the last batches shrink (at most the inputs left over 2 batches a worker, at least 8)
     from thermaltrack.maps.engine import tail_batch_size
 
-    assert [tail_batch_size(63, left, 2) for left in (2000, 504, 400, 100, 60, 3)] == [63, 63, 50, 13, 8, 8]
+    assert [tail_batch_size(63, left, 2) for left in (2000, 504, 400, 100, 60, 3)] == [63, 63, 63, 25, 15, 8]
     # ... but not for one worker, which waits for no other
     assert [tail_batch_size(125, left, 1) for left in (2000, 200, 60, 3)] == [125, 125, 125, 125]
 

@@ -33,7 +33,7 @@ def register(subparsers) -> None:
     p.add_argument("--min-thermals", type=int, default=5, metavar="N",
                    help="a hotspot has at least N thermals (default 5)")
     p.add_argument("--batch-size", type=int, default=0, metavar="N",
-                   help="flights per task (default 0: automatic, the archive over 16 tasks per worker, 8..64)")
+                   help="flights per task (default 0: automatic, the archive over 8 tasks per worker, 8..128)")
     p.add_argument("--thermals", default="trusted", choices=["trusted", "filter"],
                    help="trusted: the pipeline's trusted thermals (smoothed filter, one fit per thermal; as track "
                         "prints); filter: the forward filter's records, about 3x faster (default trusted)")

@@ -72,16 +72,17 @@ WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THRE
 #: each worker imported them itself, about 0.65 CPU s a worker before its first flight, and
 #: took about 0.6 s to exit at the cluster's close (docs/maps.md, "Scale")
 FORKSERVER_PRELOAD = ("distributed", "numpy", "thermaltrack.maps.preload")
-#: batches per worker the automatic batch size aims at (the last batches leave a worker idle
-#: for half a batch on average: 1/32 of the run), and its bounds [flights]: up to 128 flights
-#: when the workers read the files themselves or the run is in-process (a task and a commit cost
-#: the client about 17 ms of CPU each, docs/maps.md), 64 when the bytes go through the scheduler
-#: (a batch's bytes, ~3 MB, in one message)
-BATCHES_PER_WORKER = 16
+#: batches per worker the automatic batch size aims at (the shrinking last batches, below, keep
+#: the workers finishing together), and its bounds [flights]: up to 128 flights when the workers
+#: read the files themselves or the run is in-process (a task and its commit cost the client
+#: about 12 ms of CPU, 5 of them the commit's two Parquet parts and fsynced manifest line, the
+#: rest the task's messages and result in its event loop: docs/maps.md), 64 when the bytes go
+#: through the scheduler (a batch's bytes, ~3 MB, in one message)
+BATCHES_PER_WORKER = 8
 BATCH_SIZE_BOUNDS = (8, 128)
 BYTES_BATCH_MAX = 64
 #: towards the end, a batch is at most the inputs left over this many batches per worker
-TAIL_BATCHES_PER_WORKER = 4
+TAIL_BATCHES_PER_WORKER = 2
 
 
 def auto_batch_size(n_inputs: int, n_workers: int, max_size: int = BATCH_SIZE_BOUNDS[1]) -> int:
