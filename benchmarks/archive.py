@@ -193,7 +193,10 @@ def engine_row(inputs: list, out: Path, workers: int, label: str, *, fresh: bool
     with RssSampler(every_s=1.0) as mem:
         if trace_file is not None:
             mem.dump_to = trace_file
-        r = run_map(inputs, out, MapConfig(), workers=workers)
+        # a sample after each committed batch too: the worker processes exit at the close,
+        # and the CPU they spent after the sampler's last tick would be lost (forked workers exit
+        # within ~30 ms: sampled every second only, a 6 s two-worker run lost up to a second)
+        r = run_map(inputs, out, MapConfig(), workers=workers, on_batch=lambda k, client: mem.sample())
     client_cpu = time.process_time() - c0
     _stop_forkserver()
     workers_cpu = sum(mem.child_cpu.values())   # CPU of the worker processes (sampled every second)

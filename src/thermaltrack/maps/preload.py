@@ -15,7 +15,7 @@ import importlib
 from ..estimation import kernel_aot
 
 #: the modules a worker's first batch imports (a missing one only costs that worker its import)
-MODULES = ("thermaltrack.maps.flights", "thermaltrack.flightlog.pipeline", "thermaltrack.flightlog.igc_fast",
+MODULES = ("thermaltrack.maps.engine", "thermaltrack.maps.flights", "thermaltrack.flightlog.pipeline", "thermaltrack.flightlog.igc_fast",
            "thermaltrack.flightlog.offline", "thermaltrack.flightlog.track_compiled", "thermaltrack.flightlog.tracking",
            "thermaltrack.flightlog.circling", "thermaltrack.flightlog.igc_energy", "thermaltrack.sensing.wind",
            "thermaltrack.telemetry", "thermaltrack.maps.h3cells", "h3", "pymap3d", "aerofiles")
