@@ -225,6 +225,10 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    if scheduler is None and workers > 0:
+        # first: the fork server imports the pipeline while this process walks the inputs and
+        # imports distributed itself (a new process: about 0.4 s each, on two cores side by side)
+        _start_forkserver()
     items = expand_inputs(inputs)
     run = MapRun(out_dir=str(out), n_inputs=len(items))
     cat = Catalogue.open(out / "catalogue")
@@ -362,23 +366,23 @@ def _start_forkserver() -> None:
     import multiprocessing
     from multiprocessing import forkserver
 
-    import distributed.utils as du
-
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(list(FORKSERVER_PRELOAD))
-    # distributed's get_mp_context() would set its own list (it imports pandas, 0.4 s, to see
-    # whether it can): ours is set, so it keeps it
-    du._forkserver_preload_set = True
     saved = {k: os.environ.get(k) for k in WORKER_ENV}
     os.environ.update(WORKER_ENV)
     try:
-        forkserver.ensure_running()
+        forkserver.ensure_running()   # returns at once: the server imports while this process goes on
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+    import distributed.utils as du
+
+    # distributed's get_mp_context() would set its own list (it imports pandas, 0.4 s, to see
+    # whether it can): ours is set, so it keeps it
+    du._forkserver_preload_set = True
 
 
 def _atomic_json(path: Path, obj: Any) -> None:
