@@ -45,6 +45,9 @@ _loaded: dict[str, dict | None] = {}
 _used: dict[str, dict] = {}
 #: modules whose file lacks a text this process compiled, -> the file
 _missed: dict[str, str] = {}
+#: module name -> its cache file (None: not the package's), found once
+_paths: dict[str, str | None] = {}
+_UNKNOWN = object()
 _state = {"installed": False, "atexit": False, "magic": None}
 
 
@@ -80,19 +83,20 @@ def _read(path: str) -> dict | None:
         codes = marshal.loads(raw[len(head):])
     except (EOFError, ValueError, TypeError):
         return None
-    if not isinstance(codes, dict):
-        return None
-    return {k: v for k, v in codes.items() if isinstance(k, str) and type(v) is _CODE}
+    return codes if isinstance(codes, dict) else None  # each value checked when used
 
 
 def _create_fn(name, args, body, *, globals=None, locals=None, return_type=dataclasses.MISSING):
     """``dataclasses._create_fn`` of Python 3.11, its ``exec`` of the text given the text's
     code from the cache (the same text, the same code)."""
     module = "" if globals is None else globals.get("__name__") or ""
-    path = None
-    if module == "thermaltrack" or module.startswith("thermaltrack."):
-        source = globals.get("__file__")
-        path = cache_file(source) if isinstance(source, str) else None
+    path = _paths.get(module, _UNKNOWN)
+    if path is _UNKNOWN:  # once a module: its cache file, None for a module not the package's
+        path = None
+        if module == "thermaltrack" or module.startswith("thermaltrack."):
+            source = globals.get("__file__")
+            path = cache_file(source) if isinstance(source, str) else None
+        _paths[module] = path
     if path is None:
         return _ORIGINAL(name, args, body, globals=globals, locals=locals, return_type=return_type)
     # from here on the original's lines, but for the compile
@@ -111,7 +115,7 @@ def _create_fn(name, args, body, *, globals=None, locals=None, return_type=datac
         _loaded[module] = _read(path)
     known = _loaded[module]
     code = None if known is None else known.get(txt)
-    if code is None:
+    if type(code) is not _CODE:  # not there (or not code: a damaged file)
         # exec(text) compiles without its caller's __future__ flags (dataclasses has none)
         code = compile(txt, "<string>", "exec", dont_inherit=True)
         _missed[module] = path
