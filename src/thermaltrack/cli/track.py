@@ -227,10 +227,11 @@ JSON_SCHEMA_ID = "thermaltrack-track/1"
 
 
 def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, parallel: bool = False,
-               figures=None) -> dict:
+               figures=None) -> dict | None:
     """Track one file, write its outputs into ``out``, print its text (unless ``--json``);
-    returns its ``--json`` document. ``parallel``: the superlog written by a forked child
-    (without figures); ``figures``: a :class:`~thermaltrack.report.background.Worker` that
+    returns its ``--json`` document with ``--json`` (else None). ``parallel``: the
+    superlog formatted with a forked child's help, the map page by another (without
+    figures); ``figures``: a :class:`~thermaltrack.report.background.Worker` that
     draws them (else they are drawn here)."""
     from ..flightlog.load import load_flight
     from ..flightlog.pipeline import analyse_flight
@@ -264,13 +265,13 @@ def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, paral
     stats = None
     if off is not None:
         stats = flight_statistics(flight.telemetry, off.segments, off.climbs, off.thermals)
-    doc = {"schema": JSON_SCHEMA_ID, "file": str(path), "kind": flight.kind,
-           "start_utc": None if flight.start_utc is None else flight.start_utc.isoformat().replace("+00:00", "Z"),
-           "summary": None if stats is None else stats.as_dict(), "out_dir": str(out),
-           "energy_path": str(analysis.energy_path), "filter_preset": analysis.result.preset.name}
-    doc |= thermals_json(analysis.thermals, preset=analysis.result.preset, offline=off, source=Path(flight.telemetry.source).name,
-                         wind_source=analysis.wind.origin)
-    if args.json:
+    if args.json:  # the document only when it is printed (its thermals' rows again: 0.5-1.5 ms)
+        doc = {"schema": JSON_SCHEMA_ID, "file": str(path), "kind": flight.kind,
+               "start_utc": None if flight.start_utc is None else flight.start_utc.isoformat().replace("+00:00", "Z"),
+               "summary": None if stats is None else stats.as_dict(), "out_dir": str(out),
+               "energy_path": str(analysis.energy_path), "filter_preset": analysis.result.preset.name}
+        doc |= thermals_json(analysis.thermals, preset=analysis.result.preset, offline=off,
+                             source=Path(flight.telemetry.source).name, wind_source=analysis.wind.origin)
         return doc
     units = args.units
     print(flight.summary())
@@ -291,7 +292,7 @@ def _track_one(path: Path, args: argparse.Namespace, preset, out: Path, *, paral
     if analysis.thermals:
         print(_fmt_table(analysis, units))
     print(f"wrote {len(paths)} files to {out}")
-    return doc
+    return None
 
 
 #: the share of the superlog's rows a forked child formats while this process writes the
