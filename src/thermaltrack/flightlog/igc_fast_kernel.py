@@ -104,6 +104,26 @@ def _unchecked_columns(need, ext_cols):
 
 
 @_jit
+def _store_line(i, s, hh, mi, ss, lat_d, lat_m, lon_d, lon_m, ns, ew, val, pa, ga, neg_p, neg_g,
+                tod, lat, lon, palt, galt, bad, valid, simple):
+    """Line ``i``'s decision (``s``: simple) and, for a simple line, its decoded fields into the
+    columns (both paths of :func:`decode_columns`)."""
+    simple[i] = s
+    valid[i] = val == 65
+    if not s:
+        return
+    la = float(lat_d) + (float(lat_m) / 1000.0) / 60.0
+    lo = float(lon_d) + (float(lon_m) / 1000.0) / 60.0
+    fh, fm, fs = float(hh), float(mi), float(ss)
+    bad[i] = hh > 23 or mi > 59 or ss > 59 or la > 90.0 or lo > 180.0 or (val != 65 and val != 86)
+    tod[i] = fh * 3600 + fm * 60 + fs
+    lat[i] = -la if ns == 83 else la
+    lon[i] = -lo if ew == 87 else lo
+    palt[i] = -float(pa) if neg_p else float(pa)
+    galt[i] = -float(ga) if neg_g else float(ga)
+
+
+@_jit
 def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, check_blank,
                    tod, lat, lon, valid, palt, galt, ext_out, bad, simple):
     """Fill the output columns for every line (the numpy pass's rules, module docstring).
@@ -156,21 +176,8 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
                 if x < 32 or x > 126:
                     s = False
                     break
-        if check_blank and data[min(p + 35, size - 1)] == 32:
-            s = False
-        simple[i] = s
-        valid[i] = val == 65
-        if not s:
-            continue
-        la = float(lat_d) + (float(lat_m) / 1000.0) / 60.0
-        lo = float(lon_d) + (float(lon_m) / 1000.0) / 60.0
-        fh, fm, fs = float(hh), float(mi), float(ss)
-        bad[i] = hh > 23 or mi > 59 or ss > 59 or la > 90.0 or lo > 180.0 or (val != 65 and val != 86)
-        tod[i] = fh * 3600 + fm * 60 + fs
-        lat[i] = -la if ns == 83 else la
-        lon[i] = -lo if ew == 87 else lo
-        palt[i] = -float(pa) if neg_p else float(pa)
-        galt[i] = -float(ga) if neg_g else float(ga)
+        _store_line(i, s and not (check_blank and data[min(p + 35, size - 1)] == 32), hh, mi, ss, lat_d, lat_m,
+                    lon_d, lon_m, ns, ew, val, pa, ga, neg_p, neg_g, tod, lat, lon, palt, galt, bad, valid, simple)
 
 
 @_jit
@@ -230,21 +237,8 @@ def _decode_short(data, i, p, end, need, ext_cols, ext_div, ext_kmh, kmh, check_
             fv = float(v)
             ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
     s = ok and digits and (ns == 78 or ns == 83) and (ew == 69 or ew == 87)
-    if check_blank and data[min(p + 35, size - 1)] == 32:
-        s = False
-    simple[i] = s
-    valid[i] = val == 65
-    if not s:
-        return
-    la = float(lat_d) + (float(lat_m) / 1000.0) / 60.0
-    lo = float(lon_d) + (float(lon_m) / 1000.0) / 60.0
-    fh, fm, fs = float(hh), float(mi), float(ss)
-    bad[i] = hh > 23 or mi > 59 or ss > 59 or la > 90.0 or lo > 180.0 or (val != 65 and val != 86)
-    tod[i] = fh * 3600 + fm * 60 + fs
-    lat[i] = -la if ns == 83 else la
-    lon[i] = -lo if ew == 87 else lo
-    palt[i] = -float(pa) if neg_p else float(pa)
-    galt[i] = -float(ga) if neg_g else float(ga)
+    _store_line(i, s and not (check_blank and data[min(p + 35, size - 1)] == 32), hh, mi, ss, lat_d, lat_m,
+                lon_d, lon_m, ns, ew, val, pa, ga, neg_p, neg_g, tod, lat, lon, palt, galt, bad, valid, simple)
 
 
 @_jit
