@@ -36,17 +36,23 @@ class _Deferred:
         if fill is None:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         d.update(fill())
-        pending = {k: f for k, f in d.get("_deferred", {}).items() if k not in d}
-        if pending:
-            d["_deferred"] = pending
-        else:
-            d.pop("_deferred", None)
+        _settle(d)
         return d[name]
 
     def __getstate__(self) -> dict:
         for name in list(self.__dict__.get("_deferred", {})):
             getattr(self, name)
         return dict(self.__dict__)
+
+
+def _settle(d: dict) -> None:
+    """Drop from a record's ``_deferred`` the fields that now have their values (and the
+    table itself once none is left)."""
+    pending = {k: f for k, f in d.get("_deferred", {}).items() if k not in d}
+    if pending:
+        d["_deferred"] = pending
+    else:
+        d.pop("_deferred", None)
 
 
 def fill_each(records: list, name: str, values) -> None:
@@ -57,11 +63,7 @@ def fill_each(records: list, name: str, values) -> None:
             d = r.__dict__
             if name not in d:
                 d[name] = v
-                pending = {k: f for k, f in d.get("_deferred", {}).items() if k not in d}
-                if pending:
-                    d["_deferred"] = pending
-                else:
-                    d.pop("_deferred", None)
+                _settle(d)
         return {}
 
     for r in records:
@@ -125,11 +127,7 @@ class _GeodesyBatch:
                 for (f_lat, f_lon), la, lo in zip(_GEO_FIELDS, lat[i:i + 3], lon[i:i + 3]):
                     d[f_lat], d[f_lon] = la, lo
                 i += 3
-                deferred = {k: f for k, f in d.get("_deferred", {}).items() if k not in d}
-                if deferred:
-                    d["_deferred"] = deferred
-                else:
-                    d.pop("_deferred", None)
+                _settle(d)
         return {}
 
     class _Now:
