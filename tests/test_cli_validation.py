@@ -93,3 +93,23 @@ def test_the_default_track_folder_is_checked_before_the_analysis(capsys, tmp_pat
     assert main(["track", IGC, "--no-figures", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "is a file" in err and "Traceback" not in err
+
+
+def test_an_output_folder_on_a_filesystem_without_o_tmpfile_is_still_writable(tmp_path, monkeypatch):
+    # O_TMPFILE refused with another error than the ones tempfile names (EOPNOTSUPP: a FUSE or
+    # network filesystem): the check falls back to a named file, as tempfile does, not "cannot write"
+    import errno
+    import os
+
+    from thermaltrack.cli import _validate
+
+    real_open = os.open
+
+    def no_tmpfile(path, flags, *args, **kwargs):
+        if flags & getattr(os, "O_TMPFILE", 0) == getattr(os, "O_TMPFILE", -1):
+            raise OSError(errno.EOPNOTSUPP, "Operation not supported")
+        return real_open(path, flags, *args, **kwargs)
+
+    monkeypatch.setattr(os, "open", no_tmpfile)
+    assert _validate.out_dir(str(tmp_path)) == str(tmp_path)
+    assert _validate.out_dir(str(tmp_path / "new" / "run")) == str(tmp_path / "new" / "run")

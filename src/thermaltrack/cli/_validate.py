@@ -102,10 +102,8 @@ def _check_writable_folder(folder: Path, text: str) -> None:
         # an unnamed file in the folder (Linux's O_TMPFILE, what tempfile.TemporaryFile tries
         # first), without tempfile's import (shutil, random, bz2, lzma: 2-4 ms of `track`'s start)
         fd = os.open(folder, os.O_TMPFILE | os.O_WRONLY, 0o600) if hasattr(os, "O_TMPFILE") else None
-    except (IsADirectoryError, PermissionError, NotImplementedError):  # no O_TMPFILE here: as tempfile does
-        fd = None
-    except OSError as exc:
-        raise argparse.ArgumentTypeError(f"{text!r}: cannot write in {str(folder)!r} ({exc.strerror})") from None
+    except OSError:  # any refusal (a filesystem without O_TMPFILE too, EOPNOTSUPP): as tempfile
+        fd = None    # does, the named file below decides, and names the error
     if fd is not None:
         os.close(fd)
         return
