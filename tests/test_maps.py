@@ -106,7 +106,7 @@ def test_duplicates_renames_archives_and_failures(archive, tmp_path):
     r = run_map([f0, str(src / "*.igc"), src], out, MapConfig())
     assert r.n_processed == 4                  # f0, f1, garbage, cut: once each
     assert r.n_failed == 2 and r.n_duplicates == r.n_inputs - 4
-    fails = Catalogue.open(out / "catalogue").failures().to_pylist()
+    fails = Catalogue.open(out / "catalogue").failures()
     msgs = sorted(f["error"] for f in fails)
     assert any("garbage.igc" in m and "not a flight log" in m for m in msgs)
     assert any("cut.igc" in m and "usable fixes" in m for m in msgs)

@@ -177,9 +177,8 @@ class Catalogue:
         """Every committed flight row, failures included (a pyarrow Table)."""
         return self._read("flights", flight_schema())
 
-    def failures(self, flights=None):
-        """The failed flights' rows (of ``flights``, the flights table already read, or read now)."""
-        import pyarrow.compute as pc
-
-        f = self.flights() if flights is None else flights
-        return f.filter(pc.equal(f["status"], "failed"))
+    def failures(self, flights=None, columns: tuple[str, ...] = ("flight_id", "source", "error")) -> list[dict]:
+        """The failed flights' ``columns``, a dict a row (of ``flights``, the flights table already
+        read, or read now); without ``pyarrow.compute``, whose import is 0.12 s of the client's CPU."""
+        f = (self.flights() if flights is None else flights).select(["status", *columns]).to_pydict()
+        return [{c: f[c][i] for c in columns} for i, st in enumerate(f["status"]) if st == "failed"]

@@ -308,9 +308,8 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
     cluster = None
     if scheduler is None:
         # the scheduler runs in this process (LocalCluster's default); single-threaded
-        # workers, their libraries single-threaded too (WORKER_ENV), forked from a fork server
-        # that has the pipeline loaded (FORKSERVER_PRELOAD)
-        _start_forkserver()
+        # workers, their libraries single-threaded too (WORKER_ENV), forked from the fork server
+        # run_map started first, which has the pipeline loaded (FORKSERVER_PRELOAD)
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, silence_logs=40, env=dict(WORKER_ENV))
         client = Client(cluster)
@@ -405,10 +404,7 @@ def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None 
         "kml": write_kml(out / "cells.kml", cells),
         "cup": write_cup(out / "hotspots.cup", cells, n_best=cfg.n_best),
     }
-    # the failed rows without pyarrow.compute (its import is 0.12 s of the client's CPU)
-    f = flights.select(["status", "flight_id", "source", "error"]).to_pydict()
-    fails = [{"flight_id": i, "source": s, "error": e} for st, i, s, e in
-             zip(f["status"], f["flight_id"], f["source"], f["error"]) if st == "failed"]
+    fails = cat.failures(flights)
     tmp = out / ".failures.csv.tmp"
     import csv
 
