@@ -26,6 +26,7 @@ from hypothesis import strategies as st
 
 from thermaltrack.estimation import offline_kernels, offline_passes
 from thermaltrack.flightlog import climbs as climbs_mod
+from thermaltrack.flightlog import deferred
 from thermaltrack.flightlog import offline as offline_mod
 from thermaltrack.flightlog import pipeline
 from thermaltrack.flightlog import segments as segments_mod
@@ -203,7 +204,7 @@ def test_the_centres_of_many_flights_converted_together_are_those_flight_by_flig
     # offline_thermals inside batched_geodesy() leaves its thermals' latitudes and longitudes
     # for one conversion of the whole batch (a home per point): the same bits as one
     # conversion a flight, whether read inside the batch or after it
-    names = [f for pair in offline_mod._GEO_FIELDS for f in pair]
+    names = [f for pair in deferred._GEO_FIELDS for f in pair]
     calls = synthetic + real
     ref = [[tuple(getattr(th, f) for f in names) for th in offline_mod.offline_thermals(fl, res, **kw).thermals]
            for fl, res, kw in calls]

@@ -36,7 +36,7 @@ from ..estimation.smoother import urts_smooth
 from ..estimation.thermal_fit import ThermalFit, ThermalFitConfig, _made, ellipse_axes, fit_thermal, fit_thermals
 from ..presets import NOISE_SCALINGS
 from .climbs import Climb, ClimbConfig, find_climbs
-from .deferred import _GEO_FIELDS, _Deferred, _GeodesyBatch, batched_geodesy, fill_each  # noqa: F401 (re-exported)
+from .deferred import _Deferred, _GeodesyBatch, batched_geodesy, fill_each  # noqa: F401 (batched_geodesy: in __all__)
 from .flight import Flight
 from .segments import FlightSegment, SegmentConfig, flight_segments
 from .tracking import ThermalSpan, TrackResult
