@@ -60,6 +60,23 @@ def test_track_cells_cover_the_track():
     assert len(every - cells) <= 0.1 * len(every)   # a corner crossed between two thinned points at most
 
 
+def test_catalogue_reads_chosen_columns_as_the_whole_tables_select(archive, tmp_path):
+    # the map's outputs read only the columns they use (the flights' tracks are most of the bytes)
+    arch, _ = archive
+    out = tmp_path / "out"
+    run_map([arch], out, MapConfig(batch_size=3))
+    cat = Catalogue.open(out / "catalogue")
+    whole_t, whole_f = cat.thermals(), cat.flights()
+    for cols in (["flight_id", "month", "climb_mps"], ["ground_lat_deg", "flight_id"]):
+        part = cat.thermals(cols)
+        assert part.schema.names == [c for c in whole_t.schema.names if c in cols]
+        assert part.to_pylist() == whole_t.select(part.schema.names).to_pylist()
+    part = cat.flights(["cells", "status", "flight_id"])
+    assert part.to_pylist() == whole_f.select(["flight_id", "status", "cells"]).to_pylist()
+    with pytest.raises(ValueError, match="no column trak_lat in the flights table"):
+        cat.flights(["flight_id", "trak_lat"])
+
+
 def test_catalogue_columns_privacy_and_ids(archive, tmp_path):
     arch, truth = archive
     out = tmp_path / "out"

@@ -184,3 +184,41 @@ def test_a_worker_runs_the_pipeline_without_numba(archive, tmp_path):
     (imported,) = seen[0].values()
     assert imported == []
     assert _rows(out)[:2] == _rows(ref)[:2]
+
+
+_AFTER_PRELOAD = r"""
+import json, sys
+from pathlib import Path
+import thermaltrack.maps.preload
+from thermaltrack.estimation import kernel_aot
+from thermaltrack.maps.flights import FlightWorkConfig, process_many
+before = set(sys.modules)
+files = [Path(p) for p in sys.argv[1:]]
+out = process_many([(str(p), p.read_bytes()) for p in files], FlightWorkConfig())
+print(json.dumps({"built": all(kernel_aot.load(b) is not None for b in kernel_aot.BUILDS),
+                  "ok": sum(o.flight["status"] == "ok" for o in out), "new": sorted(set(sys.modules) - before)}))
+"""
+
+
+def test_the_fork_servers_preload_leaves_a_worker_nothing_to_import(archive):
+    # the workers are forked from a server that ran maps/preload.py: what their first flight
+    # would import still is each worker's first-batch cost (about 50 ms before the list was
+    # complete); synthetic and real flights, in a fresh process as the server is
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    d, truth, _ = archive
+    real = sorted((Path(__file__).resolve().parents[2] / "shared" / "flightdata").glob("*.igc"))
+    files = sorted(d.glob("*.igc")) + real
+    src = Path(__file__).resolve().parents[1] / "src"
+    env = {**os.environ, "PYTHONPATH": str(src) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    p = subprocess.run([sys.executable, "-c", _AFTER_PRELOAD, *map(str, files)], capture_output=True, text=True,
+                       env=env, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    if not out["built"]:
+        pytest.skip("the kernels built ahead of time are not loadable here: a worker compiles its own")
+    assert out["ok"] >= len(truth.flights)
+    assert out["new"] == []

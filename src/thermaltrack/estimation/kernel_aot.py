@@ -249,6 +249,15 @@ class _Built:
         raise AttributeError(f"{self._modules[0]} has no {name!r}")
 
 
+    def prepare_all(self) -> None:
+        """Make every entry's argument check now, not at its first call (``thermaltrack map``'s
+        fork server, :mod:`thermaltrack.maps.preload`: each worker forked from it then starts
+        with them made, about 7 ms of its first flight)."""
+        for modname in self._modules:
+            for name in self._specs[modname]:
+                getattr(self, name)
+
+
 _OfflineKernels = _Built  # the name tests and older callers know
 
 

@@ -149,33 +149,41 @@ class Catalogue:
         self.batches += 1
         return ids
 
-    def _read(self, sub: str, schema):
+    def _read(self, sub: str, schema, columns: list[str] | None = None):
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        if columns is not None:
+            unknown = [c for c in columns if c not in schema.names]
+            if unknown:
+                raise ValueError(f"no column {', '.join(unknown)} in the {sub} table")
+            schema = pa.schema([schema.field(c) for c in schema.names if c in columns])
         files = [p for p in self.parts if p.startswith(sub + "/")]
         if not files:
             return schema.empty_table()
-        fs = file_schema(schema)
+        fs = file_schema(schema) if "month" in schema.names else schema
         tables = []
         for p in files:
             # one file, read as it was written (fs): pq.read_table would import pyarrow.dataset
-            # (0.16 s) and look the path up as a dataset (5 ms a file, the client's, docs/maps.md)
-            t = pq.ParquetFile(self.root / p).read()
+            # (0.16 s) and look the path up as a dataset (5 ms a file, the client's, docs/maps.md);
+            # on this thread: arrow's thread pool cost 8x the CPU of the read itself on these small
+            # parts (26 flight parts: 0.30 against 0.035 CPU s)
+            t = pq.ParquetFile(self.root / p).read(columns=fs.names, use_threads=False)
             if not t.schema.equals(fs):
                 t = t.cast(fs)
-            month = p.split("/")[1].split("=", 1)[1]
-            t = t.add_column(schema.get_field_index("month"), "month", pa.array([month] * t.num_rows, pa.string()))
+            if "month" in schema.names:
+                month = p.split("/")[1].split("=", 1)[1]
+                t = t.add_column(schema.get_field_index("month"), "month", pa.array([month] * t.num_rows, pa.string()))
             tables.append(t)
         return pa.concat_tables(tables)
 
-    def thermals(self):
-        """Every committed thermal row (a pyarrow Table)."""
-        return self._read("thermals", thermal_schema())
+    def thermals(self, columns: list[str] | None = None):
+        """Every committed thermal row (a pyarrow Table); only ``columns`` (in the table's order) if given."""
+        return self._read("thermals", thermal_schema(), columns)
 
-    def flights(self):
-        """Every committed flight row, failures included (a pyarrow Table)."""
-        return self._read("flights", flight_schema())
+    def flights(self, columns: list[str] | None = None):
+        """Every committed flight row, failures included (a pyarrow Table); only ``columns`` if given."""
+        return self._read("flights", flight_schema(), columns)
 
     def failures(self, flights=None, columns: tuple[str, ...] = ("flight_id", "source", "error")) -> list[dict]:
         """The failed flights' ``columns``, a dict a row (of ``flights``, the flights table already

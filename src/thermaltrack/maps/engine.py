@@ -26,6 +26,7 @@ and the output files are written (docs/maps.md).
 """
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import threading
@@ -38,7 +39,7 @@ from typing import Any
 from ..errors import ThermaltrackError
 from .catalogue import Catalogue
 from .flights import ByReference, FlightOutcome, FlightWorkConfig, process_many
-from .hotspots import CellStats, HotspotConfig, compute_cells
+from .hotspots import FLIGHT_COLUMNS_USED, THERMAL_COLUMNS_USED, CellStats, HotspotConfig, compute_cells
 from .inputs import InputItem, expand_inputs, flight_id
 
 __all__ = ["MapConfig", "MapRun", "run_map", "process_batch", "write_outputs", "auto_batch_size", "tail_batch_size",
@@ -305,14 +306,43 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
                       workers: int, scheduler: str | None):
     from distributed import Client, LocalCluster, as_completed
 
-    cluster = None
+    cluster = client = None
+    first: list = []
     if scheduler is None:
         # the scheduler runs in this process (LocalCluster's default); single-threaded
         # workers, their libraries single-threaded too (WORKER_ENV), forked from the fork server
-        # run_map started first, which has the pipeline loaded (FORKSERVER_PRELOAD)
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=40, env=dict(WORKER_ENV))
-        client = Client(cluster)
+        # run_map started first, which has the pipeline loaded (FORKSERVER_PRELOAD). The cluster
+        # starts in a thread while this one reads and hashes the first batches: its start is
+        # mostly waiting for the fork server's imports and the workers' registration (about
+        # 0.5 s and 0.04 CPU s), and the batches are then there for both workers at once
+        started: dict[str, Any] = {}
+
+        def start() -> None:
+            try:
+                started["cluster"] = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                  host="127.0.0.1", dashboard_address=None, silence_logs=40,
+                                                  env=dict(WORKER_ENV))
+                started["client"] = Client(started["cluster"])
+            except BaseException as exc:  # noqa: BLE001 - raised again in the caller's thread
+                started["error"] = exc
+
+        starter = threading.Thread(target=start, name="thermaltrack-map-cluster-start", daemon=True)
+        starter.start()
+        # the cluster we started shares this disk: its workers read the files themselves (the
+        # bytes through the scheduler cost the client more CPU than the reading, docs/maps.md)
+        todo = batches(workers, by_reference=True)
+        limit = max(1, cfg.in_flight * workers)
+        try:
+            first = list(itertools.islice(todo, limit))
+        except BaseException:
+            starter.join()
+            _close_started(started)
+            raise
+        starter.join()
+        if "error" in started:
+            _close_started(started)
+            raise started["error"]
+        cluster, client = started["cluster"], started["client"]
         run.executor = f"LocalCluster({workers} workers, loopback)"
     else:
         client = Client(scheduler)
@@ -325,10 +355,9 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
 
     try:
         run.n_workers = len(client.scheduler_info()["workers"])
-        # the cluster we started shares this disk: its workers read the files themselves (the
-        # bytes through the scheduler cost the client more CPU than the reading, docs/maps.md)
-        todo = batches(run.n_workers, by_reference=cluster is not None, bytes_travel=cluster is None)
-        limit = max(1, cfg.in_flight * max(run.n_workers, 1))
+        if cluster is None:
+            todo = batches(run.n_workers, bytes_travel=True)
+            limit = max(1, cfg.in_flight * max(run.n_workers, 1))
         ac = as_completed()
         pending = 0
         exhausted = False
@@ -336,7 +365,7 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
         def top_up() -> None:
             nonlocal pending, exhausted
             while not exhausted and pending < limit:
-                b = next(todo, None)
+                b = first.pop(0) if first else next(todo, None)
                 if b is None:
                     exhausted = True
                     return
@@ -356,6 +385,13 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
     closing = threading.Thread(target=close, name="thermaltrack-map-close", daemon=True)
     closing.start()
     return closing
+
+
+def _close_started(started: dict[str, Any]) -> None:
+    """Close what a cluster start that is not going on made (its client, its cluster)."""
+    for key in ("client", "cluster"):
+        if started.get(key) is not None:
+            started[key].close()
 
 
 def _start_forkserver() -> None:
@@ -395,7 +431,11 @@ def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None 
     from ..report.webmap import MapLayers, write_map
     from .outputs import cells_geojson, write_cup, write_geojson, write_geoparquet, write_kml
 
-    thermals, flights = cat.thermals(), cat.flights()
+    # only the columns the cells, the failures table and the tracks use (the flights' thinned
+    # tracks are most of that table's bytes)
+    thermals = cat.thermals(list(THERMAL_COLUMNS_USED))
+    flights = cat.flights(list(dict.fromkeys(FLIGHT_COLUMNS_USED + ("source", "error")
+                                             + (("track_lat", "track_lon") if cfg.tracks else ()))))
     cells = compute_cells(thermals, flights, HotspotConfig(resolution=cfg.resolution, min_thermals=cfg.min_thermals,
                                                            sigma=cfg.sigma))
     files = {

@@ -28,7 +28,7 @@ import numpy as np
 
 from .h3cells import DEFAULT_PASS_RESOLUTION, parent_cells, points_to_cells
 
-__all__ = ["HotspotConfig", "CellStats", "compute_cells"]
+__all__ = ["HotspotConfig", "CellStats", "compute_cells", "THERMAL_COLUMNS_USED", "FLIGHT_COLUMNS_USED"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +98,22 @@ def median_exact(x: np.ndarray) -> float:
     return float((0.0 + (float(part[k - 1]) + float(part[k]))) / 2.0)
 
 
+#: the columns of the catalogue's tables compute_cells reads (the engine reads only these)
+THERMAL_COLUMNS_USED = ("flight_id", "month", "ground_lat_deg", "ground_lon_deg", "climb_mps", "strength_mps", "radius_m",
+                        "base_m", "top_m", "local_time_h")
+FLIGHT_COLUMNS_USED = ("flight_id", "status", "cells")
+_TEXT_COLUMNS = ("flight_id", "month")
+
+
+def _column(table, name: str) -> np.ndarray:
+    """A thermals column as an array: text as objects, numbers as float with NaN for an empty
+    value (Arrow's own conversion, not a Python list a row: a map's archive has millions)."""
+    col = table.column(name)
+    if name in _TEXT_COLUMNS:
+        return np.asarray(col.to_pylist(), object)
+    return np.asarray(col.to_numpy(), float)
+
+
 def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> list[CellStats]:
     """Per-cell statistics from the catalogue's tables (pyarrow Tables); cells with a thermal."""
     import h3.api.numpy_int as h3n
@@ -105,16 +121,15 @@ def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> li
     if not 0 <= cfg.resolution <= cfg.pass_resolution:
         raise ValueError(f"resolution must be 0..{cfg.pass_resolution} (the catalogue stores passes at "
                          f"{cfg.pass_resolution}), got {cfg.resolution}")
-    th = thermals.to_pydict() if thermals.num_rows else {c: [] for c in thermals.schema.names}
-    lat = np.asarray(th["ground_lat_deg"], float)
-    lon = np.asarray(th["ground_lon_deg"], float)
+    th = {k: _column(thermals, k) for k in THERMAL_COLUMNS_USED}
+    lat, lon = th["ground_lat_deg"], th["ground_lon_deg"]
     ok = np.isfinite(lat) & np.isfinite(lon)
     idx = np.flatnonzero(ok)
     cells_t = points_to_cells(lat[idx], lon[idx], cfg.resolution)
     fid_t = np.asarray(th["flight_id"], object)[idx]
     # passes: distinct (flight, cell) pairs from the stored track cells, parents at the map's
     # resolution, plus each thermal's own cell; whole arrays (an archive has millions)
-    fl = flights.select(["flight_id", "status", "cells"])
+    fl = flights.select(list(FLIGHT_COLUMNS_USED))
     ok_fl = [i for i, st in enumerate(fl["status"].to_pylist()) if st == "ok"]
     fids = fl["flight_id"].to_pylist()
     index = {f: i for i, f in enumerate(fids)}
@@ -133,8 +148,7 @@ def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> li
     passes = dict(zip(pc.view(np.uint64).tolist(), pn.tolist()))
     if cells_t.size == 0:
         return []
-    cols = {k: np.asarray(th[k], float)[idx] for k in ("climb_mps", "strength_mps", "radius_m", "base_m", "top_m",
-                                                       "local_time_h")}
+    cols = {k: th[k][idx] for k in ("climb_mps", "strength_mps", "radius_m", "base_m", "top_m", "local_time_h")}
     months = np.asarray(th["month"], object)[idx]
     uniq, inv = np.unique(cells_t, return_inverse=True)
     counts = np.bincount(inv)

@@ -14,11 +14,15 @@ import importlib
 
 from ..estimation import kernel_aot
 
-#: the modules a worker's first batch imports (a missing one only costs that worker its import)
+#: the modules a worker's first batch imports (a missing one only costs that worker its import;
+#: tests/test_maps_preload.py checks that a flight after this preload imports nothing new)
 MODULES = ("thermaltrack.maps.engine", "thermaltrack.maps.flights", "thermaltrack.flightlog.pipeline", "thermaltrack.flightlog.igc_fast",
            "thermaltrack.flightlog.offline", "thermaltrack.flightlog.track_compiled", "thermaltrack.flightlog.tracking",
            "thermaltrack.flightlog.circling", "thermaltrack.flightlog.igc_energy", "thermaltrack.sensing.wind",
-           "thermaltrack.telemetry", "thermaltrack.maps.h3cells", "h3", "pymap3d", "aerofiles")
+           "thermaltrack.telemetry", "thermaltrack.maps.h3cells", "h3", "pymap3d", "aerofiles", "aerofiles.igc",
+           "numpy.ma",   # np.unique's first call imports it (the cells of a track)
+           "thermaltrack.flightlog.load", "thermaltrack.control.tracker", "thermaltrack.estimation.thermal_ukf",
+           "statistics")   # a fit whose radius is at its bound: the chi-square quantile (thermal_fit.chi2_1dof)
 
 
 def _preload() -> None:
@@ -28,10 +32,11 @@ def _preload() -> None:
         except ImportError:  # pragma: no cover - an optional reader's library missing
             pass
     if all(kernel_aot.load(b) is not None for b in kernel_aot.BUILDS):
-        for name in kernel_aot.MAP_MODULES + kernel_aot.FILTER_MODULES:
-            kernel_aot.compiled(name)
         kernel_aot.run_one_loops()
-        kernel_aot.offline_kernels()
+        for facade in [kernel_aot.compiled(n) for n in kernel_aot.MAP_MODULES + kernel_aot.FILTER_MODULES] + [
+                kernel_aot.offline_kernels()]:
+            if isinstance(facade, kernel_aot._Built):   # a module whose build lacks it is its JIT's
+                facade.prepare_all()
     else:   # not built (or disabled): remember nothing, the workers look again
         kernel_aot._loaded = False
         kernel_aot._loaded_builds.clear()
