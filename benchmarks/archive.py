@@ -227,6 +227,35 @@ def engine_row(inputs: list, out: Path, workers: int, label: str, *, fresh: bool
     return row, {"trace": tr.tolist(), "run": r.__dict__}
 
 
+def one_core_row(inputs: list, out: Path, label: str) -> dict:
+    """``thermaltrack map INPUTS --out OUT --workers 0`` in a new process, as a user runs it on
+    one core: the CLI's start and imports, reading, the pipeline, the catalogue, the hotspots
+    and every output file. Wall time, and the process's CPU (user + system, from ``wait4``)."""
+    import subprocess
+    import sys
+
+    if out.exists():
+        shutil.rmtree(out)
+    load0 = _load()
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "thermaltrack", "map", *map(str, inputs), "--out", str(out),
+                             "--workers", "0", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    err = proc.stderr.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"thermaltrack map --workers 0 failed: {err.decode(errors='replace')[-2000:]}")
+    summary = json.loads((out / "summary.json").read_text())
+    cpu = usage.ru_utime + usage.ru_stime
+    n = summary["n_fixes"]
+    return {"name": f"end to end, {label}", "files": summary["n_processed"], "fixes": n, "seconds": wall,
+            "cpu_seconds": cpu, "us_per_fix": wall / max(n, 1) * 1e6, "fixes_per_s": n / wall,
+            "cpu_us_per_fix": cpu / max(n, 1) * 1e6, "fixes_per_cpu_s": n / max(cpu, 1e-9),
+            "end_to_end_of_target": n / max(cpu, 1e-9) / TARGET_FIXES_PER_S_PER_CORE,
+            "run_s": summary["elapsed_s"], "pipeline_cpu_seconds": summary["pipeline_cpu_s"],
+            "outputs_s": summary["outputs_s"], "load_start": load0, "load_end": _load()}
+
+
 def _stop_forkserver() -> None:
     """Stop the fork server the engine's workers came from (maps/engine.py), so that the next
     run starts its own as ``thermaltrack map`` does in a new process (its imports, about 0.55
@@ -322,10 +351,16 @@ def bench_archive(root: Path, n_flights: int, *, big: int = 0, quick: bool = Fal
     # 1 and 2 workers back to back, ENGINE_ROUNDS times (a shared VM's speed drifts: one pair
     # is one sample); the rows are the pair whose ratio is the median, the notes give the spread
     pairs = []
+    ones = []
     for k in range(1 if quick else ENGINE_ROUNDS):
+        # one core, in one process (`--workers 0`), in the same round as the cluster's pair
+        ones.append(one_core_row([arch] if whole else sub, root / "sub_0",
+                                 f"one process on one core (--workers 0), {len(sub)} flights"))
         r1, t1 = engine_row(sub, root / "sub_1", 1, f"LocalCluster 1 worker, {len(sub)} flights")
         r2, t2 = engine_row(sub, root / "sub_2", 2, f"LocalCluster 2 workers, {len(sub)} flights")
         pairs.append((r1["seconds"] / r2["seconds"], k, r1, r2, t1, t2))
+        result["one_core_rounds"] = [{"fixes_per_cpu_s": o["fixes_per_cpu_s"], "seconds": o["seconds"],
+                                      "cpu_seconds": o["cpu_seconds"]} for o in ones]
         result["engine_rounds"] = [{"speedup_vs_1_worker": q[0], "seconds_1_worker": q[2]["seconds"],
                                     "seconds_2_workers": q[3]["seconds"], "load_start": q[2]["load_start"],
                                     "load_end": q[3]["load_end"]} for q in pairs]
@@ -335,7 +370,9 @@ def bench_archive(root: Path, n_flights: int, *, big: int = 0, quick: bool = Fal
     r2["speedup_rounds"] = sorted(q[0] for q in pairs)
     r2["steady_speedup_vs_1_worker"] = r2["steady_fixes_per_s"] / r1["steady_fixes_per_s"]
     r2["cores_obtained_vs_1_worker"] = r2["cores_obtained"] / r1["cores_obtained"]
-    rows += [r1, r2]
+    one = sorted(ones, key=lambda o: o["fixes_per_cpu_s"])[len(ones) // 2]   # the median round's
+    one["rounds_fixes_per_cpu_s"] = sorted(o["fixes_per_cpu_s"] for o in ones)
+    rows += [one, r1, r2]
     keep()
     if speed_only:
         result["memory_figure"] = str(memory_figure(traces, root / "maps_memory.png"))
@@ -410,7 +447,13 @@ def markdown(res: dict) -> str:
                         f"{r['outputs_s']:.1f} s, {r['batch_size']} flights a task; steady {r['steady_fixes_per_s']:,.0f} fixes/s")
         if "pipeline_fixes_per_s_per_core" in r:
             note.append(f"{r['pipeline_fixes_per_s_per_core']:,.0f} fixes/s per core inside the pipeline")
-        if "end_to_end_of_target" in r:
+        if "rounds_fixes_per_cpu_s" in r:
+            note.append(f"the whole run's CPU (its start, imports and outputs too) {r['cpu_seconds']:.2f} s: "
+                        f"{r['fixes_per_cpu_s']:,.0f} fixes per CPU s ({r['end_to_end_of_target']:.1%} of the 500,000 "
+                        f"target; the median of {len(r['rounds_fixes_per_cpu_s'])} rounds: "
+                        f"{', '.join(f'{x:,.0f}' for x in r['rounds_fixes_per_cpu_s'])}); the pipeline "
+                        f"{r['pipeline_cpu_seconds']:.2f} CPU s, outputs {r['outputs_s']:.2f} s")
+        elif "end_to_end_of_target" in r:
             note.append(f"end to end {r['fixes_per_cpu_s']:,.0f} fixes per CPU s ({r['end_to_end_of_target']:.1%} of the "
                         f"500,000 target): CPU us per fix {r['cpu_us_per_fix_client']:.2f} client, "
                         f"{r['cpu_us_per_fix_pipeline']:.2f} pipeline, {r['cpu_us_per_fix_workers_outside_pipeline']:.2f} "

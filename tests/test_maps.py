@@ -40,6 +40,12 @@ def archive(tmp_path_factory):
     return d, truth
 
 
+def _outcomes(arch):
+    from thermaltrack.maps.flights import process_many
+
+    return process_many([(str(p), p.read_bytes()) for p in sorted(arch.glob("*.igc"))])
+
+
 def _sorted(table, keys):
     return table.sort_by([(k, "ascending") for k in keys]).to_pylist()
 
@@ -60,6 +66,21 @@ def test_track_cells_cover_the_track():
     assert len(every - cells) <= 0.1 * len(every)   # a corner crossed between two thinned points at most
 
 
+def test_list_column_gives_each_rows_cells_in_order():
+    # the flights' cells read from Arrow's offsets: chunks, a slice, an empty value, no rows
+    import pyarrow as pa
+
+    from thermaltrack.maps.hotspots import _list_column
+
+    t = pa.list_(pa.uint64())
+    for col, lens, vals in ((pa.chunked_array([pa.array([[1, 2], [], [3]], t), pa.array([[4], None, [5, 6]], t)]),
+                             [2, 0, 1, 1, 0, 2], [1, 2, 3, 4, 5, 6]),
+                            (pa.chunked_array([pa.array([[1, 2], [7], [3, 9]], t).slice(1)]), [1, 2], [7, 3, 9]),
+                            (pa.chunked_array([], t), [], [])):
+        n, v = _list_column(col)
+        assert n.tolist() == lens and v.tolist() == vals and v.dtype == np.uint64
+
+
 def test_catalogue_reads_chosen_columns_as_the_whole_tables_select(archive, tmp_path):
     # the map's outputs read only the columns they use (the flights' tracks are most of the bytes)
     arch, _ = archive
@@ -75,6 +96,20 @@ def test_catalogue_reads_chosen_columns_as_the_whole_tables_select(archive, tmp_
     assert part.to_pylist() == whole_f.select(["flight_id", "status", "cells"]).to_pylist()
     with pytest.raises(ValueError, match="no column trak_lat in the flights table"):
         cat.flights(["flight_id", "trak_lat"])
+    # the run's outputs came from the parts it kept in memory: the same as from the files
+    from thermaltrack.maps.engine import write_outputs
+
+    again = tmp_path / "again"
+    again.mkdir()
+    write_outputs(cat, again, MapConfig())
+    assert (again / "cells.json").read_text() == (out / "cells.json").read_text()
+    assert (again / "failures.csv").read_text() == (out / "failures.csv").read_text()
+    kept = Catalogue.open(tmp_path / "kept", keep={"thermals": ("flight_id", "climb_mps"), "flights": ("cells",)})
+    kept.commit([o for o in _outcomes(arch)])
+    files = Catalogue.open(tmp_path / "kept")
+    assert kept.thermals(["climb_mps", "flight_id"]).to_pylist() == files.thermals(["climb_mps", "flight_id"]).to_pylist()
+    assert kept.flights(["cells"]).to_pylist() == files.flights(["cells"]).to_pylist()
+    assert kept.flights(["cells", "source"]).to_pylist() == files.flights(["cells", "source"]).to_pylist()
 
 
 def test_catalogue_columns_privacy_and_ids(archive, tmp_path):

@@ -147,6 +147,20 @@ def test_a_worker_reads_a_file_by_reference(flights, tmp_path):
     assert gone.flight["status"] == "failed" and "a.igc" in gone.flight["error"] and "cannot read" in gone.flight["error"]
 
 
+def test_bytes_with_the_clients_hash_give_the_same_rows(flights):
+    """The engine's batches carry each log's bytes with the hash the client took
+    (flights.Hashed): the rows are those of the bare bytes, which the worker hashes itself."""
+    from thermaltrack.maps.flights import Hashed
+    from thermaltrack.maps.inputs import flight_id
+
+    (name, data), (name2, bad) = flights[0], (flights[1][0], b"this is not a flight log\n")
+    ref, got, bad_ref, bad_got = process_many([(name, data), (name, Hashed(data, flight_id(data))), (name2, bad),
+                                               (name2, Hashed(bad, flight_id(bad)))])
+    assert repr(ref.flight) == repr(got.flight) and repr(ref.thermals) == repr(got.thermals)
+    assert got.flight["flight_id"] == flight_id(data)
+    assert bad_got.flight["status"] == "failed" and repr(bad_ref.flight) == repr(bad_got.flight)
+
+
 def test_percentile_linear_equals_numpy():
     """The flight's ground level (the 1st percentile of its altitude) by numpy's own arithmetic
     in one call equals np.percentile bit for bit: short and long arrays, ties, NaN, the ends."""

@@ -56,12 +56,25 @@ def flight_schema():
     return pa.schema([(c, types.get(c, pa.string())) for c in FLIGHT_COLUMNS])
 
 
+#: text columns with a value per flight or thermal (ids, file names, errors): no dictionary
+_UNIQUE_TEXT = frozenset({"flight_id", "source", "error", "pilot", "registration"})
+
+
+def _dictionary_columns(schema) -> list[str]:
+    """The columns a part file dictionary-encodes: text with few distinct values (a status, a
+    glider class). Not numbers, lists or ids, whose dictionaries Arrow builds and then drops
+    (half the CPU of writing a part of 128 flights: 3.7 against 2.0 ms; the rows the same)."""
+    import pyarrow as pa
+
+    return [f.name for f in schema if f.type == pa.string() and f.name not in _UNIQUE_TEXT]
+
+
 def _atomic_write_table(table, path: Path) -> None:
     import pyarrow.parquet as pq
 
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
+    pq.write_table(table, tmp, use_dictionary=_dictionary_columns(table.schema))
     os.replace(tmp, path)
 
 
@@ -71,15 +84,21 @@ class Catalogue:
     done: set[str] = field(default_factory=set)       #: committed flight ids
     parts: list[str] = field(default_factory=list)    #: committed part files (relative)
     batches: int = 0
+    #: per table ("thermals", "flights"), the columns of the parts this object commits that it
+    #: keeps in memory, so that reading them (``thermals(columns)``) needs no file: the map's
+    #: outputs read back every part of the run just written (0.13 s of 2,000 flights' outputs)
+    keep: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    _kept: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
     def manifest(self) -> Path:
         return self.root / "manifest.jsonl"
 
     @classmethod
-    def open(cls, root: str | os.PathLike[str]) -> Catalogue:
-        """Open (or create) a catalogue; drop what an interrupted run left uncommitted."""
-        cat = cls(Path(root))
+    def open(cls, root: str | os.PathLike[str], keep: dict[str, tuple[str, ...]] | None = None) -> Catalogue:
+        """Open (or create) a catalogue; drop what an interrupted run left uncommitted. ``keep``:
+        the columns to keep in memory of the parts committed from now on (:attr:`keep`)."""
+        cat = cls(Path(root), keep=dict(keep or {}))
         cat.root.mkdir(parents=True, exist_ok=True)
         if cat.manifest.exists():
             raw = cat.manifest.read_bytes()
@@ -138,6 +157,8 @@ class Catalogue:
                 table = pa.Table.from_pylist(rows, schema=fs)
                 _atomic_write_table(table, self.root / rel)
                 parts.append(rel)
+                if sub in self.keep:
+                    self._kept[rel] = table.select([c for c in fs.names if c in self.keep[sub]])
         line = json.dumps({"batch": batch, "flights": ids, "parts": parts,
                            "sources": [fresh[i].flight["source"] for i in ids]}) + "\n"
         with open(self.manifest, "ab") as fh:
@@ -168,7 +189,11 @@ class Catalogue:
             # (0.16 s) and look the path up as a dataset (5 ms a file, the client's, docs/maps.md);
             # on this thread: arrow's thread pool cost 8x the CPU of the read itself on these small
             # parts (26 flight parts: 0.30 against 0.035 CPU s)
-            t = pq.ParquetFile(self.root / p).read(columns=fs.names, use_threads=False)
+            kept = self._kept.get(p)
+            if kept is not None and set(fs.names) <= set(kept.schema.names):
+                t = kept.select(fs.names)   # what the file holds: the table it was written from
+            else:
+                t = pq.ParquetFile(self.root / p).read(columns=fs.names, use_threads=False)
             if not t.schema.equals(fs):
                 t = t.cast(fs)
             if "month" in schema.names:

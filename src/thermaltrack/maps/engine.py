@@ -38,7 +38,7 @@ from typing import Any
 
 from ..errors import ThermaltrackError
 from .catalogue import Catalogue
-from .flights import ByReference, FlightOutcome, FlightWorkConfig, process_many
+from .flights import ByReference, FlightOutcome, FlightWorkConfig, Hashed, process_many
 from .hotspots import FLIGHT_COLUMNS_USED, THERMAL_COLUMNS_USED, CellStats, HotspotConfig, compute_cells
 from .inputs import InputItem, expand_inputs, flight_id
 
@@ -184,7 +184,7 @@ def _batches(items: list[InputItem], cat: Catalogue, run: MapRun, size: int | Ca
             on_skip()
             continue
         seen.add(fid)
-        batch.append((item.name, ByReference(item, fid) if by_reference and item.kind == "file" else data))
+        batch.append((item.name, ByReference(item, fid) if by_reference and item.kind == "file" else Hashed(data, fid)))
         if len(batch) >= limit:
             yield batch
             batch = []
@@ -232,7 +232,7 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
         _start_forkserver()
     items = expand_inputs(inputs)
     run = MapRun(out_dir=str(out), n_inputs=len(items))
-    cat = Catalogue.open(out / "catalogue")
+    cat = Catalogue.open(out / "catalogue", keep=_output_columns(cfg))
     wcfg = FlightWorkConfig(keep_names=cfg.keep_names, trusted=cfg.trusted)
     prog = _Progress(len(items), quiet)
     todo = items
@@ -426,6 +426,14 @@ def _atomic_json(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
+def _output_columns(cfg: MapConfig) -> dict[str, tuple[str, ...]]:
+    """The catalogue's columns the outputs read: the cells', the failures table's and, with
+    ``tracks``, the flights' thinned tracks (most of the flights table's bytes otherwise unread)."""
+    return {"thermals": THERMAL_COLUMNS_USED,
+            "flights": tuple(dict.fromkeys(FLIGHT_COLUMNS_USED + ("source", "error")
+                                           + (("track_lat", "track_lon") if cfg.tracks else ())))}
+
+
 def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None = None) -> list[CellStats]:
     """Cells and hotspots from the whole catalogue, and every output file."""
     from ..report.webmap import MapLayers, write_map
@@ -433,9 +441,8 @@ def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None 
 
     # only the columns the cells, the failures table and the tracks use (the flights' thinned
     # tracks are most of that table's bytes)
-    thermals = cat.thermals(list(THERMAL_COLUMNS_USED))
-    flights = cat.flights(list(dict.fromkeys(FLIGHT_COLUMNS_USED + ("source", "error")
-                                             + (("track_lat", "track_lon") if cfg.tracks else ()))))
+    cols = _output_columns(cfg)
+    thermals, flights = cat.thermals(list(cols["thermals"])), cat.flights(list(cols["flights"]))
     cells = compute_cells(thermals, flights, HotspotConfig(resolution=cfg.resolution, min_thermals=cfg.min_thermals,
                                                            sigma=cfg.sigma))
     files = {

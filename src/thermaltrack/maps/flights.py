@@ -40,7 +40,7 @@ from ..errors import ThermaltrackError
 from .h3cells import DEFAULT_PASS_RESOLUTION, track_cells
 from .inputs import InputItem, flight_id
 
-__all__ = ["FlightWorkConfig", "FlightOutcome", "ByReference", "process_item", "process_bytes", "process_many", "THERMAL_COLUMNS", "FLIGHT_COLUMNS"]
+__all__ = ["FlightWorkConfig", "FlightOutcome", "ByReference", "Hashed", "process_item", "process_bytes", "process_many", "THERMAL_COLUMNS", "FLIGHT_COLUMNS"]
 
 THERMAL_COLUMNS = (
     "flight_id", "thermal", "month", "date", "start_utc", "end_utc", "local_time_h", "glider_class",
@@ -137,11 +137,23 @@ class ByReference:
     flight_id: str
 
 
-def _analyse(name: str, data: bytes | str | ByReference, cfg: FlightWorkConfig) -> _Analysed | FlightOutcome:
+@dataclass(frozen=True)
+class Hashed:
+    """A log's bytes with the content hash the client took when it read them (the engine's
+    batches): the worker does not hash them again (0.03 us per fix; bytes in a task do not
+    change on the way, unlike a file read twice: :class:`ByReference`)."""
+
+    data: bytes
+    flight_id: str
+
+
+def _analyse(name: str, data: bytes | str | ByReference | Hashed, cfg: FlightWorkConfig) -> _Analysed | FlightOutcome:
     """Read and analyse one flight: the flight and its analysis, or its failure row."""
     from ..flightlog.pipeline import analyse_flight
 
-    if isinstance(data, ByReference):
+    if isinstance(data, Hashed):
+        fid, data = data.flight_id, data.data
+    elif isinstance(data, ByReference):
         fid = data.flight_id
         try:
             data = data.item.read_bytes()
@@ -281,7 +293,7 @@ def _track_points(n: int) -> np.ndarray:
     return k
 
 
-def process_many(batch: list[tuple[str, bytes | str | ByReference]], cfg: FlightWorkConfig = FlightWorkConfig()) -> list[FlightOutcome]:
+def process_many(batch: list[tuple[str, bytes | str | ByReference | Hashed]], cfg: FlightWorkConfig = FlightWorkConfig()) -> list[FlightOutcome]:
     """:func:`process_bytes` on every ``(name, bytes)`` of a batch (a worker's task), in order:
     each flight through the pipeline, then the thermals' ground sources of all of them at once,
     then the rows. The same rows as one flight at a time."""

@@ -114,6 +114,17 @@ def _column(table, name: str) -> np.ndarray:
     return np.asarray(col.to_numpy(), float)
 
 
+def _list_column(col) -> tuple[np.ndarray, np.ndarray]:
+    """A list<uint64> column (a ChunkedArray) as each row's length and all the values in row
+    order, from Arrow's offsets (no Python list a row); an empty value (null) is no cells."""
+    arr = col.combine_chunks() if col.num_chunks != 1 else col.chunk(0)
+    if len(arr) and arr.null_count == 0:
+        offs = np.asarray(arr.offsets.to_numpy(), np.int64)   # into arr.values, a slice's included
+        return np.diff(offs), np.asarray(arr.values.to_numpy(), np.uint64)[offs[0]:offs[-1]]
+    rows = [x or [] for x in arr.to_pylist()]
+    return np.array([len(x) for x in rows], np.int64), np.array([c for x in rows for c in x], np.uint64)
+
+
 def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> list[CellStats]:
     """Per-cell statistics from the catalogue's tables (pyarrow Tables); cells with a thermal."""
     import h3.api.numpy_int as h3n
@@ -130,13 +141,13 @@ def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> li
     # passes: distinct (flight, cell) pairs from the stored track cells, parents at the map's
     # resolution, plus each thermal's own cell; whole arrays (an archive has millions)
     fl = flights.select(list(FLIGHT_COLUMNS_USED))
-    ok_fl = [i for i, st in enumerate(fl["status"].to_pylist()) if st == "ok"]
+    ok = np.array([st == "ok" for st in fl["status"].to_pylist()], bool)
     fids = fl["flight_id"].to_pylist()
     index = {f: i for i, f in enumerate(fids)}
-    cell_lists = fl["cells"].to_pylist()
-    lens = np.array([len(cell_lists[i] or []) for i in ok_fl], np.int64)
-    flat = np.array([c for i in ok_fl for c in (cell_lists[i] or [])], np.uint64)
-    f_pass = np.repeat(np.array(ok_fl, np.int64), lens)
+    lens, flat = _list_column(fl["cells"])
+    keep = np.repeat(ok, lens)
+    flat = flat[keep]
+    f_pass = np.repeat(np.arange(len(fids), dtype=np.int64), lens)[keep]
     c_pass = parent_cells(flat, cfg.resolution).view(np.int64)
     f_th = np.array([index.get(f, -1) for f in fid_t], np.int64)
     # distinct (flight, cell) pairs as one integer key each: the cells numbered densely first
@@ -158,14 +169,24 @@ def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> li
     # each cell's thermals as one slice of the thermals sorted by cell (stable: their order kept)
     order = np.argsort(inv, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(counts)])
+    # the counts by cell at once, as (cell, value) keys: distinct flights, hours, months
+    _, f_code = np.unique(fid_t.astype(str), return_inverse=True)
+    n_fl_of = np.bincount(np.unique(inv.astype(np.int64) * (f_code.max(initial=0) + 1) + f_code)
+                          // (f_code.max(initial=0) + 1), minlength=uniq.size).tolist()
+    hours = cols["local_time_h"]
+    fin = np.isfinite(hours)
+    by_hour_of = np.bincount(inv[fin].astype(np.int64) * 24 + np.floor(hours[fin]).astype(int) % 24,
+                             minlength=uniq.size * 24).reshape(uniq.size, 24).tolist()
+    m_names, m_code = np.unique(months.astype(str), return_inverse=True)
+    by_month_of = np.bincount(inv.astype(np.int64) * m_names.size + m_code,
+                              minlength=uniq.size * m_names.size).reshape(uniq.size, m_names.size).tolist()
+    m_names = m_names.tolist()
     for j, c in enumerate(uniq.tolist()):
         sel = order[bounds[j]:bounds[j + 1]]
         n = int(counts[j])
-        n_fl = len(set(fid_t[sel]))
+        n_fl = n_fl_of[j]
         npass = max(passes.get(c, 0), n_fl)
-        hours = cols["local_time_h"][sel]
-        by_hour = np.bincount(np.floor(hours[np.isfinite(hours)]).astype(int) % 24, minlength=24)
-        mvals, mcounts = np.unique(months[sel].astype(str), return_counts=True)
+        by_hour = by_hour_of[j]
         ring = [x for x in h3n.grid_disk(c, 1).tolist() if x != c]
         local_max = all(count_of.get(x, 0) <= n for x in ring)
         hot = n >= cfg.min_thermals and n > bg + cfg.sigma * np.sqrt(bg) and local_max
@@ -177,7 +198,7 @@ def compute_cells(thermals, flights, cfg: HotspotConfig = HotspotConfig()) -> li
             n_passes=int(npass), probability=float(prob), climb_median_mps=_nanmedian(climb),
             climb_p90_mps=_nanpct(climb, 90), strength_median_mps=_nanmedian(cols["strength_mps"][sel]),
             radius_median_m=_nanmedian(cols["radius_m"][sel]), base_median_m=_nanmedian(cols["base_m"][sel]),
-            top_median_m=_nanmedian(cols["top_m"][sel]), by_hour=tuple(int(x) for x in by_hour),
-            by_month={str(m): int(k) for m, k in zip(mvals, mcounts)}, hotspot=bool(hot), score=float(prob * n)))
+            top_median_m=_nanmedian(cols["top_m"][sel]), by_hour=tuple(by_hour),
+            by_month={m: k for m, k in zip(m_names, by_month_of[j]) if k}, hotspot=bool(hot), score=float(prob * n)))
     out.sort(key=lambda s: -s.score)
     return out
