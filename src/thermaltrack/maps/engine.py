@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ThermaltrackError
+from ..fileio import deferred_sync, write_atomic
 from .catalogue import Catalogue
 from .flights import ByReference, FlightOutcome, FlightWorkConfig, Hashed, process_many
 from .hotspots import FLIGHT_COLUMNS_USED, THERMAL_COLUMNS_USED, CellStats, HotspotConfig, compute_cells
@@ -275,7 +276,10 @@ def run_map(inputs: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str
         prog.close()
     t_out = time.perf_counter()
     try:
-        write_outputs(cat, out, cfg, run)   # while the cluster closes (its workers' shutdown takes a while)
+        # while the cluster closes (its workers' shutdown takes a while); each file's fsync and
+        # rename beside the next one's formatting (fileio.deferred_sync)
+        with deferred_sync():
+            write_outputs(cat, out, cfg, run)
     finally:
         if closing is not None:
             closing.join()
@@ -421,9 +425,7 @@ def _start_forkserver() -> None:
 
 
 def _atomic_json(path: Path, obj: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1, default=str) + "\n")
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(obj, indent=1, default=str) + "\n")
 
 
 def _output_columns(cfg: MapConfig) -> dict[str, tuple[str, ...]]:
@@ -452,16 +454,15 @@ def write_outputs(cat: Catalogue, out: Path, cfg: MapConfig, run: MapRun | None 
         "cup": write_cup(out / "hotspots.cup", cells, n_best=cfg.n_best),
     }
     fails = cat.failures(flights)
-    tmp = out / ".failures.csv.tmp"
     import csv
+    import io
 
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["flight_id", "source", "error"])
-        for r in fails:
-            w.writerow([r["flight_id"], r["source"], r["error"]])
-    os.replace(tmp, out / "failures.csv")
-    files["failures"] = out / "failures.csv"
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(["flight_id", "source", "error"])
+    for r in fails:
+        w.writerow([r["flight_id"], r["source"], r["error"]])
+    files["failures"] = write_atomic(out / "failures.csv", buf.getvalue())
     hot = [s for s in cells if s.hotspot]
     n_ok = flights.num_rows - len(fails)
     layers = MapLayers(

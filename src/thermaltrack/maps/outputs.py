@@ -19,15 +19,14 @@ import struct
 from pathlib import Path
 from xml.sax.saxutils import escape
 
+from ..fileio import write_atomic
 from .hotspots import CellStats
 
 __all__ = ["cell_polygon", "write_geojson", "write_geoparquet", "write_kml", "write_cup", "cells_geojson"]
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    write_atomic(path, text)
 
 
 def cell_polygon(cell: int) -> list[tuple[float, float]]:
@@ -79,9 +78,9 @@ def write_geoparquet(path: str | os.PathLike[str], cells: list[CellStats]) -> Pa
            "columns": {"geometry": {"encoding": "WKB", "geometry_types": ["Polygon"],
                                     "bbox": [min(xs), min(ys), max(xs), max(ys)]}}}
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), b"geo": json.dumps(geo).encode()})
-    tmp = p.with_name(f".{p.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, p)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    write_atomic(p, sink.getvalue().to_pybytes())
     return p
 
 
@@ -127,7 +126,5 @@ def write_cup(path: str | os.PathLike[str], cells: list[CellStats], *, n_best: i
                          longitude=s.lon_deg, elevation=(round(s.base_median_m), "m"), style=1,
                          description=f"p={s.probability:.2f} n={s.n_thermals} climb={s.climb_median_mps:.1f}m/s "
                                      f"h3={s.h3}")
-    tmp = p.with_name(f".{p.name}.tmp-{os.getpid()}")
-    tmp.write_bytes(buf.getvalue())
-    os.replace(tmp, p)
+    write_atomic(p, buf.getvalue())
     return p
