@@ -234,3 +234,32 @@ def test_line_separators_and_a_last_line_without_one(tmp_path, sep, tail):
     p = tmp_path / "sep.igc"
     p.write_bytes(text.encode("latin-1"))
     _compare(p)
+
+
+def test_compiled_byte_scan_counts_as_byte_by_byte():
+    # the compiled scan takes 8 bytes at a time where a word is printable text; its counts and
+    # newline positions are the byte-by-byte rule's on any bytes, at any alignment
+    from thermaltrack.estimation.kernel_aot import compiled
+    from thermaltrack.flightlog import igc_fast_kernel
+    from thermaltrack.flightlog.igc_fast import _BYTE_CLASS
+
+    kern = compiled("thermaltrack.flightlog.igc_fast_kernel")
+    if not kern.NUMBA_AVAILABLE:
+        pytest.skip("numba is not installed (the 'fast' extra)")
+    rng = np.random.default_rng(7)
+    alphabet = np.frombuffer(b"B0123456789NSEW-AV \r\n\t~\x7f\x80\xff\x85\x0b\x0c\x1c\x1d\x1e\x1f\x00", np.uint8)
+    line = np.frombuffer(b"B1101355206343N00006198WA0058700558\r\n", np.uint8)
+    cases = [np.tile(line, 40), np.zeros(0, np.uint8)]
+    for k in range(400):
+        n = int(rng.integers(0, 120))
+        cases.append(rng.integers(0, 256, n).astype(np.uint8) if k % 2 else rng.choice(alphabet, n))
+        noisy = np.tile(line, 3).copy()
+        noisy[rng.integers(0, noisy.size, 2)] = rng.choice(alphabet, 2)
+        cases.append(noisy)
+    for data in cases:
+        for off in range(min(9, data.size + 1)):
+            d = np.ascontiguousarray(data[off:])
+            got = kern.scan_bytes(d, _BYTE_CLASS)
+            ref = igc_fast_kernel.scan_bytes_reference(d, _BYTE_CLASS)
+            assert got[:4] == ref[:4]
+            np.testing.assert_array_equal(got[4], ref[4])

@@ -115,6 +115,35 @@ def test_time_nan_refused_but_data_nan_allowed():
     assert np.isnan(_tel(airspeed_mps=a).airspeed_mps[4])
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("index", [0, 1, 10, 20])
+def test_time_not_finite_anywhere_names_its_sample(bad, index):
+    # the constructor's usual case is decided from the ends and the steps (finite ends, every
+    # step positive); a non-finite time at either end or inside still names its own sample
+    t = np.linspace(0.0, 2.0, 21)
+    t[index] = bad
+    with pytest.raises(InputError, match=rf"time must be finite.*sample {index}\b|sample {index}\b.*time must be finite"):
+        _tel(time_s=t)
+
+
+def test_checks_of_the_geodetic_constructor_are_not_carried_over():
+    # from_geodetic checks lat/lon/alt once and the constructor skips those very arrays; a record
+    # built afterwards from other arrays (or the same values in a new array) is checked again
+    n = 20
+    t = np.arange(n, dtype=float)
+    lat, lon, alt = np.full(n, 47.0), np.linspace(8.0, 8.01, n), np.full(n, 900.0)
+    tel = Telemetry.from_geodetic(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, source="unit.log")
+    bad = np.array(tel.lat_deg)
+    bad[7] = 91.0
+    with pytest.raises(InputError, match=r"sample 7.*lat_deg = 91"):
+        tel.replace(lat_deg=bad)
+    with pytest.raises(InputError, match=r"sample 7.*lat_deg = 91"):
+        Telemetry.from_geodetic(time_s=t, lat_deg=bad, lon_deg=lon, alt_m=alt, source="unit.log")
+    with pytest.raises(InputError, match=r"sample 7.*lat_deg = 91"):
+        Telemetry(time_s=t, lat_deg=bad, lon_deg=lon, alt_m=alt, east_m=tel.east_m, north_m=tel.north_m,
+                  up_m=tel.up_m, vel_ned_mps=tel.vel_ned_mps, source="unit.log", home=tel.home)
+
+
 @pytest.mark.parametrize(
     "column,value,index",
     [("airspeed_mps", 170.0, 6), ("airspeed_mps", -1.0, 2), ("throttle", 1.5, 9)],

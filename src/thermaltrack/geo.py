@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+from math import isfinite
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -36,6 +37,9 @@ if _timeconv is not None and not hasattr(_timeconv, "dateutil"):
     except ImportError:  # not installed: pymap3d's own fallback (str2dt asks for it)
         pass
 del _timeconv
+
+#: WGS-84 (pymap3d's default ellipsoid, made once: pymap3d builds it anew in every call without one)
+_WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
 
 __all__ = ["HomePoint", "geodetic_to_enu", "enu_to_geodetic", "as_home", "rectangle_area_m2"]
 
@@ -68,11 +72,11 @@ def as_home(home: HomePoint | tuple[float, float] | tuple[float, float, float], 
     InputError
         If the point has the wrong number of values, or is not finite, or is out of range.
     """
-    from math import isfinite
-
-    if type(home) is HomePoint and all(type(v) is float and isfinite(v) for v in home) \
-            and -90.0 <= home.lat_deg <= 90.0 and -180.0 <= home.lon_deg <= 360.0:
-        return home   # already a checked point (the checks below, on plain floats, pass): itself
+    if type(home) is HomePoint:
+        lat, lon, alt = home
+        if (type(lat) is float and type(lon) is float and type(alt) is float and isfinite(alt)
+                and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 360.0):
+            return home   # already a checked point (the checks below, on plain floats, pass): itself
     try:
         values = tuple(float(v) for v in home)  # type: ignore[union-attr]
     except (TypeError, ValueError) as exc:
@@ -146,8 +150,9 @@ def _about_home(transform: Any, coords: tuple[ArrayLike, ArrayLike, ArrayLike],
     else:
         hp = as_home(home)
         lat0, lon0, h0 = hp.lat_deg, hp.lon_deg, hp.alt_m
-    a, b, c = (np.asarray(x, dtype=float) for x in coords)
-    out = transform(a, b, c, lat0, lon0, h0, deg=True)
+    a, b, c = coords
+    out = transform(np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(c, dtype=float),
+                    lat0, lon0, h0, ell=_WGS84, deg=True)
     return np.asarray(out[0], dtype=float), np.asarray(out[1], dtype=float), np.asarray(out[2], dtype=float)
 
 

@@ -51,7 +51,9 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterable, Iterator, Sequence
+from contextvars import ContextVar
 from dataclasses import dataclass, field
+from math import isfinite
 from typing import Any, overload
 
 import numpy as np
@@ -191,8 +193,8 @@ def _as_column(name: str, value: Any, n: int | None, source: str) -> np.ndarray:
     function returns) is taken as it is: nothing can change it, so a copy would only cost
     time (``from_geodetic`` then the constructor, ``replace``, each copied every column)."""
     vector = name in VECTOR_COLUMNS
-    if (isinstance(value, np.ndarray) and value.dtype == np.float64 and value.base is None
-            and not value.flags.writeable and type(value) is np.ndarray):
+    if (type(value) is np.ndarray and (value.dtype is _F8 or value.dtype == _F8) and value.base is None
+            and not value.flags.writeable):
         arr = value
     else:
         try:
@@ -210,6 +212,18 @@ def _as_column(name: str, value: Any, n: int | None, source: str) -> np.ndarray:
     return arr
 
 
+_F8 = np.dtype(np.float64)
+
+#: whole-array minimum and maximum in one C call each (``ndarray.min`` / ``.max`` are these
+#: reductions behind a Python wrapper: the same values, NaN included)
+_min, _max = np.minimum.reduce, np.maximum.reduce
+
+#: columns a constructor has range-checked already, ``{name: array}``, while it builds the
+#: record (:meth:`Telemetry.from_geodetic` checks lat/lon/alt before its ENU conversion):
+#: ``__post_init__`` skips the very same array (an identity test) for that column only
+_PRECHECKED: ContextVar[dict[str, np.ndarray]] = ContextVar("thermaltrack_telemetry_prechecked", default={})
+
+
 def _where(k: int, t: np.ndarray | None) -> str:
     return f"sample {k}, t = {t[k]:.3f} s" if t is not None and k < t.shape[0] else f"sample {k}"
 
@@ -221,7 +235,7 @@ def _check_range(name: str, arr: np.ndarray, source: str, t: np.ndarray | None =
         # the usual case in two reductions: every value within the (finite) range, so none
         # is infinite either; a NaN makes min/max NaN and takes the full check below
         lo, hi = rng
-        if lo <= arr.min() and arr.max() <= hi:
+        if lo <= _min(arr, axis=None) and _max(arr, axis=None) <= hi:
             return
     bad_inf = np.isinf(arr)
     if bad_inf.any():
@@ -312,10 +326,15 @@ class Telemetry:
         object.__setattr__(self, "home", as_home(self.home, source=source))
         t = _as_column("time_s", self.time_s, None, source)
         n = t.shape[0]
-        if not np.all(np.isfinite(t)):
+        # the usual case first: finite ends and every step positive, so every time is finite
+        # (NaN and infinities make a step NaN or not positive) and strictly increasing; else the
+        # checks below find the first bad sample
+        if n == 0 or (isfinite(t[0]) and isfinite(t[-1]) and (n == 1 or _min(t[1:] - t[:-1]) > 0.0)):
+            pass
+        elif not np.all(np.isfinite(t)):
             k = int(np.argwhere(~np.isfinite(t))[0][0])
             raise InputError(f"time_s is {t[k]} (time must be finite)", source=source, where=f"sample {k}")
-        if n > 1:
+        elif n > 1:
             dt = np.diff(t)
             bad = np.flatnonzero(dt <= 0.0)
             if bad.size:
@@ -325,6 +344,7 @@ class Telemetry:
                     source=source, where=f"sample {k}",
                 )
         object.__setattr__(self, "time_s", t)
+        pre = _PRECHECKED.get()
         for name in _ALL_COLUMNS[1:]:
             value = getattr(self, name)
             if value is None:
@@ -332,7 +352,8 @@ class Telemetry:
                     raise InputError(f"column {name} is missing", source=source)
                 continue
             arr = _as_column(name, value, n, source)
-            _check_range(name, arr, source, t)
+            if pre.get(name) is not arr:
+                _check_range(name, arr, source, t)
             object.__setattr__(self, name, arr)
         _check_wind(self.wind_east_mps, self.wind_north_mps, source, t)
 
@@ -386,8 +407,6 @@ class Telemetry:
         for name, arr in (("lat_deg", lat), ("lon_deg", lon), ("alt_m", alt)):
             _check_range(name, arr, source, t)
         if home is None:
-            from math import isfinite
-
             if lat.size and isfinite(lat[0]) and isfinite(lon[0]) and isfinite(alt[0]):
                 k = 0   # the rule: the first sample (no mask of every sample for it)
             else:
@@ -398,7 +417,7 @@ class Telemetry:
             home = HomePoint(float(lat[k]), float(lon[k]), float(alt[k]))
         hp = as_home(home, source=source)
         return cls._in_both_frames(t, (lat, lon, alt), geodetic_to_enu(lat, lon, alt, hp), hp, vel_ned_mps, source,
-                                   optional, velocity_backend == "compiled")
+                                   optional, velocity_backend == "compiled", checked=("lat_deg", "lon_deg", "alt_m"))
 
     @classmethod
     def from_enu(
@@ -429,9 +448,12 @@ class Telemetry:
     @classmethod
     def _in_both_frames(cls, t: np.ndarray, geodetic: tuple[np.ndarray, ...], enu: tuple[np.ndarray, ...],
                         hp: HomePoint, vel_ned_mps: npt.ArrayLike | None, source: str,
-                        optional: dict[str, Any], compiled_velocity: bool = False) -> Telemetry:
+                        optional: dict[str, Any], compiled_velocity: bool = False,
+                        checked: tuple[str, ...] = ()) -> Telemetry:
         """The record from its positions in both frames (``from_geodetic``, ``from_enu``); the
-        velocity estimated from the ENU track when it is not given."""
+        velocity estimated from the ENU track when it is not given. ``checked``: the geodetic
+        columns the caller has range-checked already (the constructor does not check those
+        arrays again)."""
         (lat, lon, alt), (e, n, u) = geodetic, enu
         for arr in (*geodetic, *enu):
             # the conversion's fresh arrays (pymap3d's) are this record's alone: read-only, the
@@ -441,8 +463,13 @@ class Telemetry:
         if vel_ned_mps is None:
             vel_ned_mps = (_velocity_compiled(t, e, n, u, source) if compiled_velocity
                            else _velocity_from_track(t, e, n, u, source))
-        return cls(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, east_m=e, north_m=n, up_m=u,
-                   vel_ned_mps=vel_ned_mps, source=source, home=hp, **optional)
+        token = _PRECHECKED.set(dict(zip(checked, geodetic))) if checked else None
+        try:
+            return cls(time_s=t, lat_deg=lat, lon_deg=lon, alt_m=alt, east_m=e, north_m=n, up_m=u,
+                       vel_ned_mps=vel_ned_mps, source=source, home=hp, **optional)
+        finally:
+            if token is not None:
+                _PRECHECKED.reset(token)
 
     @classmethod
     def from_samples(

@@ -90,7 +90,7 @@ def detect_circling(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.A
     if fk is None:
         rate = bearing_rate_deg_s(t, e, n, min_bearing_dt_s=min_bearing_dt_s, min_ground_speed_mps=min_ground_speed_mps)
     else:   # the bearings' arctan2 numpy's (libm's may differ in the last bit), the rest compiled
-        course = np.arctan2(np.diff(e), np.diff(n)) if t.size >= 3 else np.zeros(0)
+        course = np.arctan2(e[1:] - e[:-1], n[1:] - n[:-1]) if t.size >= 3 else np.zeros(0)   # np.diff's arithmetic
         rate = fk.bearing_rate(t, e, n, course, float(min_bearing_dt_s), float(min_ground_speed_mps))
     with np.errstate(invalid="ignore"):
         circ = np.abs(rate) > min_rate_deg_s

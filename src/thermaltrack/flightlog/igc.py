@@ -66,6 +66,8 @@ _KMH = 1.0 / 3.6
 #: bytes read at a time by the streamed reader (issue 12: the file is never held whole)
 _CHUNK_BYTES = 1 << 20
 _TEXT_BYTES = bytes(range(32, 127)) + b"\r\n\t"
+#: whole-array minimum and maximum, one C call each (what ``np.ptp`` takes the difference of)
+_min, _max = np.minimum.reduce, np.maximum.reduce
 
 
 def _binary_fraction(data: bytes) -> float:
@@ -346,8 +348,9 @@ def finish_flight(t_abs, lat, lon, palt, galt, column, utc_date, k_lines, k_ext,
     ``compiled``: the velocity from the track by the compiled pass (the archive reader's;
     ``Telemetry.from_geodetic(velocity_backend="compiled")``, the same bits)."""
     n = t_abs.size
-    gps_ok = np.ptp(galt) > 0 and np.count_nonzero(galt) > 0.9 * n
-    p_ok = np.ptp(palt) > 0 and np.count_nonzero(palt) > 0.9 * n
+    # np.ptp's arithmetic (maximum less minimum) by the two reductions themselves, without its wrappers
+    gps_ok = _max(galt) - _min(galt) > 0 and np.count_nonzero(galt) > 0.9 * n
+    p_ok = _max(palt) - _min(palt) > 0 and np.count_nonzero(palt) > 0.9 * n
     if not gps_ok and not p_ok:
         raise InputError("neither GNSS nor pressure altitude varies: no altitude in this file", source=source)
     if not p_ok:

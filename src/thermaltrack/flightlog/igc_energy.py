@@ -55,6 +55,9 @@ __all__ = [
     "get_polar", "guess_polar", "NettoResult", "netto_from_flight",
 ]
 
+#: the steady-flight bank limit of the compiled netto, 70 deg [rad] (np.radians's value, worked out once)
+_BANK_LIMIT_RAD = float(np.radians(70.0))
+
 #: every accepted preset name -> polar (the registry's, kept under its old name)
 GLIDER_POLARS: dict[str, SinkPolar] = {a: POLAR_PRESETS[k].polar for a, k in POLAR_ALIASES.items()}
 
@@ -295,7 +298,7 @@ def _netto_compiled(fk, flight: Flight, wind: WindSeries, polar: SinkPolar, time
     source = "logged airspeed (wind triangle where missing)" if used else "wind triangle"
     bank = np.arctan(arg)
     vfly = (0.5 * vmin) if min_flying_speed_mps is None else min_flying_speed_mps
-    te, flying = fp.netto_energy(bank, float(np.radians(70.0)), np.asarray(flight.climb_alt_m, float), v_pol, t,
+    te, flying = fp.netto_energy(bank, _BANK_LIMIT_RAD, np.asarray(flight.climb_alt_m, float), v_pol, t,
                                  2.0 * g, ve, vn, tm, 30.0, float(vfly))
     sink = np.asarray(polar.sink_mps(v_pol, bank), float)
     return _netto_result(fk, flight, t, te, sink, v_pol, bank, omega, flying, source, polar, time_constant_s)

@@ -27,6 +27,7 @@ through aerofiles' ``Reader`` as in :mod:`.igc`; the errors are the same
 """
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -147,16 +148,28 @@ def _decode_compiled(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, nee
 
     if not kern.NUMBA_AVAILABLE:
         return None
-    cols = np.array([(ext[k][0] - 1, ext[k][1]) for k in used], np.int64).reshape(-1, 2)
-    div = np.array([10.0 ** max(ext_bytes[k] - 3, 0) for k in used])
-    is_speed = np.array([k in ("TAS", "IAS") for k in used], bool)
+    cols, div, is_speed = _extension_layout(tuple((k, ext[k][0], ext[k][1], ext_bytes[k]) for k in used))
     tod, lat, lon, valid, palt, galt, ext_out, bad, simple = kern.decode_lines(
         data, starts.astype(np.int64, copy=False), ends.astype(np.int64, copy=False), need, cols, div, is_speed, _KMH,
         bool(used))
     out = {"tod": tod, "lat": lat, "lon": lon, "palt": palt, "galt": galt, "valid": valid, "bad": bad, "simple": simple}
-    for k in ("TAS", "IAS", "ENL", "MOP"):   # an extension the file does not define: NaN throughout
-        out[k.lower()] = ext_out[used.index(k)] if k in used else np.full(starts.size, np.nan)
+    absent = [k for k in ("TAS", "IAS", "ENL", "MOP") if k not in used]
+    # an extension the file does not define: NaN throughout (one array, a row each)
+    nan_rows = np.full((len(absent), starts.size), np.nan) if absent else None
+    for k in ("TAS", "IAS", "ENL", "MOP"):
+        out[k.lower()] = ext_out[used.index(k)] if k in used else nan_rows[absent.index(k)]
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _extension_layout(spec: tuple[tuple[str, int, int, int], ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The compiled column pass's description of the used extensions ``(name, first byte, last
+    byte, width)``: their 0-based column ranges, divisors and whether each is a speed. Files of
+    one logger share it, so it is worked out once (the kernel only reads these arrays)."""
+    cols = np.array([(a - 1, b) for _, a, b, _ in spec], np.int64).reshape(-1, 2)
+    div = np.array([10.0 ** max(w - 3, 0) for _, _, _, w in spec])
+    is_speed = np.array([k in ("TAS", "IAS") for k, _, _, _ in spec], bool)
+    return cols, div, is_speed
 
 
 def _reference_lines(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, simple: np.ndarray, b_ext: list[dict],

@@ -241,6 +241,12 @@ def _decode_short(data, i, p, end, need, ext_cols, ext_div, ext_kmh, kmh, check_
                 lon_d, lon_m, ns, ew, val, pa, ga, neg_p, neg_g, tod, lat, lon, palt, galt, bad, valid, simple)
 
 
+#: 8-byte words (SWAR, "bit twiddling hacks"' hasless / hasmore): 32 and 1 in every byte, each byte's high bit
+_W32 = np.uint64(0x2020202020202020)
+_W1 = np.uint64(0x0101010101010101)
+_WHIGH = np.uint64(0x8080808080808080)
+
+
 @_jit
 def scan_bytes(data, byte_class):
     """One pass over a file's bytes for :func:`.igc_fast.read_igc_fast`'s checks. ``byte_class[b]``:
@@ -248,7 +254,12 @@ def scan_bytes(data, byte_class):
     separator ``str.splitlines`` knows beyond CR/LF. Returns the count of bytes that are not
     text, whether an odd separator occurs, the counts of ``\\r`` and of ``\\r\\n``, and the positions
     of every ``\\n``: integer counts, exactly what ``bytes.translate``, ``in``, ``bytes.count``
-    and ``flatnonzero(arr == 10)`` give."""
+    and ``flatnonzero(arr == 10)`` give (:func:`scan_bytes_reference`, byte by byte).
+
+    Eight bytes at a time: a word with no byte below 32 and none above 126 is printable text
+    with no line end (every byte class 0, nothing to count), decided by two word operations
+    (exact tests of "some byte < 32" and "some byte > 126"); only the other words, about one in
+    five of an IGC file's (each line's ``\\r\\n``), and the last few bytes take the byte rule."""
     n = data.size
     nl = np.empty(n, np.int64)
     n_nl = 0
@@ -256,21 +267,56 @@ def scan_bytes(data, byte_class):
     n_cr = 0
     n_crlf = 0
     odd = 0
+    words = n // 8
+    w8 = data[:words * 8].view(np.uint64)
+    w = 0
+    i = 0
+    while i < n:
+        if w < words:
+            x = w8[w]
+            w += 1
+            if ((((x - _W32) & ~x) | ((x + _W1) | x)) & _WHIGH) == 0:
+                i += 8
+                continue
+            stop = i + 8
+        else:
+            stop = n
+        while i < stop:
+            b = data[i]
+            c = byte_class[b]
+            if c != 0:
+                n_bin += 1
+                odd |= c & 2
+            elif b < 32:   # text below 32: \t, \n, \r
+                if b == 10:
+                    nl[n_nl] = i
+                    n_nl += 1
+                elif b == 13:
+                    n_cr += 1
+                    if i + 1 < n and data[i + 1] == 10:
+                        n_crlf += 1
+            i += 1
+    return n_bin, odd != 0, n_cr, n_crlf, nl[:n_nl].copy()
+
+
+def scan_bytes_reference(data, byte_class):
+    """:func:`scan_bytes` a byte at a time, in Python (its reference in the tests)."""
+    n = data.size
+    nl = []
+    n_bin = n_cr = n_crlf = odd = 0
     for i in range(n):
-        b = data[i]
-        c = byte_class[b]
+        b = int(data[i])
+        c = int(byte_class[b])
         if c != 0:
             n_bin += 1
             odd |= c & 2
-        elif b < 32:   # text below 32: \t, \n, \r
-            if b == 10:
-                nl[n_nl] = i
-                n_nl += 1
-            elif b == 13:
-                n_cr += 1
-                if i + 1 < n and data[i + 1] == 10:
-                    n_crlf += 1
-    return n_bin, odd != 0, n_cr, n_crlf, nl[:n_nl].copy()
+        elif b == 10:
+            nl.append(i)
+        elif b == 13:
+            n_cr += 1
+            if i + 1 < n and data[i + 1] == 10:
+                n_crlf += 1
+    return n_bin, odd != 0, n_cr, n_crlf, np.array(nl, np.int64)
 
 
 @_jit

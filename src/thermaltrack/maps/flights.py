@@ -32,6 +32,8 @@ import os
 import tempfile
 import traceback
 from dataclasses import dataclass
+from datetime import timedelta
+from math import isfinite
 from typing import Any
 
 import numpy as np
@@ -73,12 +75,23 @@ class FlightOutcome:
 
 
 def _glider_class(polar: Any) -> str:
+    name = _preset_names().get(id(polar))
+    if name is not None:
+        return name
+    return getattr(polar, "name", "unknown") if polar is not None else "unknown"
+
+
+@functools.lru_cache(maxsize=1)
+def _preset_names() -> dict[int, str]:
+    """The registry's preset name of each of its polars, by the polar's identity (the first name
+    of a polar two presets share, as a walk over the registry finds it). The registry and its
+    polars live as long as the process, so their ids stay theirs."""
     from ..sensing.polar_presets import POLAR_PRESETS
 
+    names: dict[int, str] = {}
     for name, preset in POLAR_PRESETS.items():
-        if preset.polar is polar:
-            return name
-    return getattr(polar, "name", "unknown") if polar is not None else "unknown"
+        names.setdefault(id(preset.polar), name)
+    return names
 
 
 def _load(name: str, data: bytes):
@@ -247,9 +260,10 @@ def _rows(d: _Analysed, g_lat: np.ndarray, g_lon: np.ndarray, cfg: FlightWorkCon
     kind = "trusted" if a.offline is not None else "filter"
     thermals = []
     for th, gla, glo in zip(a.thermals, g_lat.tolist(), g_lon.tolist()):
-        mid_utc = flight.utc(0.5 * (th.start_s + th.end_s))
+        mid_s = 0.5 * (th.start_s + th.end_s)
         local_h = float("nan")
-        if mid_utc is not None:
+        if start is not None and isfinite(mid_s):   # flight.utc(mid_s), without its call
+            mid_utc = start + timedelta(seconds=float(mid_s))
             local_h = ((mid_utc.hour + mid_utc.minute / 60 + mid_utc.second / 3600) + th.lon_deg / 15.0) % 24.0
         thermals.append({
             "flight_id": fid, "thermal": th.index, "month": month, "date": day,
@@ -273,14 +287,14 @@ def _rows(d: _Analysed, g_lat: np.ndarray, g_lon: np.ndarray, cfg: FlightWorkCon
         "glider_type": str(flight.meta.get("glider_model") or ""), "n_fixes": len(tel),
         "duration_s": float(tel.duration_s), "n_thermals": len(thermals), "cells": cells,
         "wind_source": wind_source, "energy_path": a.energy_path, "preset": a.result.preset.name,
-        "skipped": json.dumps(flight.skipped), "pilot": None, "registration": None,
+        "skipped": json.dumps(flight.skipped) if flight.skipped else "{}", "pilot": None, "registration": None,
     }
     if cfg.keep_names:
         row["pilot"] = flight.meta.get("pilot")
         row["registration"] = flight.meta.get("glider_registration")
     k = _track_points(len(tel))
-    row["track_lat"] = np.round(tel.lat_deg[k], 5).tolist()
-    row["track_lon"] = np.round(tel.lon_deg[k], 5).tolist()
+    row["track_lat"] = tel.lat_deg[k].round(5).tolist()   # np.round's method, without its wrapper
+    row["track_lon"] = tel.lon_deg[k].round(5).tolist()
     return FlightOutcome(row, thermals, len(tel))
 
 

@@ -286,8 +286,8 @@ def chord_velocities(time_s: npt.ArrayLike, east_m: npt.ArrayLike, north_m: npt.
     t = np.asarray(time_s, float)
     e = np.asarray(east_m, float)
     n = np.asarray(north_m, float)
-    dt = np.diff(t)
-    return 0.5 * (t[1:] + t[:-1]), np.diff(e) / dt, np.diff(n) / dt, dt
+    dt = t[1:] - t[:-1]   # np.diff's arithmetic, without its wrapper (three calls a flight)
+    return 0.5 * (t[1:] + t[:-1]), (e[1:] - e[:-1]) / dt, (n[1:] - n[:-1]) / dt, dt
 
 
 def fit_velocity_circle(v_east: npt.ArrayLike, v_north: npt.ArrayLike) -> tuple[float, float, float, float]:
