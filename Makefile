@@ -27,10 +27,15 @@ $(VENV)/.stamp-%: pyproject.toml | $(BIN)/python
 
 venv: $(VENV)/.stamp-all
 
+# the kernels built ahead of time again first: a no-op (0.1 s) while they match the sources;
+# after a pull that changed a kernel the stamps stay, and a stale build would leave `track`
+# and the map's workers on numba's JIT (and its tests failing)
 demo: $(VENV)/.stamp-all
+	-$(BIN)/python -m thermaltrack.estimation.kernel_aot
 	MPLBACKEND=Agg $(BIN)/thermaltrack demo --out $(OUT)
 
 test: $(VENV)/.stamp-test
+	-$(BIN)/python -m thermaltrack.estimation.kernel_aot
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n 2 -q
 
 # the one-filter kernel built ahead of time first (estimation/kernel_aot.py; the JIT stays
