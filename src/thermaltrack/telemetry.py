@@ -213,14 +213,10 @@ def _as_column(name: str, value: Any, n: int | None, source: str) -> np.ndarray:
 
 
 _F8 = np.dtype(np.float64)
-
-#: whole-array minimum and maximum in one C call each (``ndarray.min`` / ``.max`` are these
-#: reductions behind a Python wrapper: the same values, NaN included)
+#: whole-array min and max, one C call each (``ndarray.min`` / ``.max`` without their Python wrappers)
 _min, _max = np.minimum.reduce, np.maximum.reduce
-
-#: columns a constructor has range-checked already, ``{name: array}``, while it builds the
-#: record (:meth:`Telemetry.from_geodetic` checks lat/lon/alt before its ENU conversion):
-#: ``__post_init__`` skips the very same array (an identity test) for that column only
+#: the columns ``from_geodetic`` has range-checked, ``{name: array}``, while it builds the record:
+#: ``__post_init__`` skips that very array (an identity test) for that column only
 _PRECHECKED: ContextVar[dict[str, np.ndarray]] = ContextVar("thermaltrack_telemetry_prechecked", default={})
 
 
@@ -326,9 +322,7 @@ class Telemetry:
         object.__setattr__(self, "home", as_home(self.home, source=source))
         t = _as_column("time_s", self.time_s, None, source)
         n = t.shape[0]
-        # the usual case first: finite ends and every step positive, so every time is finite
-        # (NaN and infinities make a step NaN or not positive) and strictly increasing; else the
-        # checks below find the first bad sample
+        # the usual case: finite ends, every step positive (so all finite and increasing); else find the bad one
         if n == 0 or (isfinite(t[0]) and isfinite(t[-1]) and (n == 1 or _min(t[1:] - t[:-1]) > 0.0)):
             pass
         elif not np.all(np.isfinite(t)):
@@ -451,9 +445,8 @@ class Telemetry:
                         optional: dict[str, Any], compiled_velocity: bool = False,
                         checked: tuple[str, ...] = ()) -> Telemetry:
         """The record from its positions in both frames (``from_geodetic``, ``from_enu``); the
-        velocity estimated from the ENU track when it is not given. ``checked``: the geodetic
-        columns the caller has range-checked already (the constructor does not check those
-        arrays again)."""
+        velocity estimated from the ENU track when it is not given; ``checked``: the geodetic
+        columns the caller has range-checked (the constructor does not check them again)."""
         (lat, lon, alt), (e, n, u) = geodetic, enu
         for arr in (*geodetic, *enu):
             # the conversion's fresh arrays (pymap3d's) are this record's alone: read-only, the
