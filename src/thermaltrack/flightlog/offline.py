@@ -130,6 +130,11 @@ class OfflineResult(_Deferred):
     notes: tuple[str, ...] = ()
 
 
+def _all_plus_zero(x: np.ndarray) -> bool:
+    """Every value of ``x`` is +0.0 (not -0.0: x - (-0.0) turns a -0.0 into +0.0)."""
+    return not (x.any() or np.signbit(x).any())
+
+
 def _segment_of(segments: list[FlightSegment], t: float) -> int:
     for s in segments:
         if s.takeoff_s <= t <= s.landing_s:
@@ -161,8 +166,14 @@ def offline_thermals(flight: Flight, result: TrackResult, *, w_fit_mps: np.ndarr
     t_all = tel.time_s
     disp = result.wind_displacement_m if result.flight is flight else None   # the run's, when it has it
     de_all, dn_all = disp if disp is not None else result.wind.displacement(t_all)
-    ea = tel.east_m - de_all
-    na = tel.north_m - dn_all
+    if disp is None and _all_plus_zero(de_all) and _all_plus_zero(dn_all):
+        # no wind (its displacement +0.0 everywhere): the air-mass frame is the ground's, the
+        # very arrays (x - +0.0 is x, bit for bit), so the climbs take the ground track's
+        # headings for the air's instead of computing them again
+        ea, na = tel.east_m, tel.north_m
+    else:
+        ea = tel.east_m - de_all
+        na = tel.north_m - dn_all
     alt = np.asarray(tel.alt_m, float)
     found: list = []
 
@@ -249,8 +260,8 @@ def _climb_steps(cands: list[Climb], result: TrackResult, w_all: np.ndarray) -> 
     j0s = np.searchsorted(rt, st).tolist()
     j1s = np.minimum(np.searchsorted(rt, en), last).tolist()
     jms = np.minimum(np.searchsorted(rt, 0.5 * (st + en)), last).tolist()
-    n_fin = np.concatenate([[0], np.cumsum(np.isfinite(w_all))])
-    n_w = (n_fin[[c.end + 1 for c in cands]] - n_fin[[c.start for c in cands]]).tolist()
+    fin = np.isfinite(w_all)   # the samples with an energy rate in each climb (a few climbs a flight)
+    n_w = [int(np.count_nonzero(fin[c.start:c.end + 1])) for c in cands]
     keep, notes = [], []
     for i, c in enumerate(cands):
         if j1s[i] - j0s[i] < 5 or n_w[i] < 6:
