@@ -149,13 +149,18 @@ def _decode_compiled(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, nee
     if not kern.NUMBA_AVAILABLE:
         return None
     cols, div, is_speed = _extension_layout(tuple((k, ext[k][0], ext[k][1], ext_bytes[k]) for k in used))
-    tod, lat, lon, valid, palt, galt, ext_out, bad, simple = kern.decode_lines(
-        data, starts.astype(np.int64, copy=False), ends.astype(np.int64, copy=False), need, cols, div, is_speed, _KMH,
-        bool(used))
+    return _columns(kern.decode_lines(data, starts.astype(np.int64, copy=False), ends.astype(np.int64, copy=False), need,
+                                      cols, div, is_speed, _KMH, bool(used)), used, starts.size)
+
+
+def _columns(decoded: tuple, used: list[str], n: int) -> dict[str, np.ndarray]:
+    """The compiled column pass's outputs (:func:`.igc_fast_kernel.decode_lines`' nine) as
+    :func:`decode_b_records`' columns, with ``simple``."""
+    tod, lat, lon, valid, palt, galt, ext_out, bad, simple = decoded
     out = {"tod": tod, "lat": lat, "lon": lon, "palt": palt, "galt": galt, "valid": valid, "bad": bad, "simple": simple}
     absent = [k for k in ("TAS", "IAS", "ENL", "MOP") if k not in used]
     # an extension the file does not define: NaN throughout (one array, a row each)
-    nan_rows = np.full((len(absent), starts.size), np.nan) if absent else None
+    nan_rows = np.full((len(absent), n), np.nan) if absent else None
     for k in ("TAS", "IAS", "ENL", "MOP"):
         out[k.lower()] = ext_out[used.index(k)] if k in used else nan_rows[absent.index(k)]
     return out
@@ -175,7 +180,9 @@ def _extension_layout(spec: tuple[tuple[str, int, int, int], ...]) -> tuple[np.n
 def _reference_lines(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, simple: np.ndarray, b_ext: list[dict],
                      ext_bytes: dict[str, int], out: dict[str, np.ndarray]) -> None:
     """The lines the column pass did not vouch for, through aerofiles (module docstring)."""
-    raw = data.tobytes() if not simple.all() else b""
+    if np.logical_and.reduce(simple):   # every line vouched for (the rule): nothing to do
+        return
+    raw = data.tobytes()
     for i in np.flatnonzero(~simple):
         _decode_one_reference(raw[starts[i]:ends[i]], b_ext, ext_bytes, out, int(i))
 
@@ -233,13 +240,43 @@ def _accept_compiled(rec: dict[str, np.ndarray], good: np.ndarray, lineno: np.nd
     idx, t_kept, day_after, code = kern.accept_decoded(rec["tod"], rec["lat"], rec["lon"], rec["galt"], rec["palt"],
                                                        rec["valid"], good, good.size == rec["tod"].size,
                                                        MAX_GROUND_SPEED_MPS, MAX_VERTICAL_SPEED_MPS, MEAN_EARTH_RADIUS_M)
+    _count_rejected(idx, code, lineno, skipped, first_bad)
+    return idx, t_kept, day_after
+
+
+def _count_rejected(idx: np.ndarray, code: np.ndarray, lineno: np.ndarray, skipped: dict[str, int],
+                    first_bad: dict[str, int]) -> None:
+    """The compiled acceptance's rejected fixes (``code``: 1 time, 2 validity, 3 jump) counted,
+    with the first one's line (``lineno``: the decodable lines' numbers)."""
     if idx.size < code.size:
         for c, why in ((1, "time not increasing"), (2, "invalid fix (V)"), (3, "position jump")):
             at = np.flatnonzero(code == c)
             if at.size:
                 skipped[why] += int(at.size)
                 first_bad.setdefault(why, int(lineno[at[0]]))
-    return idx, t_kept, day_after
+
+
+def _decode_accept(kern, data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_ext: list[dict]):
+    """:func:`decode_b_records` (compiled) and, when every line is a plain fix, the acceptance of
+    :func:`_accept_compiled` over all of them, in one kernel call
+    (:func:`.igc_fast_kernel.decode_accept`; the same columns and the same kept fixes). Returns
+    the columns and ``(kept index, absolute times, day counters, codes)``, or None for the
+    acceptance when a line is malformed or not plain (those lines have then been through
+    aerofiles, as decode_b_records does: the caller accepts as usual)."""
+    ext = {e["extension_type"]: e["bytes"] for e in b_ext}
+    ext_bytes = {k: b[1] - b[0] + 1 for k, b in ext.items()}
+    used = [k for k in ("TAS", "IAS", "ENL", "MOP") if k in ext]
+    need = max([35] + [ext[k][1] for k in used])
+    cols, div, is_speed = _extension_layout(tuple((k, ext[k][0], ext[k][1], ext_bytes[k]) for k in used))
+    *decoded, plain, idx, t_kept, day_after, code = kern.decode_accept(
+        data, starts.astype(np.int64, copy=False), ends.astype(np.int64, copy=False), need, cols, div, is_speed, _KMH,
+        bool(used), MAX_GROUND_SPEED_MPS, MAX_VERTICAL_SPEED_MPS, MEAN_EARTH_RADIUS_M)
+    out = _columns(tuple(decoded), used, starts.size)
+    simple = out.pop("simple")
+    if plain:
+        return out, (idx, t_kept, day_after, code)
+    _reference_lines(data, starts, ends, simple, b_ext, ext_bytes, out)
+    return out, None
 
 
 def _accept(tod: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt_check: np.ndarray, valid: np.ndarray,
@@ -343,26 +380,35 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     n_b = b_idx.size
     if n_b == 0:
         raise InputError("not an IGC flight: no B (fix) records", source=source)
-    rec = decode_b_records(arr, starts[b_idx], ends[b_idx], b_ext, decoder=decoder)
+    if kern is not None:
+        rec, accepted = _decode_accept(kern, arr, starts[b_idx], ends[b_idx], b_ext)
+    else:
+        rec, accepted = decode_b_records(arr, starts[b_idx], ends[b_idx], b_ext, decoder=decoder), None
     skipped = dict.fromkeys(_SKIP_KEYS, 0)
     first_bad: dict[str, int] = {}
     lineno = b_idx + 1
-    bad = rec["bad"]
-    if bad.any():
-        skipped["malformed B record"] = int(bad.sum())
-        first_bad["malformed B record"] = int(lineno[np.argmax(bad)])
-    good = np.flatnonzero(~bad)
-    # every line decodable (the rule): the columns themselves, not copies of them by index
-    at_good = (lambda a: a) if good.size == n_b else (lambda a: a[good])
-    if kern is None:
-        alt_check = np.where(rec["galt"] != 0, rec["galt"], rec["palt"])
-        sel, t_abs, day_after = _accept(at_good(rec["tod"]), at_good(rec["lat"]), at_good(rec["lon"]), at_good(alt_check),
-                                        at_good(rec["valid"]), at_good(lineno), skipped, first_bad)
+    if accepted is not None:   # every line a plain fix, accepted in the decoder's call (all decodable)
+        keep, t_abs, day_after, code = accepted
+        _count_rejected(keep, code, lineno, skipped, first_bad)
+        good_line = b_idx
     else:
-        sel, t_abs, day_after = _accept_compiled(rec, good, at_good(lineno), skipped, first_bad)
-    keep = good[sel]
+        bad = rec["bad"]
+        if bad.any():
+            skipped["malformed B record"] = int(bad.sum())
+            first_bad["malformed B record"] = int(lineno[np.argmax(bad)])
+        good = np.flatnonzero(~bad)
+        # every line decodable (the rule): the columns themselves, not copies of them by index
+        at_good = (lambda a: a) if good.size == n_b else (lambda a: a[good])
+        if kern is None:
+            alt_check = np.where(rec["galt"] != 0, rec["galt"], rec["palt"])
+            sel, t_abs, day_after = _accept(at_good(rec["tod"]), at_good(rec["lat"]), at_good(rec["lon"]),
+                                            at_good(alt_check), at_good(rec["valid"]), at_good(lineno), skipped, first_bad)
+        else:
+            sel, t_abs, day_after = _accept_compiled(rec, good, at_good(lineno), skipped, first_bad)
+        keep = good[sel]
+        good_line = b_idx[good]
     at_keep = (lambda a: a) if keep.size == n_b else (lambda a: a[keep])   # the columns are this call's own
-    k_lines = (_k_lines(other, b_idx[good], day_after, b_idx[keep], rec["tod"][keep])
+    k_lines = (_k_lines(other, good_line, day_after, b_idx[keep], rec["tod"][keep])
                if any(ln.startswith("K") for _, ln in other) else [])
     n = keep.size
     if n < 10:

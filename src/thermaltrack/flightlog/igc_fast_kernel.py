@@ -29,7 +29,8 @@ except ImportError:  # pragma: no cover - exercised only without the 'fast' extr
     _numba = None
     NUMBA_AVAILABLE = False
 
-__all__ = ["NUMBA_AVAILABLE", "decode_columns", "scan_bytes", "accept_fixes", "line_bounds", "decode_lines", "accept_decoded"]
+__all__ = ["NUMBA_AVAILABLE", "decode_columns", "scan_bytes", "accept_fixes", "line_bounds", "decode_lines", "accept_decoded",
+           "decode_accept"]
 
 
 def _jit(f):
@@ -47,6 +48,8 @@ AOT_SIGNATURES = {
     "line_bounds": "UniTuple(i8[::1], 4)(u1[::1], i8[::1], b1)",
     "accept_decoded": "Tuple((i8[::1], f8[::1], i8[::1], i1[::1]))(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], b1[::1], "
                       "i8[::1], b1, f8, f8, f8)",
+    "decode_accept": "Tuple((f8[::1], f8[::1], f8[::1], b1[::1], f8[::1], f8[::1], f8[:,::1], b1[::1], b1[::1], b1, i8[::1], "
+                     "f8[::1], i8[::1], i1[::1]))(u1[::1], i8[::1], i8[::1], i8, i8[:,::1], f8[::1], b1[::1], f8, b1, f8, f8, f8)",
 }
 
 
@@ -398,6 +401,31 @@ def accept_decoded(tod, lat, lon, galt, palt, valid, good, all_good, max_ground_
             t_kept[k] = t_abs[j]
             k += 1
     return idx, t_kept, day_after, code
+
+
+@_jit
+def decode_accept(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, check_blank, max_ground_mps,
+                  max_vertical_mps, radius_m):
+    """:func:`decode_lines`, then, when every line is a plain fix (simple, none out of range: the
+    usual file), :func:`accept_decoded` over all of them in the same call. Returns decode_lines'
+    nine columns, whether the lines were plain, and accept_decoded's four arrays (empty when
+    not: the caller sends the other lines through aerofiles first and accepts after)."""
+    tod, lat, lon, valid, palt, galt, ext_out, bad, simple = decode_lines(data, starts, ends, need, ext_cols, ext_div,
+                                                                           ext_kmh, kmh, check_blank)
+    plain = True
+    for i in range(starts.size):
+        if bad[i] or not simple[i]:
+            plain = False
+            break
+    if plain:
+        idx, t_kept, day_after, code = accept_decoded(tod, lat, lon, galt, palt, valid, np.empty(0, np.int64), True,
+                                                      max_ground_mps, max_vertical_mps, radius_m)
+    else:
+        idx = np.empty(0, np.int64)
+        t_kept = np.empty(0)
+        day_after = np.empty(0, np.int64)
+        code = np.empty(0, np.int8)
+    return tod, lat, lon, valid, palt, galt, ext_out, bad, simple, plain, idx, t_kept, day_after, code
 
 
 @_jit

@@ -74,7 +74,7 @@ def track_cells(lat_deg: np.ndarray, lon_deg: np.ndarray, res: int, *, backend: 
             if lat.size == 0:
                 return []
             k = fp.track_samples(lat, lon, np.cos(mid), MEAN_EARTH_RADIUS_M, edge_length_m(res) / 2.0)
-            return np.unique(points_to_cells(lat[k], lon[k], res)).tolist()
+            return _sorted_distinct(points_to_cells(lat[k], lon[k], res))
     lat = np.asarray(lat_deg, float)
     lon = np.asarray(lon_deg, float)
     ok = np.isfinite(lat) & np.isfinite(lon)
@@ -87,7 +87,19 @@ def track_cells(lat_deg: np.ndarray, lon_deg: np.ndarray, res: int, *, backend: 
     spacing = edge_length_m(res) / 2.0
     # first fix of every spacing-long stretch of track, plus the last fix
     k = np.unique(np.concatenate([np.searchsorted(s, np.arange(0.0, s[-1], spacing)), [lat.size - 1]]))
-    return np.unique(points_to_cells(lat[k], lon[k], res)).tolist()
+    return _sorted_distinct(points_to_cells(lat[k], lon[k], res))
+
+
+def _sorted_distinct(cells: np.ndarray) -> list[int]:
+    """``np.unique(cells).tolist()`` of a fresh 1-D array (sorted in place): each value once, in
+    order, as Python ints; a sort and one comparison instead of np.unique's Python layers."""
+    if cells.size == 0:
+        return []
+    cells.sort()
+    first = np.empty(cells.size, bool)
+    first[0] = True
+    np.not_equal(cells[1:], cells[:-1], out=first[1:])
+    return cells[first].tolist()
 
 
 def cell_resolution(cells: np.ndarray) -> np.ndarray:
