@@ -113,7 +113,13 @@ def _store_line(i, s, hh, mi, ss, lat_d, lat_m, lon_d, lon_m, ns, ew, val, pa, g
     columns (both paths of :func:`decode_columns`)."""
     simple[i] = s
     valid[i] = val == 65
-    if not s:
+    if not s:   # not decoded here: NaN fields (aerofiles' pass fills them), not out of range
+        bad[i] = False
+        tod[i] = np.nan
+        lat[i] = np.nan
+        lon[i] = np.nan
+        palt[i] = np.nan
+        galt[i] = np.nan
         return
     la = float(lat_d) + (float(lat_m) / 1000.0) / 60.0
     lo = float(lon_d) + (float(lon_m) / 1000.0) / 60.0
@@ -169,6 +175,7 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
             v = _digits(data, p, ext_cols[k, 0], ext_cols[k, 1])
             if v < 0:
                 digits = False
+                ext_out[k, i] = np.nan
             else:
                 fv = float(v)
                 ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
@@ -186,17 +193,18 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
 @_jit
 def decode_lines(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, check_blank):
     """:func:`decode_columns` into fresh columns: ``tod, lat, lon, palt, galt`` (NaN where not
-    decoded), ``valid``, ``ext_out [k, n]`` (NaN), ``bad`` and ``simple``."""
+    decoded), ``valid``, ``ext_out [k, n]`` (NaN where not decoded), ``bad`` and ``simple``. Every
+    entry is written line by line (NaN and False included), so the columns start empty."""
     n = starts.size
-    tod = np.full(n, np.nan)
-    lat = np.full(n, np.nan)
-    lon = np.full(n, np.nan)
-    palt = np.full(n, np.nan)
-    galt = np.full(n, np.nan)
-    valid = np.zeros(n, np.bool_)
-    bad = np.zeros(n, np.bool_)
-    simple = np.zeros(n, np.bool_)
-    ext_out = np.full((ext_cols.shape[0], n), np.nan)
+    tod = np.empty(n)
+    lat = np.empty(n)
+    lon = np.empty(n)
+    palt = np.empty(n)
+    galt = np.empty(n)
+    valid = np.empty(n, np.bool_)
+    bad = np.empty(n, np.bool_)
+    simple = np.empty(n, np.bool_)
+    ext_out = np.empty((ext_cols.shape[0], n))
     decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, check_blank,
                    tod, lat, lon, valid, palt, galt, ext_out, bad, simple)
     return tod, lat, lon, valid, palt, galt, ext_out, bad, simple
@@ -236,6 +244,7 @@ def _decode_short(data, i, p, end, need, ext_cols, ext_div, ext_kmh, kmh, check_
         v = _field(data, p, ext_cols[k, 0], ext_cols[k, 1], size)
         if v < 0:
             digits = False
+            ext_out[k, i] = np.nan
         else:
             fv = float(v)
             ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
@@ -371,18 +380,23 @@ def accept_decoded(tod, lat, lon, galt, palt, valid, good, all_good, max_ground_
     rule), in fresh arrays. Returns the kept fixes' indices into the decodable ones, their
     absolute times, the day counter after each decodable fix and each one's fail code."""
     m = tod.size if all_good else good.size
-    t_ = np.empty(m)
-    la = np.empty(m)
-    lo = np.empty(m)
     al = np.empty(m)
-    va = np.empty(m, np.bool_)
-    for j in range(m):
-        i = j if all_good else good[j]
-        t_[j] = tod[i]
-        la[j] = lat[i]
-        lo[j] = lon[i]
-        al[j] = galt[i] if galt[i] != 0 else palt[i]
-        va[j] = valid[i]
+    if all_good:   # the columns themselves (only read), the check altitude chosen per fix
+        t_, la, lo, va = tod, lat, lon, valid
+        for j in range(m):
+            al[j] = galt[j] if galt[j] != 0 else palt[j]
+    else:
+        t_ = np.empty(m)
+        la = np.empty(m)
+        lo = np.empty(m)
+        va = np.empty(m, np.bool_)
+        for j in range(m):
+            i = good[j]
+            t_[j] = tod[i]
+            la[j] = lat[i]
+            lo[j] = lon[i]
+            al[j] = galt[i] if galt[i] != 0 else palt[i]
+            va[j] = valid[i]
     keep = np.zeros(m, np.bool_)
     t_abs = np.zeros(m)
     day_after = np.zeros(m, np.int64)
