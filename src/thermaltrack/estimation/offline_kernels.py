@@ -570,10 +570,8 @@ def rts_pieces_frame(state, P, t, de, dn, pn, scaling, pieces, ms_air, ms_ground
             for i in range(4):
                 ms[j, i] = m[j, i]
         Pk = P[a:b]
-        # the gains first, then the means' backward recursion: the gains do not depend on each
-        # other (nor on the means), so the processor overlaps their eliminations, which one
-        # step after the other it could not (24 % less time a step); the same operations, the
-        # same bits
+        # the gains first (independent of each other and of the means: the CPU overlaps their
+        # eliminations, about 20 % less time), then the means; the same operations, the same bits
         for j in range(b - a - 2, -1, -1):
             _rts_air_gain(Pk, q, j, M, GkT)
             for i in range(4):

@@ -76,9 +76,7 @@ def circle_radius_m(time_s: np.ndarray, east_m: np.ndarray, north_m: np.ndarray,
     """
     if backend not in ("numpy", "compiled"):
         raise ConfigurationError(f"backend must be numpy or compiled, got {backend!r}")
-    # the flight's own times as they are (np.asarray(..., float) can hand back a new view of a
-    # float64 array, and the wind series remembers its displacement only for the very array it
-    # was asked for: track_flight then reuses it)
+    # the very array (asarray(, float) may give a new view): the wind's memo then serves track_flight
     t = time_s if type(time_s) is np.ndarray and time_s.dtype == np.float64 else np.asarray(time_s, float)
     de, dn = (wind if wind is not None else WindSeries.zero()).displacement(t)
     ea, na = np.asarray(east_m, float) - de, np.asarray(north_m, float) - dn
