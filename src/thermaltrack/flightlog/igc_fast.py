@@ -380,33 +380,7 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     n_b = b_idx.size
     if n_b == 0:
         raise InputError("not an IGC flight: no B (fix) records", source=source)
-    if kern is not None:
-        rec, accepted = _decode_accept(kern, arr, starts[b_idx], ends[b_idx], b_ext)
-    else:
-        rec, accepted = decode_b_records(arr, starts[b_idx], ends[b_idx], b_ext, decoder=decoder), None
-    skipped = dict.fromkeys(_SKIP_KEYS, 0)
-    first_bad: dict[str, int] = {}
-    lineno = b_idx + 1
-    if accepted is not None:   # every line a plain fix, accepted in the decoder's call (all decodable)
-        keep, t_abs, day_after, code = accepted
-        _count_rejected(keep, code, lineno, skipped, first_bad)
-        good_line = b_idx
-    else:
-        bad = rec["bad"]
-        if bad.any():
-            skipped["malformed B record"] = int(bad.sum())
-            first_bad["malformed B record"] = int(lineno[np.argmax(bad)])
-        good = np.flatnonzero(~bad)
-        # every line decodable (the rule): the columns themselves, not copies of them by index
-        at_good = (lambda a: a) if good.size == n_b else (lambda a: a[good])
-        if kern is None:
-            alt_check = np.where(rec["galt"] != 0, rec["galt"], rec["palt"])
-            sel, t_abs, day_after = _accept(at_good(rec["tod"]), at_good(rec["lat"]), at_good(rec["lon"]),
-                                            at_good(alt_check), at_good(rec["valid"]), at_good(lineno), skipped, first_bad)
-        else:
-            sel, t_abs, day_after = _accept_compiled(rec, good, at_good(lineno), skipped, first_bad)
-        keep = good[sel]
-        good_line = b_idx[good]
+    rec, keep, t_abs, day_after, good_line, skipped, first_bad = _fixes(arr, starts, ends, b_idx, b_ext, kern, decoder)
     at_keep = (lambda a: a) if keep.size == n_b else (lambda a: a[keep])   # the columns are this call's own
     k_lines = (_k_lines(other, good_line, day_after, b_idx[keep], rec["tod"][keep])
                if any(ln.startswith("K") for _, ln in other) else [])
@@ -423,6 +397,39 @@ def read_igc_fast(path: str | os.PathLike[str], *, require_date: bool = True, da
     defined = {e["extension_type"].lower() for e in b_ext}   # the others are NaN at every fix
     return finish_flight(t_abs, lat, lon, palt, galt, lambda key: at_keep(rec[key]) if key in defined else None,
                          utc_date, k_lines, k_ext, header, skipped, notes, source, compiled=kern is not None)
+
+
+def _fixes(arr: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_idx: np.ndarray, b_ext: list[dict], kern,
+           decoder: str):
+    """:func:`read_igc_fast`'s B lines decoded and read_igc's rules applied: the columns, the kept
+    fixes (indices into the B lines), their absolute times, the day counter after each decodable
+    line, the decodable lines' indices in the file, and the skips with their first lines."""
+    n_b = b_idx.size
+    if kern is not None:
+        rec, accepted = _decode_accept(kern, arr, starts[b_idx], ends[b_idx], b_ext)
+    else:
+        rec, accepted = decode_b_records(arr, starts[b_idx], ends[b_idx], b_ext, decoder=decoder), None
+    skipped = dict.fromkeys(_SKIP_KEYS, 0)
+    first_bad: dict[str, int] = {}
+    lineno = b_idx + 1
+    if accepted is not None:   # every line a plain fix, accepted in the decoder's call (all decodable)
+        keep, t_abs, day_after, code = accepted
+        _count_rejected(keep, code, lineno, skipped, first_bad)
+        return rec, keep, t_abs, day_after, b_idx, skipped, first_bad
+    bad = rec["bad"]
+    if bad.any():
+        skipped["malformed B record"] = int(bad.sum())
+        first_bad["malformed B record"] = int(lineno[np.argmax(bad)])
+    good = np.flatnonzero(~bad)
+    # every line decodable (the rule): the columns themselves, not copies of them by index
+    at_good = (lambda a: a) if good.size == n_b else (lambda a: a[good])
+    if kern is None:
+        alt_check = np.where(rec["galt"] != 0, rec["galt"], rec["palt"])
+        sel, t_abs, day_after = _accept(at_good(rec["tod"]), at_good(rec["lat"]), at_good(rec["lon"]),
+                                        at_good(alt_check), at_good(rec["valid"]), at_good(lineno), skipped, first_bad)
+    else:
+        sel, t_abs, day_after = _accept_compiled(rec, good, at_good(lineno), skipped, first_bad)
+    return rec, good[sel], t_abs, day_after, b_idx[good], skipped, first_bad
 
 
 def _split_lines(raw: bytes, nl: np.ndarray | None, n_cr: int, n_crlf: int):
