@@ -222,3 +222,18 @@ def test_the_fork_servers_preload_leaves_a_worker_nothing_to_import(archive):
         pytest.skip("the kernels built ahead of time are not loadable here: a worker compiles its own")
     assert out["ok"] >= len(truth.flights)
     assert out["new"] == []
+
+
+def test_a_cluster_that_cannot_start_is_the_runs_error(archive, tmp_path, monkeypatch):
+    # the cluster starts in a thread while the client reads the first batches: its error is
+    # raised in the caller's thread (not lost, no hang), and nothing is committed
+    import distributed
+
+    def refuse(*args, **kwargs):
+        raise OSError("no port free on loopback (test)")
+
+    monkeypatch.setattr(distributed, "LocalCluster", refuse)
+    d, _, _ = archive
+    with pytest.raises(OSError, match="no port free on loopback"):
+        run_map([d], tmp_path / "out", MapConfig(batch_size=2), workers=1)
+    assert Catalogue.open(tmp_path / "out" / "catalogue").batches == 0

@@ -308,45 +308,16 @@ def _run_dask(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, cfg: Map
 
 def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, cfg: MapConfig, run: MapRun, commit, *,
                       workers: int, scheduler: str | None):
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
-    cluster = client = None
+    cluster = None
     first: list = []
     if scheduler is None:
-        # the scheduler runs in this process (LocalCluster's default); single-threaded
-        # workers, their libraries single-threaded too (WORKER_ENV), forked from the fork server
-        # run_map started first, which has the pipeline loaded (FORKSERVER_PRELOAD). The cluster
-        # starts in a thread while this one reads and hashes the first batches: its start is
-        # mostly waiting for the fork server's imports and the workers' registration (about
-        # 0.5 s and 0.04 CPU s), and the batches are then there for both workers at once
-        started: dict[str, Any] = {}
-
-        def start() -> None:
-            try:
-                started["cluster"] = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                  host="127.0.0.1", dashboard_address=None, silence_logs=40,
-                                                  env=dict(WORKER_ENV))
-                started["client"] = Client(started["cluster"])
-            except BaseException as exc:  # noqa: BLE001 - raised again in the caller's thread
-                started["error"] = exc
-
-        starter = threading.Thread(target=start, name="thermaltrack-map-cluster-start", daemon=True)
-        starter.start()
         # the cluster we started shares this disk: its workers read the files themselves (the
         # bytes through the scheduler cost the client more CPU than the reading, docs/maps.md)
         todo = batches(workers, by_reference=True)
         limit = max(1, cfg.in_flight * workers)
-        try:
-            first = list(itertools.islice(todo, limit))
-        except BaseException:
-            starter.join()
-            _close_started(started)
-            raise
-        starter.join()
-        if "error" in started:
-            _close_started(started)
-            raise started["error"]
-        cluster, client = started["cluster"], started["client"]
+        cluster, client, first = _start_local_cluster(workers, todo, limit)
         run.executor = f"LocalCluster({workers} workers, loopback)"
     else:
         client = Client(scheduler)
@@ -389,6 +360,43 @@ def _run_dask_cluster(batches: Callable[..., Iterator], wcfg: FlightWorkConfig, 
     closing = threading.Thread(target=close, name="thermaltrack-map-close", daemon=True)
     closing.start()
     return closing
+
+
+def _start_local_cluster(workers: int, todo: Iterator, n_first: int) -> tuple[Any, Any, list]:
+    """The cluster ``map`` starts, its client, and the first ``n_first`` batches of ``todo``.
+
+    The scheduler runs in this process (LocalCluster's default); single-threaded workers,
+    their libraries single-threaded too (WORKER_ENV), forked from the fork server run_map
+    started first, which has the pipeline loaded (FORKSERVER_PRELOAD). The cluster starts in
+    a thread while this one reads and hashes the first batches: its start is mostly waiting
+    for the fork server's imports and the workers' registration (about 0.5 s and 0.04 CPU s),
+    and the batches are then there for every worker at once."""
+    from distributed import Client, LocalCluster
+
+    started: dict[str, Any] = {}
+
+    def start() -> None:
+        try:
+            started["cluster"] = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                              host="127.0.0.1", dashboard_address=None, silence_logs=40,
+                                              env=dict(WORKER_ENV))
+            started["client"] = Client(started["cluster"])
+        except BaseException as exc:  # noqa: BLE001 - raised again in the caller's thread
+            started["error"] = exc
+
+    starter = threading.Thread(target=start, name="thermaltrack-map-cluster-start", daemon=True)
+    starter.start()
+    try:
+        first = list(itertools.islice(todo, n_first))
+    except BaseException:
+        starter.join()
+        _close_started(started)
+        raise
+    starter.join()
+    if "error" in started:
+        _close_started(started)
+        raise started["error"]
+    return started["cluster"], started["client"], first
 
 
 def _close_started(started: dict[str, Any]) -> None:
