@@ -110,6 +110,12 @@ def test_catalogue_reads_chosen_columns_as_the_whole_tables_select(archive, tmp_
     assert kept.thermals(["climb_mps", "flight_id"]).to_pylist() == files.thermals(["climb_mps", "flight_id"]).to_pylist()
     assert kept.flights(["cells"]).to_pylist() == files.flights(["cells"]).to_pylist()
     assert kept.flights(["cells", "source"]).to_pylist() == files.flights(["cells", "source"]).to_pylist()
+    # past its bound nothing is kept (a client's memory bounded on any archive); read from the files
+    small = Catalogue.open(tmp_path / "small", keep={"thermals": ("flight_id", "climb_mps")})
+    small.keep_max_bytes = 100
+    small.commit(_outcomes(arch))
+    assert small._kept == {} and small.keep == {}
+    assert small.thermals(["climb_mps"]).to_pylist() == files.thermals(["climb_mps"]).to_pylist()
 
 
 def test_catalogue_columns_privacy_and_ids(archive, tmp_path):

@@ -92,7 +92,11 @@ class Catalogue:
     #: keeps in memory, so that reading them (``thermals(columns)``) needs no file: the map's
     #: outputs read back every part of the run just written (0.13 s of 2,000 flights' outputs)
     keep: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    #: at most this many bytes kept [B]; past it the kept parts are dropped and read from their
+    #: files (a 10,000-flight run keeps 7.3 MB, ~88,000 flights fit: a client's memory stays bounded)
+    keep_max_bytes: int = 64 << 20
     _kept: dict[str, Any] = field(default_factory=dict, repr=False)
+    _kept_bytes: int = field(default=0, repr=False)
 
     @property
     def manifest(self) -> Path:
@@ -162,7 +166,7 @@ class Catalogue:
                 _atomic_write_table(table, self.root / rel)
                 parts.append(rel)
                 if sub in self.keep:
-                    self._kept[rel] = table.select([c for c in fs.names if c in self.keep[sub]])
+                    self._keep(rel, table.select([c for c in fs.names if c in self.keep[sub]]))
         line = json.dumps({"batch": batch, "flights": ids, "parts": parts,
                            "sources": [fresh[i].flight["source"] for i in ids]}) + "\n"
         with open(self.manifest, "ab") as fh:
@@ -173,6 +177,13 @@ class Catalogue:
         self.parts.extend(parts)
         self.batches += 1
         return ids
+
+    def _keep(self, rel: str, table) -> None:
+        self._kept_bytes += table.nbytes
+        if self._kept_bytes > self.keep_max_bytes:   # from now on every part is read from its file
+            self.keep, self._kept = {}, {}
+            return
+        self._kept[rel] = table
 
     def _read(self, sub: str, schema, columns: list[str] | None = None):
         import pyarrow as pa
