@@ -54,13 +54,15 @@ AOT_SIGNATURES = {
 
 
 @_jit
-def _field(data, p, a, b, size):
-    """Place value of the digit columns ``a..b-1`` of the line at ``p`` (-1: a non-digit)."""
+def _field(data, p, a, b, last, clamp):
+    """Place value of the digit columns ``a..b-1`` of the line at ``p`` (-1: a non-digit);
+    ``clamp``: a column past the data's ``last`` index reads that byte (a line shorter than the
+    rule), else every column is inside the data."""
     v = 0
     for c in range(a, b):
         q = p + c
-        if q > size - 1:
-            q = size - 1
+        if clamp and q > last:
+            q = last
         d = np.int64(data[q]) - 48
         if d < 0 or d > 9:
             return -1
@@ -69,15 +71,29 @@ def _field(data, p, a, b, size):
 
 
 @_jit
-def _digits(data, p, a, b):
-    """:func:`_field` for a line whose columns ``a..b-1`` are all inside ``data`` (no clamping)."""
-    v = 0
-    for c in range(a, b):
-        d = np.int64(data[p + c]) - 48
-        if d < 0 or d > 9:
-            return -1
-        v = v * 10 + d
-    return v
+def _line_fields(data, i, p, neg_p, neg_g, clamp, ext_cols, ext_div, ext_kmh, kmh, ext_out):
+    """A B line's fields (time, latitude, longitude, the two altitudes: -1 where not digits)
+    and its extensions into ``ext_out[:, i]`` (NaN where not digits); and whether all are digits."""
+    last = data.size - 1
+    hh = _field(data, p, 1, 3, last, clamp)
+    mi = _field(data, p, 3, 5, last, clamp)
+    ss = _field(data, p, 5, 7, last, clamp)
+    lat_d = _field(data, p, 7, 9, last, clamp)
+    lat_m = _field(data, p, 9, 14, last, clamp)
+    lon_d = _field(data, p, 15, 18, last, clamp)
+    lon_m = _field(data, p, 18, 23, last, clamp)
+    pa = _field(data, p, 26 if neg_p else 25, 30, last, clamp)
+    ga = _field(data, p, 31 if neg_g else 30, 35, last, clamp)
+    digits = min(hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga) >= 0
+    for k in range(ext_cols.shape[0]):
+        v = _field(data, p, ext_cols[k, 0], ext_cols[k, 1], last, clamp)
+        if v < 0:
+            digits = False
+            ext_out[k, i] = np.nan
+        else:
+            fv = float(v)
+            ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
+    return hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga, digits
 
 
 @_jit
@@ -151,7 +167,6 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
     size = data.size
     n = starts.size
     rest = _unchecked_columns(need, ext_cols)
-    n_ext = ext_cols.shape[0]
     for i in range(n):
         p = starts[i]
         if ends[i] - p < need or p + need > size:
@@ -161,24 +176,8 @@ def decode_columns(data, starts, ends, need, ext_cols, ext_div, ext_kmh, kmh, ch
         ns, ew, val = data[p + 14], data[p + 23], data[p + 24]
         neg_p = data[p + 25] == 45     # '-': int() takes a sign
         neg_g = data[p + 30] == 45
-        hh = _digits(data, p, 1, 3)
-        mi = _digits(data, p, 3, 5)
-        ss = _digits(data, p, 5, 7)
-        lat_d = _digits(data, p, 7, 9)
-        lat_m = _digits(data, p, 9, 14)
-        lon_d = _digits(data, p, 15, 18)
-        lon_m = _digits(data, p, 18, 23)
-        pa = _digits(data, p, 26 if neg_p else 25, 30)
-        ga = _digits(data, p, 31 if neg_g else 30, 35)
-        digits = min(hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga) >= 0
-        for k in range(n_ext):
-            v = _digits(data, p, ext_cols[k, 0], ext_cols[k, 1])
-            if v < 0:
-                digits = False
-                ext_out[k, i] = np.nan
-            else:
-                fv = float(v)
-                ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
+        hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga, digits = _line_fields(
+            data, i, p, neg_p, neg_g, False, ext_cols, ext_div, ext_kmh, kmh, ext_out)
         s = digits and (ns == 78 or ns == 83) and (ew == 69 or ew == 87)
         if s:
             for j in range(rest.size):
@@ -230,24 +229,8 @@ def _decode_short(data, i, p, end, need, ext_cols, ext_div, ext_kmh, kmh, check_
     ns, ew, val = data[q14], data[q23], data[q24]
     neg_p = data[min(p + 25, size - 1)] == 45     # '-': int() takes a sign
     neg_g = data[min(p + 30, size - 1)] == 45
-    hh = _field(data, p, 1, 3, size)
-    mi = _field(data, p, 3, 5, size)
-    ss = _field(data, p, 5, 7, size)
-    lat_d = _field(data, p, 7, 9, size)
-    lat_m = _field(data, p, 9, 14, size)
-    lon_d = _field(data, p, 15, 18, size)
-    lon_m = _field(data, p, 18, 23, size)
-    pa = _field(data, p, 26 if neg_p else 25, 30, size)
-    ga = _field(data, p, 31 if neg_g else 30, 35, size)
-    digits = min(hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga) >= 0
-    for k in range(ext_cols.shape[0]):
-        v = _field(data, p, ext_cols[k, 0], ext_cols[k, 1], size)
-        if v < 0:
-            digits = False
-            ext_out[k, i] = np.nan
-        else:
-            fv = float(v)
-            ext_out[k, i] = fv / ext_div[k] * kmh if ext_kmh[k] else fv
+    hh, mi, ss, lat_d, lat_m, lon_d, lon_m, pa, ga, digits = _line_fields(
+        data, i, p, neg_p, neg_g, True, ext_cols, ext_div, ext_kmh, kmh, ext_out)
     s = ok and digits and (ns == 78 or ns == 83) and (ew == 69 or ew == 87)
     _store_line(i, s and not (check_blank and data[min(p + 35, size - 1)] == 32), hh, mi, ss, lat_d, lat_m,
                 lon_d, lon_m, ns, ew, val, pa, ga, neg_p, neg_g, tod, lat, lon, palt, galt, bad, valid, simple)
