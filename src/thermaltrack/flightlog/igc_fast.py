@@ -73,10 +73,7 @@ def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_e
     if decoder not in ("numpy", "compiled"):
         raise ValueError(f"decoder must be numpy or compiled, got {decoder!r}")
     n = starts.size
-    ext = {e["extension_type"]: e["bytes"] for e in b_ext}
-    ext_bytes = {k: b[1] - b[0] + 1 for k, b in ext.items()}
-    used = [k for k in ("TAS", "IAS", "ENL", "MOP") if k in ext]
-    need = max([35] + [ext[k][1] for k in used])
+    ext, ext_bytes, used, need = _b_layout(b_ext)
     if n and decoder == "compiled":
         out = _decode_compiled(data, starts, ends, need, used, ext, ext_bytes)
         if out is not None:
@@ -136,6 +133,15 @@ def decode_b_records(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, b_e
     out["bad"] = simple & bad
     _reference_lines(data, starts, ends, simple, b_ext, ext_bytes, out)
     return out
+
+
+def _b_layout(b_ext: list[dict]) -> tuple[dict[str, tuple[int, int]], dict[str, int], list[str], int]:
+    """The B lines' extensions (the I record): each one's first and last byte and its width,
+    those the reader uses, and the bytes a line needs to be decoded column-wise."""
+    ext = {e["extension_type"]: e["bytes"] for e in b_ext}
+    ext_bytes = {k: b[1] - b[0] + 1 for k, b in ext.items()}
+    used = [k for k in ("TAS", "IAS", "ENL", "MOP") if k in ext]
+    return ext, ext_bytes, used, max([35] + [ext[k][1] for k in used])
 
 
 def _decode_compiled(data: np.ndarray, starts: np.ndarray, ends: np.ndarray, need: int, used: list[str],
@@ -263,10 +269,7 @@ def _decode_accept(kern, data: np.ndarray, starts: np.ndarray, ends: np.ndarray,
     the columns and ``(kept index, absolute times, day counters, codes)``, or None for the
     acceptance when a line is malformed or not plain (those lines have then been through
     aerofiles, as decode_b_records does: the caller accepts as usual)."""
-    ext = {e["extension_type"]: e["bytes"] for e in b_ext}
-    ext_bytes = {k: b[1] - b[0] + 1 for k, b in ext.items()}
-    used = [k for k in ("TAS", "IAS", "ENL", "MOP") if k in ext]
-    need = max([35] + [ext[k][1] for k in used])
+    ext, ext_bytes, used, need = _b_layout(b_ext)
     cols, div, is_speed = _extension_layout(tuple((k, ext[k][0], ext[k][1], ext_bytes[k]) for k in used))
     *decoded, plain, idx, t_kept, day_after, code = kern.decode_accept(
         data, starts.astype(np.int64, copy=False), ends.astype(np.int64, copy=False), need, cols, div, is_speed, _KMH,
