@@ -64,7 +64,7 @@ _UNIQUE_TEXT = frozenset({"flight_id", "source", "error", "pilot", "registration
 def _dictionary_columns(schema) -> list[str]:
     """The columns a part file dictionary-encodes: text with few distinct values (a status, a
     glider class). Not numbers, lists or ids, whose dictionaries Arrow builds and then drops
-    (half the CPU of writing a part of 128 flights: 3.7 against 2.0 ms; the rows the same)."""
+    (128 flights' flights part 5.0 -> 2.6 ms, their thermals part 2.6 -> 1.7 ms; the rows the same)."""
     import pyarrow as pa
 
     return [f.name for f in schema if f.type == pa.string() and f.name not in _UNIQUE_TEXT]
@@ -73,7 +73,7 @@ def _dictionary_columns(schema) -> list[str]:
 def _atomic_write_table(table, path: Path) -> None:
     """A part file, on disk before it gets its name (fileio.write_atomic): the manifest line
     that names it comes after, so a crash never leaves a committed batch whose part is empty
-    (about 4 ms of the client's wall time a part here, not CPU; its tasks are queued meanwhile)."""
+    (0.4-4 ms of the client's wall time a part here, 0.1 ms of CPU; its tasks are queued meanwhile)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -93,7 +93,7 @@ class Catalogue:
     #: outputs read back every part of the run just written (0.13 s of 2,000 flights' outputs)
     keep: dict[str, tuple[str, ...]] = field(default_factory=dict)
     #: at most this many bytes kept [B]; past it the kept parts are dropped and read from their
-    #: files (a 10,000-flight run keeps 7.3 MB, ~88,000 flights fit: a client's memory stays bounded)
+    #: files (a 10,000-flight run keeps 7.3 MB, ~92,000 flights fit: a client's memory stays bounded)
     keep_max_bytes: int = 64 << 20
     _kept: dict[str, Any] = field(default_factory=dict, repr=False)
     _kept_bytes: int = field(default=0, repr=False)
